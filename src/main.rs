@@ -1,4 +1,16 @@
-fn main() {
-    let m = mujoco_rs::prelude::MjModel::from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>").unwrap();
-    println!("ngeom {}", m.ffi().ngeom);
+//! `grasp-testbed`: command-line glue over the library. Parses, runs, prints the error chain once.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = grasp_testbed::cli::Cli::parse();
+    match grasp_testbed::cli::run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
 }

@@ -1,0 +1,111 @@
+//! `grasp-testbed bench`: the speed figures quoted in the README.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+use clap::{Args, ValueEnum};
+
+use crate::experiment::{Scenario, setup};
+use crate::geometry::Pose;
+use crate::sim::{Scene, Sim};
+
+/// Benchmarks. Figures depend on the machine; compare ratios within one run.
+///
+/// Example: `grasp-testbed bench sim --scenario scenarios/paper.toml`
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Which benchmark (default: all).
+    #[arg(value_enum)]
+    pub which: Vec<BenchKind>,
+    /// Scenario providing the scene.
+    #[arg(long, default_value = "scenarios/paper.toml")]
+    pub scenario: PathBuf,
+    /// Simulated seconds per object for `sim`.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+}
+
+/// A benchmark.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchKind {
+    /// Steps per second and real-time factor of the full scene (arm, hand, taxels, one object), one core.
+    Sim,
+}
+
+/// Runs the subcommand.
+pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
+    let which = if args.which.is_empty() {
+        vec![BenchKind::Sim]
+    } else {
+        args.which.clone()
+    };
+    let scenario = Scenario::load(&args.scenario)?;
+    for kind in which {
+        match kind {
+            BenchKind::Sim => bench_sim(&scenario, models, args.seconds)?,
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One scene per object: the arm holds home, the hand closes slowly, the object rests on
+/// the table, and every step reads all taxels.
+fn bench_sim(scenario: &Scenario, models: &Path, seconds: f64) -> anyhow::Result<()> {
+    println!(
+        "bench sim: one object per scene, timestep {} s, {} s simulated, single thread",
+        scenario.physics.timestep, seconds
+    );
+    println!(
+        "{:<8} {:>12} {:>10} {:>9}",
+        "object", "steps/s", "RTF", "contacts"
+    );
+    let objects = setup::build_objects(scenario)?;
+    let mut total_steps = 0usize;
+    let mut total_wall = 0.0;
+    for obj in objects {
+        let name = obj.name.clone();
+        let scene = Arc::new(setup::build_scene(scenario, vec![obj], models)?);
+        let mut sim = Sim::new(scene.clone());
+        sim.set_object_pose(0, &resting_pose(&scene));
+        sim.forward();
+        sim.settle(1.0, 1e-3)?;
+        let steps = (seconds / sim.timestep()).round() as usize;
+        let mut contacts = 0usize;
+        let mut taxel_sum = 0.0;
+        let start = Instant::now();
+        for _ in 0..steps {
+            sim.set_hand_velocity(&[0.0, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]);
+            sim.step(1)?;
+            taxel_sum += sim.tactile().total_pressure();
+            contacts += sim.data().ncon() as usize;
+        }
+        let wall = start.elapsed().as_secs_f64();
+        std::hint::black_box(taxel_sum);
+        total_steps += steps;
+        total_wall += wall;
+        println!(
+            "{:<8} {:>12.0} {:>9.1}× {:>9.1}",
+            name,
+            steps as f64 / wall,
+            seconds / wall,
+            contacts as f64 / steps as f64
+        );
+    }
+    let rate = total_steps as f64 / total_wall;
+    println!(
+        "{:<8} {:>12.0} {:>9.1}×",
+        "all",
+        rate,
+        rate * scenario.physics.timestep
+    );
+    Ok(())
+}
+
+/// The object standing at the table centre, just above the surface.
+fn resting_pose(scene: &Scene) -> Pose {
+    let obj = &scene.spec.objects[0].0;
+    let (lo, _) = obj.bounds();
+    Pose::translation(0.0, 0.0, -lo.z + 0.002)
+}

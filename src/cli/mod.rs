@@ -1,0 +1,41 @@
+//! The command line: one file per subcommand, each a clap struct whose doc comment is its help.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub mod bench;
+pub mod scene;
+
+/// Simulated grasp experiments: a Kuka LWR 4+ with an SDH hand, two cameras, 6D pose from 2D silhouettes.
+#[derive(Parser, Debug)]
+#[command(name = "grasp-testbed", version, about)]
+pub struct Cli {
+    /// Folder with the robot and scene models (default: this repository's `models/`).
+    #[arg(long, global = true)]
+    pub models: Option<PathBuf>,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Summarise a scenario's scene (arm, hand, taxels, cameras, objects); export MJCF or URDF.
+    Scene(scene::SceneArgs),
+    /// Benchmarks (simulation speed).
+    Bench(bench::BenchArgs),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    let models = cli
+        .models
+        .unwrap_or_else(crate::sim::compose::default_models_dir);
+    match cli.command {
+        Command::Scene(a) => scene::run(a, &models),
+        Command::Bench(a) => bench::run(a, &models),
+    }
+}

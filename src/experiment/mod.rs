@@ -1,0 +1,6 @@
+//! Experiments: scenarios and the scenes they describe.
+
+pub mod scenario;
+pub mod setup;
+
+pub use scenario::{Scenario, ScenarioError};

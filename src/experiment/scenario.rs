@@ -1,0 +1,573 @@
+//! Scenarios: one experiment per TOML file. Raw TOML is parsed strictly (unknown keys are
+//! errors), then checked into a [`Scenario`] whose errors name the file, the key, its line
+//! and what is allowed.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+use crate::geometry::pose::rotation_from_blender_euler_xyz;
+use crate::models::object::{CollisionMode, ObjectSource, ObjectSpec};
+use crate::models::{PaperObject, Symmetries};
+use crate::sim::CameraSpec;
+
+/// A scenario error: file, key (dotted path), line when known, and what is wrong or allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{}: {message}", file.display(), location(key, *line))]
+pub struct ScenarioError {
+    /// The scenario file.
+    pub file: PathBuf,
+    /// Dotted key, empty when the error is about the whole file.
+    pub key: String,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// What is wrong and what is allowed.
+    pub message: String,
+}
+
+fn location(key: &str, line: Option<usize>) -> String {
+    match (key.is_empty(), line) {
+        (true, Some(l)) => format!(":{l}"),
+        (true, None) => String::new(),
+        (false, Some(l)) => format!(":{l}: key `{key}`"),
+        (false, None) => format!(": key `{key}`"),
+    }
+}
+
+/// How objects are set down on the table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RestMode {
+    /// As modelled: +z up (bottles, cups and plates standing, the spoon lying, the box on its base).
+    Upright,
+    /// A random stable face of the convex hull.
+    Stable,
+}
+
+/// Where and how objects are placed for each trial.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Placement {
+    /// x range of the object centre on the table, metres.
+    pub x: [f64; 2],
+    /// y range, metres.
+    pub y: [f64; 2],
+    /// Yaw range about the table normal, radians.
+    pub yaw: [f64; 2],
+    /// Rest orientation.
+    pub rest: RestMode,
+    /// Longest settling time before a trial starts, seconds.
+    pub settle_s: f64,
+}
+
+/// Physics settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Physics {
+    /// Timestep, seconds.
+    pub timestep: f64,
+    /// Noslip solver iterations.
+    pub noslip_iterations: u32,
+    /// Range of object sliding friction, sampled per trial.
+    pub friction: [f64; 2],
+    /// Range of object mass scale, sampled per trial.
+    pub mass_scale: [f64; 2],
+}
+
+/// A checked scenario.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// The file it came from.
+    pub path: PathBuf,
+    /// Short name.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// Base seed; trial seeds derive from it.
+    pub seed: u64,
+    /// Trials per object.
+    pub trials_per_object: usize,
+    /// Objects, in order.
+    pub objects: Vec<ObjectSpec>,
+    /// Placement distribution.
+    pub placement: Placement,
+    /// Cameras.
+    pub cameras: Vec<CameraSpec>,
+    /// Physics.
+    pub physics: Physics,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: String,
+    #[serde(default)]
+    description: String,
+    seed: u64,
+    trials_per_object: usize,
+    #[serde(default)]
+    objects: Vec<String>,
+    #[serde(default)]
+    mesh_object: Vec<RawMeshObject>,
+    #[serde(default)]
+    placement: RawPlacement,
+    #[serde(default)]
+    cameras: RawCameras,
+    #[serde(default)]
+    physics: RawPhysics,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawMeshObject {
+    name: String,
+    path: PathBuf,
+    #[serde(default = "one")]
+    scale: f64,
+    density: f64,
+    #[serde(default = "default_symmetry")]
+    symmetry: String,
+    #[serde(default)]
+    collision: Option<CollisionMode>,
+    #[serde(default = "default_rgba")]
+    rgba: [f32; 4],
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_symmetry() -> String {
+    "none".into()
+}
+fn default_rgba() -> [f32; 4] {
+    [0.7, 0.7, 0.7, 1.0]
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawPlacement {
+    x: [f64; 2],
+    y: [f64; 2],
+    yaw_deg: [f64; 2],
+    rest: RestMode,
+    settle_s: f64,
+}
+
+impl Default for RawPlacement {
+    fn default() -> Self {
+        RawPlacement {
+            x: [-0.10, 0.15],
+            y: [-0.15, 0.15],
+            yaw_deg: [-180.0, 180.0],
+            rest: RestMode::Upright,
+            settle_s: 1.5,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawCameras {
+    rig: String,
+    camera: Vec<RawCamera>,
+}
+
+impl Default for RawCameras {
+    fn default() -> Self {
+        RawCameras {
+            rig: "paper".into(),
+            camera: vec![],
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    name: String,
+    position: [f64; 3],
+    blender_euler_deg: [f64; 3],
+    #[serde(default = "default_width")]
+    width: u32,
+    #[serde(default = "default_height")]
+    height: u32,
+    #[serde(default = "default_focal")]
+    focal_mm: f64,
+    #[serde(default = "default_sensor")]
+    sensor_width_mm: f64,
+}
+
+fn default_width() -> u32 {
+    1024
+}
+fn default_height() -> u32 {
+    736
+}
+fn default_focal() -> f64 {
+    16.0
+}
+fn default_sensor() -> f64 {
+    36.0
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawPhysics {
+    timestep: f64,
+    noslip_iterations: u32,
+    friction: [f64; 2],
+    mass_scale: [f64; 2],
+}
+
+impl Default for RawPhysics {
+    fn default() -> Self {
+        RawPhysics {
+            timestep: 0.002,
+            noslip_iterations: 2,
+            friction: [0.8, 0.8],
+            mass_scale: [1.0, 1.0],
+        }
+    }
+}
+
+/// The paper's two cameras (its Blender rig, 1 Blender unit = 0.1 m): 1024 × 736 px,
+/// 16 mm lens on a 36 mm-wide sensor.
+pub fn paper_rig() -> Vec<CameraSpec> {
+    let cam = |name: &str, pos: [f64; 3], euler_deg: [f64; 3]| {
+        let q = rotation_from_blender_euler_xyz(
+            euler_deg[0].to_radians(),
+            euler_deg[1].to_radians(),
+            euler_deg[2].to_radians(),
+        );
+        CameraSpec::from_lens(name, Vector3::from(pos), q, 1024, 736, 16.0, 36.0)
+    };
+    vec![
+        cam("cam1", [-0.895, -0.910, 1.035], [50.0, 0.0, -45.0]),
+        cam("cam2", [0.0, 0.0, 1.01], [0.0, 0.0, 0.0]),
+    ]
+}
+
+/// Half extents of the table top, metres (see `models/testbed/scene.xml`).
+pub const TABLE_HALF: [f64; 2] = [0.45, 0.40];
+
+impl Scenario {
+    /// Reads and checks a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: path.into(),
+            key: String::new(),
+            line: None,
+            message: format!("cannot read scenario: {e}"),
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses scenario text; `path` names it in errors and anchors relative mesh paths.
+    pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
+        let raw: RawScenario = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            ScenarioError {
+                file: path.into(),
+                key: String::new(),
+                line,
+                message: e.message().to_string(),
+            }
+        })?;
+        let err = |key: &str, message: String| ScenarioError {
+            file: path.into(),
+            key: key.into(),
+            line: find_key_line(text, key),
+            message,
+        };
+        let base_dir = path.parent().unwrap_or(Path::new("."));
+        if raw.name.trim().is_empty() {
+            return Err(err("name", "must not be empty".into()));
+        }
+        if raw.trials_per_object == 0 || raw.trials_per_object > 100_000 {
+            return Err(err(
+                "trials_per_object",
+                format!("{} is outside 1..=100000", raw.trials_per_object),
+            ));
+        }
+        let mut objects = Vec::new();
+        for name in &raw.objects {
+            let obj = PaperObject::from_name(name).ok_or_else(|| {
+                err("objects", format!("unknown object '{name}' (allowed: box, spoon, bottle, cup, plate; or add a [[mesh_object]])"))
+            })?;
+            objects.push(ObjectSpec::paper(obj));
+        }
+        for (i, m) in raw.mesh_object.iter().enumerate() {
+            let key = |k: &str| format!("mesh_object[{i}].{k}");
+            let mesh_path = if m.path.is_absolute() {
+                m.path.clone()
+            } else {
+                base_dir.join(&m.path)
+            };
+            if !mesh_path.is_file() {
+                return Err(err(
+                    &key("path"),
+                    format!("mesh file {} does not exist", mesh_path.display()),
+                ));
+            }
+            if !(m.scale.is_finite() && m.scale > 0.0) {
+                return Err(err(
+                    &key("scale"),
+                    format!(
+                        "{} must be a positive number (1 for metres, 0.001 for millimetres)",
+                        m.scale
+                    ),
+                ));
+            }
+            if !(m.density.is_finite() && (1.0..=25_000.0).contains(&m.density)) {
+                return Err(err(
+                    &key("density"),
+                    format!("{} kg/m³ is outside 1..=25000", m.density),
+                ));
+            }
+            let symmetries = match m.symmetry.as_str() {
+                "none" => Symmetries::none(),
+                "revolution_z" => Symmetries::revolution_z(nalgebra::Point3::origin()),
+                "box" => Symmetries::box_like(nalgebra::Point3::origin()),
+                other => {
+                    return Err(err(
+                        &key("symmetry"),
+                        format!("unknown symmetry '{other}' (allowed: none, revolution_z, box)"),
+                    ));
+                }
+            };
+            objects.push(ObjectSpec {
+                name: m.name.clone(),
+                source: ObjectSource::File {
+                    path: mesh_path,
+                    scale: m.scale,
+                },
+                density: m.density,
+                symmetries: Some(symmetries),
+                collision: m.collision,
+                rgba: m.rgba,
+            });
+        }
+        if objects.is_empty() {
+            return Err(err(
+                "objects",
+                "no objects: list paper objects in `objects` or add [[mesh_object]] tables".into(),
+            ));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for o in &objects {
+            if !seen.insert(o.name.clone()) {
+                return Err(err(
+                    "objects",
+                    format!(
+                        "object name '{}' appears twice; names must be unique",
+                        o.name
+                    ),
+                ));
+            }
+        }
+        let p = &raw.placement;
+        check_range(
+            &err,
+            "placement.x",
+            p.x,
+            -TABLE_HALF[0],
+            TABLE_HALF[0],
+            "m (the table top)",
+        )?;
+        check_range(
+            &err,
+            "placement.y",
+            p.y,
+            -TABLE_HALF[1],
+            TABLE_HALF[1],
+            "m (the table top)",
+        )?;
+        check_range(
+            &err,
+            "placement.yaw_deg",
+            p.yaw_deg,
+            -360.0,
+            360.0,
+            "degrees",
+        )?;
+        if !(0.0..=30.0).contains(&p.settle_s) {
+            return Err(err(
+                "placement.settle_s",
+                format!("{} s is outside 0..=30", p.settle_s),
+            ));
+        }
+        let placement = Placement {
+            x: p.x,
+            y: p.y,
+            yaw: [p.yaw_deg[0].to_radians(), p.yaw_deg[1].to_radians()],
+            rest: p.rest,
+            settle_s: p.settle_s,
+        };
+        let cameras = if raw.cameras.camera.is_empty() {
+            match raw.cameras.rig.as_str() {
+                "paper" => paper_rig(),
+                other => {
+                    return Err(err(
+                        "cameras.rig",
+                        format!(
+                            "unknown rig '{other}' (allowed: paper; or list [[cameras.camera]] tables)"
+                        ),
+                    ));
+                }
+            }
+        } else {
+            let mut cams = Vec::new();
+            for (i, c) in raw.cameras.camera.iter().enumerate() {
+                let key = |k: &str| format!("cameras.camera[{i}].{k}");
+                if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+                    return Err(err(
+                        &key("width"),
+                        format!(
+                            "resolution {}×{} is outside 1..=8192 per side",
+                            c.width, c.height
+                        ),
+                    ));
+                }
+                if !(c.focal_mm > 0.0 && c.sensor_width_mm > 0.0) {
+                    return Err(err(
+                        &key("focal_mm"),
+                        "focal_mm and sensor_width_mm must be positive".into(),
+                    ));
+                }
+                let e = c.blender_euler_deg;
+                let q = rotation_from_blender_euler_xyz(
+                    e[0].to_radians(),
+                    e[1].to_radians(),
+                    e[2].to_radians(),
+                );
+                cams.push(CameraSpec::from_lens(
+                    &c.name,
+                    Vector3::from(c.position),
+                    q,
+                    c.width,
+                    c.height,
+                    c.focal_mm,
+                    c.sensor_width_mm,
+                ));
+            }
+            cams
+        };
+        let ph = &raw.physics;
+        if !(0.0002..=0.01).contains(&ph.timestep) {
+            return Err(err(
+                "physics.timestep",
+                format!("{} s is outside 0.0002..=0.01", ph.timestep),
+            ));
+        }
+        if ph.noslip_iterations > 100 {
+            return Err(err(
+                "physics.noslip_iterations",
+                format!("{} is outside 0..=100", ph.noslip_iterations),
+            ));
+        }
+        check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
+        check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
+        Ok(Scenario {
+            path: path.into(),
+            name: raw.name,
+            description: raw.description,
+            seed: raw.seed,
+            trials_per_object: raw.trials_per_object,
+            objects,
+            placement,
+            cameras,
+            physics: Physics {
+                timestep: ph.timestep,
+                noslip_iterations: ph.noslip_iterations,
+                friction: ph.friction,
+                mass_scale: ph.mass_scale,
+            },
+        })
+    }
+}
+
+fn check_range(
+    err: &impl Fn(&str, String) -> ScenarioError,
+    key: &str,
+    r: [f64; 2],
+    lo: f64,
+    hi: f64,
+    unit: &str,
+) -> Result<(), ScenarioError> {
+    if r.iter().all(|v| v.is_finite()) && lo <= r[0] && r[0] <= r[1] && r[1] <= hi {
+        Ok(())
+    } else {
+        Err(err(
+            key,
+            format!(
+                "range [{}, {}] must satisfy {lo} ≤ min ≤ max ≤ {hi} {unit}",
+                r[0], r[1]
+            )
+            .trim_end()
+            .to_string(),
+        ))
+    }
+}
+
+/// Best-effort line of a dotted key (`placement.x`, `mesh_object[1].path`) in TOML text.
+fn find_key_line(text: &str, key: &str) -> Option<usize> {
+    let parts: Vec<&str> = key.split('.').collect();
+    let (leaf, sections) = parts.split_last()?;
+    let strip_index = |s: &str| -> (String, usize) {
+        match s.split_once('[') {
+            Some((name, rest)) => (
+                name.to_string(),
+                rest.trim_end_matches(']').parse().unwrap_or(0),
+            ),
+            None => (s.to_string(), 0),
+        }
+    };
+    let header: Vec<(String, usize)> = sections.iter().map(|s| strip_index(s)).collect();
+    let header_name = header
+        .iter()
+        .map(|(n, _)| n.as_str())
+        .collect::<Vec<_>>()
+        .join(".");
+    let wanted_index = header.last().map(|(_, i)| *i).unwrap_or(0);
+    let mut in_section = sections.is_empty();
+    let mut seen = 0usize;
+    let (leaf, _) = strip_index(leaf);
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            let name = t.trim_matches(|c| c == '[' || c == ']').trim();
+            in_section = false;
+            if name == header_name {
+                if t.starts_with("[[") {
+                    in_section = seen == wanted_index;
+                    seen += 1;
+                } else {
+                    in_section = true;
+                }
+            }
+            continue;
+        }
+        if in_section {
+            if let Some((k, _)) = t.split_once('=') {
+                if k.trim() == leaf {
+                    return Some(i + 1);
+                }
+            }
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_lines() {
+        let t = "name = \"a\"\n[placement]\nx = [0, 1]\n[[mesh_object]]\npath = \"a\"\n[[mesh_object]]\npath = \"b\"\n";
+        assert_eq!(find_key_line(t, "placement.x"), Some(3));
+        assert_eq!(find_key_line(t, "mesh_object[1].path"), Some(7));
+        assert_eq!(find_key_line(t, "name"), Some(1));
+    }
+}

@@ -1,0 +1,241 @@
+//! One graspable object, ready for simulation, rendering and evaluation.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, Point3};
+use serde::{Deserialize, Serialize};
+
+use super::procedural::PaperObject;
+use super::symmetry::Symmetries;
+use crate::geometry::TriMesh;
+
+/// Number of surface points kept for pose estimation and ADD-S.
+pub const POINT_CLOUD_SIZE: usize = 2000;
+
+/// Where an object's shape comes from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ObjectSource {
+    /// One of the paper's procedural objects.
+    Paper(PaperObject),
+    /// A user mesh (OBJ, STL or PLY); coordinates are multiplied by `scale` to get metres.
+    File {
+        /// Mesh file.
+        path: PathBuf,
+        /// Unit scale to metres (0.001 for a file in millimetres).
+        scale: f64,
+    },
+}
+
+/// How collisions see the object.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CollisionMode {
+    /// One convex hull (exact for convex objects).
+    Hull,
+    /// A V-HACD convex decomposition (handles, rims, bowls).
+    Decompose,
+}
+
+/// What a scenario says about an object, before anything is built.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectSpec {
+    /// Name, unique in a scenario.
+    pub name: String,
+    /// Shape source.
+    pub source: ObjectSource,
+    /// Density, kg/m³.
+    pub density: f64,
+    /// Symmetries; `None` means the source's default (declared for paper objects, none for files).
+    pub symmetries: Option<Symmetries>,
+    /// Collision representation; `None` picks by shape.
+    pub collision: Option<CollisionMode>,
+    /// RGBA used where the mesh has no texture.
+    pub rgba: [f32; 4],
+}
+
+impl ObjectSpec {
+    /// The spec of a paper object with its default density and colour.
+    pub fn paper(object: PaperObject) -> Self {
+        ObjectSpec {
+            name: object.name().to_string(),
+            source: ObjectSource::Paper(object),
+            density: object.density(),
+            symmetries: None,
+            collision: None,
+            rgba: default_rgba(object),
+        }
+    }
+}
+
+fn default_rgba(object: PaperObject) -> [f32; 4] {
+    match object {
+        PaperObject::Box => [0.80, 0.55, 0.25, 1.0],
+        PaperObject::Spoon => [0.75, 0.76, 0.78, 1.0],
+        PaperObject::Bottle => [0.20, 0.55, 0.30, 1.0],
+        PaperObject::Cup => [0.85, 0.30, 0.25, 1.0],
+        PaperObject::Plate => [0.90, 0.90, 0.85, 1.0],
+    }
+}
+
+/// A built object model. All quantities in the model frame, SI units.
+#[derive(Clone, Debug)]
+pub struct ObjectModel {
+    /// Name (unique in a scenario).
+    pub name: String,
+    /// The visual surface.
+    pub mesh: TriMesh,
+    /// Convex collision parts.
+    pub collision: Vec<TriMesh>,
+    /// Dense surface point cloud (pose estimation, ADD-S).
+    pub points: Vec<Point3<f64>>,
+    /// Largest distance between two surface points, metres.
+    pub diameter: f64,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre of mass, model frame.
+    pub center_of_mass: Point3<f64>,
+    /// Inertia about the centre of mass, kg·m².
+    pub inertia: Matrix3<f64>,
+    /// Declared symmetries.
+    pub symmetries: Symmetries,
+    /// Flat colour where there is no texture.
+    pub rgba: [f32; 4],
+    /// What was repaired while loading, for a warning.
+    pub repairs: Vec<String>,
+    /// Human-readable origin (`procedural:cup`, or the file path).
+    pub origin: String,
+}
+
+/// Errors building an object.
+#[derive(Debug, thiserror::Error)]
+pub enum ObjectError {
+    /// The mesh could not be loaded.
+    #[error(transparent)]
+    Mesh(#[from] crate::geometry::mesh::MeshError),
+    /// The mesh is unusable as a solid.
+    #[error("object '{name}': {reason}")]
+    Invalid {
+        /// Object name.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+impl ObjectModel {
+    /// Builds an object from its spec: loads or generates the mesh, decomposes it for
+    /// collisions, computes mass properties from the density and samples the point cloud.
+    pub fn build(spec: &ObjectSpec) -> Result<ObjectModel, ObjectError> {
+        let mut designed_parts = None;
+        let (mesh, repairs, origin, default_symmetry, concave) = match &spec.source {
+            ObjectSource::Paper(p) => {
+                let (mesh, parts) = p.mesh_and_parts();
+                designed_parts = parts;
+                let sym = match p {
+                    PaperObject::Box => Symmetries::box_like(Point3::origin()),
+                    PaperObject::Bottle | PaperObject::Plate => {
+                        Symmetries::revolution_z(Point3::origin())
+                    }
+                    PaperObject::Spoon | PaperObject::Cup => Symmetries::none(),
+                };
+                (
+                    mesh,
+                    vec![],
+                    format!("procedural:{}", p.name()),
+                    sym,
+                    p.is_concave(),
+                )
+            }
+            ObjectSource::File { path, scale } => {
+                let (mesh, notes) = TriMesh::load(path, *scale)?;
+                (
+                    mesh,
+                    notes,
+                    path.display().to_string(),
+                    Symmetries::none(),
+                    true,
+                )
+            }
+        };
+        let invalid = |reason: String| ObjectError::Invalid {
+            name: spec.name.clone(),
+            reason,
+        };
+        let (lo, hi) = mesh.bounds();
+        let extent = hi - lo;
+        if extent.max() > 2.0 || extent.min() < 1e-4 {
+            return Err(invalid(format!(
+                "bounding box {:.4} × {:.4} × {:.4} m is not a graspable object (check the mesh scale)",
+                extent.x, extent.y, extent.z
+            )));
+        }
+        let props = mesh.mass_properties();
+        // Open scans can yield a tiny or negative volume; fall back to the hull's.
+        let (volume, center, inertia) = if props.volume > 0.05 * extent.x * extent.y * extent.z {
+            (props.volume, props.center, props.inertia)
+        } else {
+            let hull = hull_mesh(&mesh);
+            let hp = hull.mass_properties();
+            (hp.volume, hp.center, hp.inertia)
+        };
+        let mass = spec.density * volume;
+        if !(mass.is_finite() && mass > 0.0) {
+            return Err(invalid(format!(
+                "mass {mass} kg from density {} kg/m³ is not positive",
+                spec.density
+            )));
+        }
+        let mode = spec.collision.unwrap_or(if concave {
+            CollisionMode::Decompose
+        } else {
+            CollisionMode::Hull
+        });
+        let collision = match mode {
+            CollisionMode::Hull => vec![hull_mesh(&mesh)],
+            CollisionMode::Decompose => match designed_parts {
+                Some(parts) => parts,
+                None => {
+                    let parts = mesh.convex_decomposition(64, 0.005, 24);
+                    if parts.is_empty() {
+                        vec![hull_mesh(&mesh)]
+                    } else {
+                        parts
+                    }
+                }
+            },
+        };
+        let points = mesh.sample_surface(POINT_CLOUD_SIZE, 0x5eed);
+        Ok(ObjectModel {
+            name: spec.name.clone(),
+            diameter: mesh.diameter(),
+            mesh,
+            collision,
+            points,
+            mass,
+            center_of_mass: center,
+            inertia: inertia * spec.density,
+            symmetries: spec.symmetries.clone().unwrap_or(default_symmetry),
+            rgba: spec.rgba,
+            repairs,
+            origin,
+        })
+    }
+
+    /// Half extents of the axis-aligned bounding box and its centre.
+    pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
+        self.mesh.bounds()
+    }
+
+    /// Path of the source mesh, when it came from a file.
+    pub fn source_path(spec: &ObjectSpec) -> Option<&Path> {
+        match &spec.source {
+            ObjectSource::File { path, .. } => Some(path),
+            ObjectSource::Paper(_) => None,
+        }
+    }
+}
+
+/// The convex hull of a mesh as a closed mesh.
+pub fn hull_mesh(mesh: &TriMesh) -> TriMesh {
+    super::procedural::hull_of(&mesh.vertices)
+}

@@ -1,0 +1,517 @@
+//! The paper's five objects as procedural, watertight meshes with household dimensions.
+//!
+//! Every dimension is a named constant; `models/objects/README.md` lists where each comes from.
+//! Meshes are generated in code, so they are identical on every machine and need no files.
+
+use std::f64::consts::{PI, TAU};
+
+use nalgebra::{Point3, Vector3};
+
+use crate::geometry::TriMesh;
+
+/// Angular resolution of surfaces of revolution.
+const SEGMENTS: usize = 64;
+
+/// Box (tea/cracker-box size): 65 × 110 × 160 mm.
+pub const BOX_SIZE: [f64; 3] = [0.065, 0.110, 0.160];
+
+/// Bottle: 66 mm body diameter, 210 mm tall, with shoulder, neck and cap.
+pub const BOTTLE_PROFILE: &[(f64, f64)] = &[
+    (0.0, 0.0),
+    (0.033, 0.0),
+    (0.033, 0.140),
+    (0.029, 0.160),
+    (0.016, 0.180),
+    (0.0135, 0.186),
+    (0.0135, 0.210),
+    (0.0, 0.210),
+];
+
+/// Cup: 82 mm outer diameter, 95 mm tall, 5 mm wall, 8 mm base.
+pub const CUP_OUTER_RADIUS: f64 = 0.041;
+/// Cup height.
+pub const CUP_HEIGHT: f64 = 0.095;
+/// Cup wall thickness.
+pub const CUP_WALL: f64 = 0.005;
+/// Cup base thickness.
+pub const CUP_BASE: f64 = 0.008;
+/// Handle: D-shaped loop reaching 34 mm out from the wall, 52 mm tall, 13 mm thick.
+pub const CUP_HANDLE_REACH: f64 = 0.034;
+/// Handle half-height of its loop.
+pub const CUP_HANDLE_HALF_HEIGHT: f64 = 0.026;
+/// Handle tube radius.
+pub const CUP_HANDLE_RADIUS: f64 = 0.0065;
+
+/// Plate: 224 mm across, 23 mm tall, 4 mm thick.
+pub const PLATE_PROFILE: &[(f64, f64)] = &[
+    (0.0, 0.0),
+    (0.070, 0.0),
+    (0.112, 0.019),
+    (0.112, 0.023),
+    (0.108, 0.023),
+    (0.068, 0.004),
+    (0.0, 0.004),
+];
+
+/// Spoon: 190 mm long table spoon, 80 × 44 mm bowl, 12 mm deep, 4 mm thick.
+pub const SPOON_LENGTH: f64 = 0.190;
+/// Spoon bowl semi-axes (along, across).
+pub const SPOON_BOWL: (f64, f64) = (0.040, 0.022);
+/// Spoon bowl depth.
+pub const SPOON_BOWL_DEPTH: f64 = 0.012;
+/// Spoon sheet thickness (a real spoon is ~2 mm; 4 mm keeps the collision hulls sound).
+pub const SPOON_THICKNESS: f64 = 0.004;
+
+/// Identifies one of the paper's objects.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum PaperObject {
+    /// A closed cuboid box.
+    Box,
+    /// A table spoon.
+    Spoon,
+    /// A bottle with shoulder, neck and cap.
+    Bottle,
+    /// A cup with a handle.
+    Cup,
+    /// A dinner plate.
+    Plate,
+}
+
+impl PaperObject {
+    /// All five, in the paper's order.
+    pub const ALL: [PaperObject; 5] = [
+        PaperObject::Box,
+        PaperObject::Spoon,
+        PaperObject::Bottle,
+        PaperObject::Cup,
+        PaperObject::Plate,
+    ];
+
+    /// Lower-case name used in scenarios and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            PaperObject::Box => "box",
+            PaperObject::Spoon => "spoon",
+            PaperObject::Bottle => "bottle",
+            PaperObject::Cup => "cup",
+            PaperObject::Plate => "plate",
+        }
+    }
+
+    /// Looks an object up by name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|o| o.name() == name)
+    }
+
+    /// The mesh, centred on its bounding box.
+    pub fn mesh(self) -> TriMesh {
+        self.mesh_and_parts().0
+    }
+
+    /// The mesh and, for the cup and the plate, an exact convex decomposition built from the
+    /// same profile (wall and rim sectors, base, handle segments), both centred alike.
+    /// `None` means: use the convex hull (box, bottle) or V-HACD (spoon).
+    pub fn mesh_and_parts(self) -> (TriMesh, Option<Vec<TriMesh>>) {
+        let (mut m, mut parts) = match self {
+            PaperObject::Box => (cuboid(BOX_SIZE), None),
+            PaperObject::Spoon => (spoon(), None),
+            PaperObject::Bottle => (lathe(BOTTLE_PROFILE, SEGMENTS), None),
+            PaperObject::Cup => (cup(), Some(cup_parts())),
+            PaperObject::Plate => (lathe(PLATE_PROFILE, SEGMENTS * 2), Some(plate_parts())),
+        };
+        let offset = center_on_bounds(&mut m);
+        for part in parts.iter_mut().flatten() {
+            for v in &mut part.vertices {
+                *v -= offset;
+            }
+        }
+        (m, parts)
+    }
+
+    /// Density in kg/m³ (box and bottle: filled household packaging; cup and plate: ceramic; spoon: see below).
+    pub fn density(self) -> f64 {
+        match self {
+            PaperObject::Box => 250.0,
+            // Steel is 7850; the sheet is twice a real spoon's thickness, so half the density
+            // keeps a real spoon's ~60 g.
+            PaperObject::Spoon => 3900.0,
+            PaperObject::Bottle => 600.0,
+            PaperObject::Cup => 2300.0,
+            PaperObject::Plate => 2300.0,
+        }
+    }
+
+    /// Whether the shape needs a convex decomposition for collisions.
+    pub fn is_concave(self) -> bool {
+        matches!(
+            self,
+            PaperObject::Spoon | PaperObject::Cup | PaperObject::Plate
+        )
+    }
+}
+
+/// Moves a mesh so that its bounding-box centre is the origin; returns the shift applied.
+pub fn center_on_bounds(m: &mut TriMesh) -> Vector3<f64> {
+    let (lo, hi) = m.bounds();
+    let c = (lo.coords + hi.coords) * 0.5;
+    for v in &mut m.vertices {
+        *v -= c;
+    }
+    c
+}
+
+/// Convex hull of a point set as a closed mesh (parry3d).
+pub fn hull_of(points: &[Point3<f64>]) -> TriMesh {
+    use crate::geometry::mesh::{from_parry, to_parry};
+    let pts: Vec<_> = points.iter().map(to_parry).collect();
+    let (v, t) = parry3d::transformation::convex_hull(&pts);
+    TriMesh::new(v.iter().map(from_parry).collect(), t)
+}
+
+/// Sector `k` of `sectors` of a convex profile polygon (r, z) revolved about z, as its hull.
+fn revolved_sector(profile: &[(f64, f64)], k: usize, sectors: usize) -> TriMesh {
+    let steps = (48 / sectors).max(3);
+    let mut pts = Vec::new();
+    for s in 0..=steps {
+        let a = TAU * (k as f64 + s as f64 / steps as f64) / sectors as f64;
+        for &(r, z) in profile {
+            pts.push(Point3::new(r * a.cos(), r * a.sin(), z));
+        }
+    }
+    hull_of(&pts)
+}
+
+/// Sectors of the rim: small enough that each hull bulges < 1 mm past the true surface.
+const RIM_SECTORS: usize = 24;
+
+fn plate_parts() -> Vec<TriMesh> {
+    let p = PLATE_PROFILE;
+    // Base disc: the flat bottom up to where the rim starts.
+    let base = [
+        (0.0, p[0].1),
+        (p[1].0, p[1].1),
+        (p[5].0, p[5].1),
+        (0.0, p[6].1),
+    ];
+    let mut parts = vec![revolved_sector(&base, 0, 1)];
+    // Starts just above the table so only the base disc rests on it.
+    let rim = [(p[1].0 + 0.0005, p[1].1 + 0.0008), p[2], p[3], p[4], p[5]];
+    parts.extend((0..RIM_SECTORS).map(|k| revolved_sector(&rim, k, RIM_SECTORS)));
+    parts
+}
+
+fn cup_parts() -> Vec<TriMesh> {
+    let (r, h, w, b) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL, CUP_BASE);
+    let mut parts = vec![revolved_sector(
+        &[(0.0, 0.0), (r, 0.0), (r, b), (0.0, b)],
+        0,
+        1,
+    )];
+    let wall = [(r - w, b), (r, b), (r, h), (r - w, h)];
+    parts.extend((0..RIM_SECTORS).map(|k| revolved_sector(&wall, k, RIM_SECTORS)));
+    // Handle: hulls of consecutive path segments, each a short straight tube piece.
+    let path = cup_handle_path();
+    for seg in path.windows(2) {
+        let mut pts = Vec::new();
+        for c in seg {
+            for s in 0..8 {
+                let a = TAU * s as f64 / 8.0;
+                pts.push(c + CUP_HANDLE_RADIUS * Vector3::new(a.cos(), a.sin(), 0.0));
+                pts.push(c + CUP_HANDLE_RADIUS * Vector3::new(a.cos(), 0.0, a.sin()));
+            }
+        }
+        parts.push(hull_of(&pts));
+    }
+    parts
+}
+
+/// The centre line of the cup's handle, coarse enough for collision hulls.
+fn cup_handle_path() -> Vec<Point3<f64>> {
+    handle_path(8)
+}
+
+fn handle_path(n: usize) -> Vec<Point3<f64>> {
+    let (r, h, w) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL);
+    let zc = 0.5 * h + 0.003;
+    (0..=n)
+        .map(|i| {
+            let s = -0.25 + (PI + 0.5) * i as f64 / n as f64;
+            Point3::new(
+                r - 0.5 * w + CUP_HANDLE_REACH * s.sin().max(-0.2),
+                0.0,
+                zc + CUP_HANDLE_HALF_HEIGHT * s.cos(),
+            )
+        })
+        .collect()
+}
+
+/// Flips every triangle if the mesh encloses negative volume (inward normals).
+fn orient_outward(m: &mut TriMesh) {
+    if m.mass_properties().volume < 0.0 {
+        for t in &mut m.triangles {
+            t.swap(1, 2);
+        }
+    }
+}
+
+/// An axis-aligned box with the given full extents, centred at the origin.
+pub fn cuboid(size: [f64; 3]) -> TriMesh {
+    let h = Vector3::new(size[0], size[1], size[2]) * 0.5;
+    let v = (0..8)
+        .map(|i| {
+            let s = |bit: usize| if i >> bit & 1 == 1 { 1.0 } else { -1.0 };
+            Point3::new(s(0) * h.x, s(1) * h.y, s(2) * h.z)
+        })
+        .collect();
+    let t = vec![
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    TriMesh::new(v, t)
+}
+
+/// A closed surface of revolution about z. `profile` runs from the axis back to the axis
+/// as (radius, z); points with radius 0 become poles.
+pub fn lathe(profile: &[(f64, f64)], segments: usize) -> TriMesh {
+    let mut vertices = Vec::new();
+    // Per profile point: either a single pole index or a ring start.
+    let mut rings: Vec<(bool, u32)> = Vec::new();
+    for &(r, z) in profile {
+        if r <= 0.0 {
+            rings.push((true, vertices.len() as u32));
+            vertices.push(Point3::new(0.0, 0.0, z));
+        } else {
+            rings.push((false, vertices.len() as u32));
+            for s in 0..segments {
+                let a = TAU * s as f64 / segments as f64;
+                vertices.push(Point3::new(r * a.cos(), r * a.sin(), z));
+            }
+        }
+    }
+    let n = segments as u32;
+    let mut triangles = Vec::new();
+    for w in rings.windows(2) {
+        let ((pole_a, a), (pole_b, b)) = (w[0], w[1]);
+        for s in 0..n {
+            let s1 = (s + 1) % n;
+            match (pole_a, pole_b) {
+                (true, true) => {}
+                (true, false) => triangles.push([a, b + s1, b + s]),
+                (false, true) => triangles.push([a + s, a + s1, b]),
+                (false, false) => {
+                    triangles.push([a + s, a + s1, b + s1]);
+                    triangles.push([a + s, b + s1, b + s]);
+                }
+            }
+        }
+    }
+    let mut m = TriMesh::new(vertices, triangles);
+    orient_outward(&mut m);
+    m
+}
+
+/// A closed tube of radius `radius` along a polyline, with flat end caps.
+pub fn tube(path: &[Point3<f64>], radius: f64, sides: usize) -> TriMesh {
+    let mut vertices = Vec::new();
+    let n = path.len();
+    for i in 0..n {
+        let tangent = (path[(i + 1).min(n - 1)] - path[i.saturating_sub(1)]).normalize();
+        // The path lies in the xz-plane, so y is a valid binormal everywhere.
+        let binormal = Vector3::y();
+        let normal = binormal.cross(&tangent).normalize();
+        for s in 0..sides {
+            let a = TAU * s as f64 / sides as f64;
+            vertices.push(path[i] + radius * (a.cos() * normal + a.sin() * binormal));
+        }
+    }
+    let k = sides as u32;
+    let mut triangles = Vec::new();
+    for i in 0..(n as u32 - 1) {
+        for s in 0..k {
+            let s1 = (s + 1) % k;
+            let (a, b) = (i * k, (i + 1) * k);
+            triangles.push([a + s, b + s, b + s1]);
+            triangles.push([a + s, b + s1, a + s1]);
+        }
+    }
+    for (end, ring) in [(path[0], 0u32), (path[n - 1], (n as u32 - 1) * k)] {
+        let c = vertices.len() as u32;
+        vertices.push(end);
+        for s in 0..k {
+            let s1 = (s + 1) % k;
+            if ring == 0 {
+                triangles.push([c, ring + s1, ring + s]);
+            } else {
+                triangles.push([c, ring + s, ring + s1]);
+            }
+        }
+    }
+    let mut m = TriMesh::new(vertices, triangles);
+    orient_outward(&mut m);
+    m
+}
+
+fn cup() -> TriMesh {
+    let (r, h, w, b) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL, CUP_BASE);
+    let profile = [
+        (0.0, 0.0),
+        (r, 0.0),
+        (r, h),
+        (r - w, h),
+        (r - w, b),
+        (0.0, b),
+    ];
+    let mut body = lathe(&profile, SEGMENTS);
+    // Handle on +x: a half-ellipse whose ends sink into the wall.
+    body.append(&tube(&handle_path(24), CUP_HANDLE_RADIUS, 16));
+    body
+}
+
+fn spoon() -> TriMesh {
+    let (half_len, (ba, bb)) = (0.5 * SPOON_LENGTH, SPOON_BOWL);
+    let bowl_center = half_len - ba;
+    let neck = bowl_center - ba;
+    let half_width = |x: f64| -> f64 {
+        let bowl = {
+            let u = (x - bowl_center) / ba;
+            if u.abs() < 1.0 {
+                bb * (1.0 - u * u).sqrt()
+            } else {
+                0.0
+            }
+        };
+        // Handle tapers from 13 mm at its end to 9 mm at the neck, with a rounded end.
+        let t = ((x + half_len) / (neck + half_len)).clamp(0.0, 1.0);
+        let mut handle = if x <= neck + 0.004 {
+            0.0065 * (1.0 - t) + 0.0045 * t
+        } else {
+            0.0
+        };
+        let end_round = 0.0065;
+        if x < -half_len + end_round {
+            let u = (x - (-half_len + end_round)) / end_round;
+            handle = 0.0065 * (1.0 - u * u).max(0.0).sqrt();
+        }
+        bowl.max(handle).max(0.0008)
+    };
+    let surface = |x: f64, y: f64| -> f64 {
+        let rho2 = ((x - bowl_center) / ba).powi(2) + (y / bb).powi(2);
+        let dip = if rho2 < 1.0 {
+            -SPOON_BOWL_DEPTH * (1.0 - rho2)
+        } else {
+            0.0
+        };
+        let lift = if x < neck {
+            0.014 * (neck - x) / (neck + half_len)
+        } else {
+            0.0
+        };
+        dip + lift
+    };
+    let (nx, ns) = (120usize, 16usize);
+    let xs: Vec<f64> = (0..nx)
+        .map(|i| -half_len + SPOON_LENGTH * i as f64 / (nx - 1) as f64)
+        .collect();
+    let mut vertices = Vec::with_capacity(nx * ns * 2);
+    for side in [1.0, -1.0] {
+        for &x in &xs {
+            let hw = half_width(x);
+            for j in 0..ns {
+                let s = -1.0 + 2.0 * j as f64 / (ns - 1) as f64;
+                let y = s * hw;
+                vertices.push(Point3::new(
+                    x,
+                    y,
+                    surface(x, y) + side * 0.5 * SPOON_THICKNESS,
+                ));
+            }
+        }
+    }
+    let idx = |layer: usize, i: usize, j: usize| (layer * nx * ns + i * ns + j) as u32;
+    let mut triangles = Vec::new();
+    for i in 0..nx - 1 {
+        for j in 0..ns - 1 {
+            // Top layer faces up, bottom layer faces down.
+            triangles.push([idx(0, i, j), idx(0, i + 1, j), idx(0, i + 1, j + 1)]);
+            triangles.push([idx(0, i, j), idx(0, i + 1, j + 1), idx(0, i, j + 1)]);
+            triangles.push([idx(1, i, j), idx(1, i + 1, j + 1), idx(1, i + 1, j)]);
+            triangles.push([idx(1, i, j), idx(1, i, j + 1), idx(1, i + 1, j + 1)]);
+        }
+    }
+    // Side walls along both long edges, and the two end caps.
+    for i in 0..nx - 1 {
+        for j in [0, ns - 1] {
+            let (a, b, c, d) = (
+                idx(0, i, j),
+                idx(0, i + 1, j),
+                idx(1, i + 1, j),
+                idx(1, i, j),
+            );
+            if j == 0 {
+                triangles.push([a, d, c]);
+                triangles.push([a, c, b]);
+            } else {
+                triangles.push([a, b, c]);
+                triangles.push([a, c, d]);
+            }
+        }
+    }
+    for i in [0, nx - 1] {
+        for j in 0..ns - 1 {
+            let (a, b, c, d) = (
+                idx(0, i, j),
+                idx(0, i, j + 1),
+                idx(1, i, j + 1),
+                idx(1, i, j),
+            );
+            if i == 0 {
+                triangles.push([a, b, c]);
+                triangles.push([a, c, d]);
+            } else {
+                triangles.push([a, d, c]);
+                triangles.push([a, c, b]);
+            }
+        }
+    }
+    let mut m = TriMesh::new(vertices, triangles);
+    orient_outward(&mut m);
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn meshes_are_closed_and_positive() {
+        for obj in PaperObject::ALL {
+            let m = obj.mesh();
+            let props = m.mass_properties();
+            assert!(props.volume > 0.0, "{} volume {}", obj.name(), props.volume);
+            if obj != PaperObject::Cup {
+                // The cup's handle is a separate closed tube sunk into the wall.
+                assert_eq!(
+                    m.boundary_edge_count(),
+                    0,
+                    "{} is not watertight",
+                    obj.name()
+                );
+            }
+        }
+        let b = PaperObject::Box.mesh().mass_properties();
+        assert!((b.volume - BOX_SIZE.iter().product::<f64>()).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,223 @@
+//! A compiled scene: the MuJoCo model plus the indices every other module needs.
+
+use std::sync::Arc;
+
+use mujoco_rs::prelude::*;
+
+use super::compose::{
+    self, ARM_PREFIX, CameraSpec, ComposeError, HAND_PREFIX, OBJECT_PREFIX, SceneSpec,
+};
+use crate::models::ObjectModel;
+
+/// Arm joint names, base to flange (without prefix).
+pub const ARM_JOINTS: [&str; 7] = [
+    "joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7",
+];
+/// Hand actuators (without prefix): one knuckle motor and two flexion motors per finger.
+pub const HAND_ACTUATORS: [&str; 7] = [
+    "knuckle",
+    "f1_proximal",
+    "f1_distal",
+    "f2_proximal",
+    "f2_distal",
+    "thumb_proximal",
+    "thumb_distal",
+];
+/// Hand joints, in actuator order plus the coupled second knuckle last.
+pub const HAND_JOINTS: [&str; 8] = [
+    "f1_knuckle",
+    "f1_proximal",
+    "f1_distal",
+    "f2_proximal",
+    "f2_distal",
+    "thumb_proximal",
+    "thumb_distal",
+    "f2_knuckle",
+];
+/// The six tactile pads, in `[pad]` order of every tactile array.
+pub const PADS: [&str; 6] = [
+    "f1_proximal",
+    "f1_distal",
+    "f2_proximal",
+    "f2_distal",
+    "thumb_proximal",
+    "thumb_distal",
+];
+
+/// Home pose of the arm (radians): hand above the table's robot-side edge, pointing down,
+/// clear of both cameras' view of the workspace.
+pub const ARM_HOME: [f64; 7] = [0.0, 0.3, 0.0, 1.9, 0.0, -1.54, 0.0];
+
+/// Model indices, resolved once by name.
+#[derive(Clone, Debug)]
+pub struct SceneIndex {
+    /// qpos address of each arm joint.
+    pub arm_qpos: [usize; 7],
+    /// dof address of each arm joint.
+    pub arm_dof: [usize; 7],
+    /// Actuator id of each arm joint servo.
+    pub arm_actuator: [usize; 7],
+    /// Arm joint ranges, radians.
+    pub arm_range: [[f64; 2]; 7],
+    /// Arm velocity limits, rad/s (from the model's custom numeric).
+    pub arm_velocity_limit: [f64; 7],
+    /// Arm torque limits, N·m.
+    pub arm_torque_limit: [f64; 7],
+    /// qpos address of each hand joint (see [`HAND_JOINTS`]).
+    pub hand_qpos: [usize; 8],
+    /// Hand actuator ids (see [`HAND_ACTUATORS`]).
+    pub hand_actuator: [usize; 7],
+    /// Geom id of each tactile pad.
+    pub pad_geom: [usize; 6],
+    /// Address in sensordata of each pad's touch sensor.
+    pub pad_sensor: [usize; 6],
+    /// Site at the arm's flange.
+    pub flange_site: usize,
+    /// Tool centre point between the fingers.
+    pub tcp_site: usize,
+    /// Body id of the arm base (for URDF and kinematics).
+    pub arm_base_body: usize,
+    /// Body id of the palm.
+    pub palm_body: usize,
+    /// Geom id of the table top.
+    pub table_geom: usize,
+    /// Body ids of the objects, in scene order.
+    pub object_body: Vec<usize>,
+    /// qpos address of each object's free joint.
+    pub object_qpos: Vec<usize>,
+    /// dof address of each object's free joint.
+    pub object_dof: Vec<usize>,
+    /// Camera ids, in scene order.
+    pub camera: Vec<usize>,
+}
+
+/// A compiled, immutable scene shared by all simulations of a run.
+#[derive(Clone)]
+pub struct Scene {
+    /// The MuJoCo model.
+    pub model: Arc<MjModel>,
+    /// The specification it was compiled from (for `--save-xml`).
+    pub spec: SceneSpec,
+    /// Resolved indices.
+    pub index: SceneIndex,
+}
+
+impl std::fmt::Debug for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scene")
+            .field("objects", &self.spec.objects.len())
+            .finish()
+    }
+}
+
+fn id(model: &MjModel, kind: MjtObjBase, name: &str) -> Result<usize, ComposeError> {
+    model
+        .name_to_id(kind, name)
+        .ok_or_else(|| ComposeError::MuJoCo(format!("the model has no {kind:?} named '{name}'")))
+}
+
+impl Scene {
+    /// Composes and compiles a scene.
+    pub fn build(spec: SceneSpec) -> Result<Scene, ComposeError> {
+        let (model, _) = compose::compile(&spec)?;
+        let index = Self::resolve(&model, &spec)?;
+        Ok(Scene {
+            model: Arc::new(model),
+            spec,
+            index,
+        })
+    }
+
+    fn resolve(m: &MjModel, spec: &SceneSpec) -> Result<SceneIndex, ComposeError> {
+        use mujoco_rs::mujoco_c::_mjtObjBase::*;
+        let jnt_qposadr = m.jnt_qposadr();
+        let jnt_dofadr = m.jnt_dofadr();
+        let jnt_range = m.jnt_range();
+        let arm_joint = |i: usize| id(m, mjOBJ_JOINT, &format!("{ARM_PREFIX}{}", ARM_JOINTS[i]));
+        let mut index = SceneIndex {
+            arm_qpos: [0; 7],
+            arm_dof: [0; 7],
+            arm_actuator: [0; 7],
+            arm_range: [[0.0; 2]; 7],
+            arm_velocity_limit: [0.0; 7],
+            arm_torque_limit: [0.0; 7],
+            hand_qpos: [0; 8],
+            hand_actuator: [0; 7],
+            pad_geom: [0; 6],
+            pad_sensor: [0; 6],
+            flange_site: id(m, mjOBJ_SITE, &format!("{ARM_PREFIX}flange"))?,
+            tcp_site: id(m, mjOBJ_SITE, &format!("{HAND_PREFIX}tcp"))?,
+            arm_base_body: id(m, mjOBJ_BODY, &format!("{ARM_PREFIX}lwr4_base"))?,
+            palm_body: id(m, mjOBJ_BODY, &format!("{HAND_PREFIX}palm"))?,
+            table_geom: id(m, mjOBJ_GEOM, "table_top")?,
+            object_body: vec![],
+            object_qpos: vec![],
+            object_dof: vec![],
+            camera: vec![],
+        };
+        let frcrange = m.jnt_actfrcrange();
+        for i in 0..7 {
+            let j = arm_joint(i)?;
+            index.arm_qpos[i] = jnt_qposadr[j] as usize;
+            index.arm_dof[i] = jnt_dofadr[j] as usize;
+            index.arm_range[i] = jnt_range[j];
+            index.arm_torque_limit[i] = frcrange[j][1];
+            index.arm_actuator[i] =
+                id(m, mjOBJ_ACTUATOR, &format!("{ARM_PREFIX}actuator{}", i + 1))?;
+        }
+        let numeric = id(
+            m,
+            mjOBJ_NUMERIC,
+            &format!("{ARM_PREFIX}lwr4_velocity_limits"),
+        )?;
+        let adr = m.numeric_adr()[numeric] as usize;
+        let data = m.numeric_data();
+        for i in 0..7 {
+            index.arm_velocity_limit[i] = data[adr + i];
+        }
+        for (i, name) in HAND_JOINTS.iter().enumerate() {
+            index.hand_qpos[i] =
+                jnt_qposadr[id(m, mjOBJ_JOINT, &format!("{HAND_PREFIX}{name}"))?] as usize;
+        }
+        for (i, name) in HAND_ACTUATORS.iter().enumerate() {
+            index.hand_actuator[i] = id(m, mjOBJ_ACTUATOR, &format!("{HAND_PREFIX}{name}"))?;
+        }
+        let sensor_adr = m.sensor_adr();
+        for (i, pad) in PADS.iter().enumerate() {
+            index.pad_geom[i] = id(m, mjOBJ_GEOM, &format!("{HAND_PREFIX}{pad}_pad"))?;
+            index.pad_sensor[i] =
+                sensor_adr[id(m, mjOBJ_SENSOR, &format!("{HAND_PREFIX}{pad}_pad"))?] as usize;
+        }
+        for (obj, _) in &spec.objects {
+            let name = format!("{OBJECT_PREFIX}{}", obj.name);
+            index.object_body.push(id(m, mjOBJ_BODY, &name)?);
+            let j = id(m, mjOBJ_JOINT, &name)?;
+            index.object_qpos.push(jnt_qposadr[j] as usize);
+            index.object_dof.push(jnt_dofadr[j] as usize);
+        }
+        for c in &spec.cameras {
+            index.camera.push(id(m, mjOBJ_CAMERA, &c.name)?);
+        }
+        Ok(index)
+    }
+
+    /// The object models, in scene order.
+    pub fn objects(&self) -> impl Iterator<Item = &ObjectModel> {
+        self.spec.objects.iter().map(|(o, _)| o)
+    }
+
+    /// The camera specs, in scene order.
+    pub fn cameras(&self) -> &[CameraSpec] {
+        &self.spec.cameras
+    }
+
+    /// Finds a camera by name.
+    pub fn camera_index(&self, name: &str) -> Option<usize> {
+        self.spec.cameras.iter().position(|c| c.name == name)
+    }
+
+    /// Number of actuators of the hand.
+    pub fn hand_actuator_count(&self) -> usize {
+        HAND_ACTUATORS.len()
+    }
+}
