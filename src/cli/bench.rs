@@ -36,11 +36,7 @@ pub enum BenchKind {
 
 /// Runs the subcommand.
 pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
-    let which = if args.which.is_empty() {
-        vec![BenchKind::Sim]
-    } else {
-        args.which.clone()
-    };
+    let which = if args.which.is_empty() { vec![BenchKind::Sim] } else { args.which.clone() };
     let scenario = Scenario::load(&args.scenario)?;
     for kind in which {
         match kind {
@@ -57,10 +53,7 @@ fn bench_sim(scenario: &Scenario, models: &Path, seconds: f64) -> anyhow::Result
         "bench sim: one object per scene, timestep {} s, {} s simulated, single thread",
         scenario.physics.timestep, seconds
     );
-    println!(
-        "{:<8} {:>12} {:>10} {:>9}",
-        "object", "steps/s", "RTF", "contacts"
-    );
+    println!("{:<8} {:>12} {:>10} {:>9}", "object", "steps/s", "RTF", "contacts");
     let objects = setup::build_objects(scenario)?;
     let mut total_steps = 0usize;
     let mut total_wall = 0.0;
@@ -94,12 +87,7 @@ fn bench_sim(scenario: &Scenario, models: &Path, seconds: f64) -> anyhow::Result
         );
     }
     let rate = total_steps as f64 / total_wall;
-    println!(
-        "{:<8} {:>12.0} {:>9.1}×",
-        "all",
-        rate,
-        rate * scenario.physics.timestep
-    );
+    println!("{:<8} {:>12.0} {:>9.1}×", "all", rate, rate * scenario.physics.timestep);
     Ok(())
 }
 

@@ -31,9 +31,7 @@ pub enum Command {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
-    let models = cli
-        .models
-        .unwrap_or_else(crate::sim::compose::default_models_dir);
+    let models = cli.models.unwrap_or_else(crate::sim::compose::default_models_dir);
     match cli.command {
         Command::Scene(a) => scene::run(a, &models),
         Command::Bench(a) => bench::run(a, &models),

@@ -125,13 +125,11 @@ pub fn run(args: SceneArgs, models: &Path) -> anyhow::Result<ExitCode> {
     if let Some(out) = &args.save_xml {
         let spec = crate::sim::compose::build_spec(&scene.spec)?;
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         }
         let mut spec = spec;
         spec.compile().map_err(|e| anyhow::anyhow!("{e}"))?;
-        spec.save_xml(out)
-            .map_err(|e| anyhow::anyhow!("{}: cannot write MJCF: {e}", out.display()))?;
+        spec.save_xml(out).map_err(|e| anyhow::anyhow!("{}: cannot write MJCF: {e}", out.display()))?;
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &args.save_urdf {

@@ -173,10 +173,7 @@ struct RawCameras {
 
 impl Default for RawCameras {
     fn default() -> Self {
-        RawCameras {
-            rig: "paper".into(),
-            camera: vec![],
-        }
+        RawCameras { rig: "paper".into(), camera: vec![] }
     }
 }
 
@@ -220,12 +217,7 @@ struct RawPhysics {
 
 impl Default for RawPhysics {
     fn default() -> Self {
-        RawPhysics {
-            timestep: 0.002,
-            noslip_iterations: 2,
-            friction: [0.8, 0.8],
-            mass_scale: [1.0, 1.0],
-        }
+        RawPhysics { timestep: 0.002, noslip_iterations: 2, friction: [0.8, 0.8], mass_scale: [1.0, 1.0] }
     }
 }
 
@@ -240,10 +232,7 @@ pub fn paper_rig() -> Vec<CameraSpec> {
         );
         CameraSpec::from_lens(name, Vector3::from(pos), q, 1024, 736, 16.0, 36.0)
     };
-    vec![
-        cam("cam1", [-0.895, -0.910, 1.035], [50.0, 0.0, -45.0]),
-        cam("cam2", [0.0, 0.0, 1.01], [0.0, 0.0, 0.0]),
-    ]
+    vec![cam("cam1", [-0.895, -0.910, 1.035], [50.0, 0.0, -45.0]), cam("cam2", [0.0, 0.0, 1.01], [0.0, 0.0, 0.0])]
 }
 
 /// Half extents of the table top, metres (see `models/testbed/scene.xml`).
@@ -264,15 +253,18 @@ impl Scenario {
     /// Parses scenario text; `path` names it in errors and anchors relative mesh paths.
     pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
         let raw: RawScenario = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
-            ScenarioError {
-                file: path.into(),
-                key: String::new(),
-                line,
-                message: e.message().to_string(),
-            }
+            let line_at = |offset: usize| text[..offset.min(text.len())].matches('\n').count() + 1;
+            // toml spans an unknown field's whole table; point at the field itself.
+            let unknown = e.message().strip_prefix("unknown field `").and_then(|m| m.split('`').next());
+            let line = match (e.span(), unknown) {
+                (Some(span), Some(field)) => text[span.start.min(text.len())..]
+                    .lines()
+                    .position(|l| l.split('=').next().is_some_and(|k| k.trim() == field))
+                    .map(|k| line_at(span.start) + k)
+                    .or(Some(line_at(span.start))),
+                (span, _) => span.map(|s| line_at(s.start)),
+            };
+            ScenarioError { file: path.into(), key: String::new(), line, message: e.message().to_string() }
         })?;
         let err = |key: &str, message: String| ScenarioError {
             file: path.into(),
@@ -285,45 +277,34 @@ impl Scenario {
             return Err(err("name", "must not be empty".into()));
         }
         if raw.trials_per_object == 0 || raw.trials_per_object > 100_000 {
-            return Err(err(
-                "trials_per_object",
-                format!("{} is outside 1..=100000", raw.trials_per_object),
-            ));
+            return Err(err("trials_per_object", format!("{} is outside 1..=100000", raw.trials_per_object)));
         }
         let mut objects = Vec::new();
         for name in &raw.objects {
             let obj = PaperObject::from_name(name).ok_or_else(|| {
-                err("objects", format!("unknown object '{name}' (allowed: box, spoon, bottle, cup, plate; or add a [[mesh_object]])"))
+                err(
+                    "objects",
+                    format!(
+                        "unknown object '{name}' (allowed: box, spoon, bottle, cup, plate; or add a [[mesh_object]])"
+                    ),
+                )
             })?;
             objects.push(ObjectSpec::paper(obj));
         }
         for (i, m) in raw.mesh_object.iter().enumerate() {
             let key = |k: &str| format!("mesh_object[{i}].{k}");
-            let mesh_path = if m.path.is_absolute() {
-                m.path.clone()
-            } else {
-                base_dir.join(&m.path)
-            };
+            let mesh_path = if m.path.is_absolute() { m.path.clone() } else { base_dir.join(&m.path) };
             if !mesh_path.is_file() {
-                return Err(err(
-                    &key("path"),
-                    format!("mesh file {} does not exist", mesh_path.display()),
-                ));
+                return Err(err(&key("path"), format!("mesh file {} does not exist", mesh_path.display())));
             }
             if !(m.scale.is_finite() && m.scale > 0.0) {
                 return Err(err(
                     &key("scale"),
-                    format!(
-                        "{} must be a positive number (1 for metres, 0.001 for millimetres)",
-                        m.scale
-                    ),
+                    format!("{} must be a positive number (1 for metres, 0.001 for millimetres)", m.scale),
                 ));
             }
             if !(m.density.is_finite() && (1.0..=25_000.0).contains(&m.density)) {
-                return Err(err(
-                    &key("density"),
-                    format!("{} kg/m³ is outside 1..=25000", m.density),
-                ));
+                return Err(err(&key("density"), format!("{} kg/m³ is outside 1..=25000", m.density)));
             }
             let symmetries = match m.symmetry.as_str() {
                 "none" => Symmetries::none(),
@@ -338,10 +319,7 @@ impl Scenario {
             };
             objects.push(ObjectSpec {
                 name: m.name.clone(),
-                source: ObjectSource::File {
-                    path: mesh_path,
-                    scale: m.scale,
-                },
+                source: ObjectSource::File { path: mesh_path, scale: m.scale },
                 density: m.density,
                 symmetries: Some(symmetries),
                 collision: m.collision,
@@ -357,45 +335,15 @@ impl Scenario {
         let mut seen = std::collections::BTreeSet::new();
         for o in &objects {
             if !seen.insert(o.name.clone()) {
-                return Err(err(
-                    "objects",
-                    format!(
-                        "object name '{}' appears twice; names must be unique",
-                        o.name
-                    ),
-                ));
+                return Err(err("objects", format!("object name '{}' appears twice; names must be unique", o.name)));
             }
         }
         let p = &raw.placement;
-        check_range(
-            &err,
-            "placement.x",
-            p.x,
-            -TABLE_HALF[0],
-            TABLE_HALF[0],
-            "m (the table top)",
-        )?;
-        check_range(
-            &err,
-            "placement.y",
-            p.y,
-            -TABLE_HALF[1],
-            TABLE_HALF[1],
-            "m (the table top)",
-        )?;
-        check_range(
-            &err,
-            "placement.yaw_deg",
-            p.yaw_deg,
-            -360.0,
-            360.0,
-            "degrees",
-        )?;
+        check_range(&err, "placement.x", p.x, -TABLE_HALF[0], TABLE_HALF[0], "m (the table top)")?;
+        check_range(&err, "placement.y", p.y, -TABLE_HALF[1], TABLE_HALF[1], "m (the table top)")?;
+        check_range(&err, "placement.yaw_deg", p.yaw_deg, -360.0, 360.0, "degrees")?;
         if !(0.0..=30.0).contains(&p.settle_s) {
-            return Err(err(
-                "placement.settle_s",
-                format!("{} s is outside 0..=30", p.settle_s),
-            ));
+            return Err(err("placement.settle_s", format!("{} s is outside 0..=30", p.settle_s)));
         }
         let placement = Placement {
             x: p.x,
@@ -410,9 +358,7 @@ impl Scenario {
                 other => {
                     return Err(err(
                         "cameras.rig",
-                        format!(
-                            "unknown rig '{other}' (allowed: paper; or list [[cameras.camera]] tables)"
-                        ),
+                        format!("unknown rig '{other}' (allowed: paper; or list [[cameras.camera]] tables)"),
                     ));
                 }
             }
@@ -423,24 +369,14 @@ impl Scenario {
                 if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
                     return Err(err(
                         &key("width"),
-                        format!(
-                            "resolution {}×{} is outside 1..=8192 per side",
-                            c.width, c.height
-                        ),
+                        format!("resolution {}×{} is outside 1..=8192 per side", c.width, c.height),
                     ));
                 }
                 if !(c.focal_mm > 0.0 && c.sensor_width_mm > 0.0) {
-                    return Err(err(
-                        &key("focal_mm"),
-                        "focal_mm and sensor_width_mm must be positive".into(),
-                    ));
+                    return Err(err(&key("focal_mm"), "focal_mm and sensor_width_mm must be positive".into()));
                 }
                 let e = c.blender_euler_deg;
-                let q = rotation_from_blender_euler_xyz(
-                    e[0].to_radians(),
-                    e[1].to_radians(),
-                    e[2].to_radians(),
-                );
+                let q = rotation_from_blender_euler_xyz(e[0].to_radians(), e[1].to_radians(), e[2].to_radians());
                 cams.push(CameraSpec::from_lens(
                     &c.name,
                     Vector3::from(c.position),
@@ -455,16 +391,10 @@ impl Scenario {
         };
         let ph = &raw.physics;
         if !(0.0002..=0.01).contains(&ph.timestep) {
-            return Err(err(
-                "physics.timestep",
-                format!("{} s is outside 0.0002..=0.01", ph.timestep),
-            ));
+            return Err(err("physics.timestep", format!("{} s is outside 0.0002..=0.01", ph.timestep)));
         }
         if ph.noslip_iterations > 100 {
-            return Err(err(
-                "physics.noslip_iterations",
-                format!("{} is outside 0..=100", ph.noslip_iterations),
-            ));
+            return Err(err("physics.noslip_iterations", format!("{} is outside 0..=100", ph.noslip_iterations)));
         }
         check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
         check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
@@ -500,12 +430,7 @@ fn check_range(
     } else {
         Err(err(
             key,
-            format!(
-                "range [{}, {}] must satisfy {lo} ≤ min ≤ max ≤ {hi} {unit}",
-                r[0], r[1]
-            )
-            .trim_end()
-            .to_string(),
+            format!("range [{}, {}] must satisfy {lo} ≤ min ≤ max ≤ {hi} {unit}", r[0], r[1]).trim_end().to_string(),
         ))
     }
 }
@@ -516,19 +441,12 @@ fn find_key_line(text: &str, key: &str) -> Option<usize> {
     let (leaf, sections) = parts.split_last()?;
     let strip_index = |s: &str| -> (String, usize) {
         match s.split_once('[') {
-            Some((name, rest)) => (
-                name.to_string(),
-                rest.trim_end_matches(']').parse().unwrap_or(0),
-            ),
+            Some((name, rest)) => (name.to_string(), rest.trim_end_matches(']').parse().unwrap_or(0)),
             None => (s.to_string(), 0),
         }
     };
     let header: Vec<(String, usize)> = sections.iter().map(|s| strip_index(s)).collect();
-    let header_name = header
-        .iter()
-        .map(|(n, _)| n.as_str())
-        .collect::<Vec<_>>()
-        .join(".");
+    let header_name = header.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(".");
     let wanted_index = header.last().map(|(_, i)| *i).unwrap_or(0);
     let mut in_section = sections.is_empty();
     let mut seen = 0usize;

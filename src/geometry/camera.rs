@@ -33,34 +33,11 @@ impl Camera {
     /// A camera as MuJoCo models it: square pixels, principal point at the image centre,
     /// vertical field of view `fovy` (radians), and the camera body's world pose with
     /// MuJoCo's axes (looks along -z, y up).
-    pub fn from_mujoco(
-        name: &str,
-        width: u32,
-        height: u32,
-        fovy: f64,
-        world_from_mjcam: &Pose,
-    ) -> Self {
+    pub fn from_mujoco(name: &str, width: u32, height: u32, fovy: f64, world_from_mjcam: &Pose) -> Self {
         let fy = 0.5 * height as f64 / (0.5 * fovy).tan();
-        let k = Matrix3::new(
-            fy,
-            0.0,
-            0.5 * width as f64 - 0.5,
-            0.0,
-            fy,
-            0.5 * height as f64 - 0.5,
-            0.0,
-            0.0,
-            1.0,
-        );
-        let world_from_cv =
-            world_from_mjcam * Pose::from_parts(Default::default(), opengl_from_opencv());
-        Camera {
-            name: name.to_string(),
-            width,
-            height,
-            k,
-            camera_from_world: world_from_cv.inverse(),
-        }
+        let k = Matrix3::new(fy, 0.0, 0.5 * width as f64 - 0.5, 0.0, fy, 0.5 * height as f64 - 0.5, 0.0, 0.0, 1.0);
+        let world_from_cv = world_from_mjcam * Pose::from_parts(Default::default(), opengl_from_opencv());
+        Camera { name: name.to_string(), width, height, k, camera_from_world: world_from_cv.inverse() }
     }
 
     /// Focal length in x, pixels.
@@ -103,29 +80,17 @@ impl Camera {
 
     /// The unit viewing ray (camera frame) through pixel `(u, v)`.
     pub fn ray(&self, u: f64, v: f64) -> Vector3<f64> {
-        Vector3::new(
-            (u - self.cx()) / self.fx(),
-            (v - self.cy()) / self.fy(),
-            1.0,
-        )
-        .normalize()
+        Vector3::new((u - self.cx()) / self.fx(), (v - self.cy()) / self.fy(), 1.0).normalize()
     }
 
     /// Back-projects a pixel at depth `z` (metres along the optical axis) into the camera frame.
     pub fn unproject(&self, u: f64, v: f64, z: f64) -> Point3<f64> {
-        Point3::new(
-            (u - self.cx()) * z / self.fx(),
-            (v - self.cy()) * z / self.fy(),
-            z,
-        )
+        Point3::new((u - self.cx()) * z / self.fx(), (v - self.cy()) * z / self.fy(), z)
     }
 
     /// True when `(u, v)` lies within the image (pixel-centre coordinates).
     pub fn contains(&self, px: &Point2<f64>) -> bool {
-        px.x >= -0.5
-            && px.y >= -0.5
-            && px.x < self.width as f64 - 0.5
-            && px.y < self.height as f64 - 0.5
+        px.x >= -0.5 && px.y >= -0.5 && px.x < self.width as f64 - 0.5 && px.y < self.height as f64 - 0.5
     }
 
     /// Checks that K and the resolution describe a usable camera.
@@ -146,10 +111,7 @@ impl Camera {
             || k[(2, 0)] != 0.0
             || k[(2, 1)] != 0.0
         {
-            return Err(format!(
-                "camera '{}': K must be [[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0",
-                self.name
-            ));
+            return Err(format!("camera '{}': K must be [[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0", self.name));
         }
         Ok(())
     }
@@ -159,10 +121,7 @@ impl Camera {
 #[inline]
 pub fn project_with(k: &Matrix3<f64>, p: &Point3<f64>) -> Point2<f64> {
     let inv_z = 1.0 / p.z;
-    Point2::new(
-        k[(0, 0)] * p.x * inv_z + k[(0, 1)] * p.y * inv_z + k[(0, 2)],
-        k[(1, 1)] * p.y * inv_z + k[(1, 2)],
-    )
+    Point2::new(k[(0, 0)] * p.x * inv_z + k[(0, 1)] * p.y * inv_z + k[(0, 2)], k[(1, 1)] * p.y * inv_z + k[(1, 2)])
 }
 
 #[cfg(test)]

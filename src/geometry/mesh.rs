@@ -73,37 +73,22 @@ pub struct MassProperties {
 impl TriMesh {
     /// A mesh from vertices and triangles, untextured.
     pub fn new(vertices: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Self {
-        TriMesh {
-            vertices,
-            triangles,
-            uvs: None,
-            texture: None,
-        }
+        TriMesh { vertices, triangles, uvs: None, texture: None }
     }
 
     /// Loads an OBJ (with its MTL diffuse texture), STL or PLY file, multiplying coordinates
     /// by `scale`. Returns the mesh and human-readable notes on what was repaired.
     pub fn load(path: &Path, scale: f64) -> Result<(TriMesh, Vec<String>), MeshError> {
         if !path.is_file() {
-            return Err(MeshError::Unreadable {
-                path: path.into(),
-                reason: "no such file".into(),
-            });
+            return Err(MeshError::Unreadable { path: path.into(), reason: "no such file".into() });
         }
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .unwrap_or("")
-            .to_ascii_lowercase();
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         let mut mesh = match ext.as_str() {
             "obj" => load_obj(path)?,
             "stl" => load_stl(path)?,
             "ply" => load_ply(path)?,
             _ => {
-                return Err(MeshError::Format {
-                    path: path.into(),
-                    ext,
-                });
+                return Err(MeshError::Format { path: path.into(), ext });
             }
         };
         if scale != 1.0 {
@@ -124,11 +109,7 @@ impl TriMesh {
         let mut notes = Vec::new();
         let n_before = self.triangles.len();
         let verts = &self.vertices;
-        let finite = |i: u32| {
-            verts
-                .get(i as usize)
-                .is_some_and(|p| p.coords.iter().all(|c| c.is_finite()))
-        };
+        let finite = |i: u32| verts.get(i as usize).is_some_and(|p| p.coords.iter().all(|c| c.is_finite()));
         let mut bad_index = 0usize;
         let mut degenerate = 0usize;
         self.triangles.retain(|t| {
@@ -136,11 +117,7 @@ impl TriMesh {
                 bad_index += 1;
                 return false;
             }
-            let (a, b, c) = (
-                verts[t[0] as usize],
-                verts[t[1] as usize],
-                verts[t[2] as usize],
-            );
+            let (a, b, c) = (verts[t[0] as usize], verts[t[1] as usize], verts[t[2] as usize]);
             let area2 = (b - a).cross(&(c - a)).norm();
             if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || area2 < 1e-18 {
                 degenerate += 1;
@@ -149,18 +126,16 @@ impl TriMesh {
             true
         });
         if bad_index > 0 {
-            notes.push(format!(
-                "dropped {bad_index} faces with missing or non-finite vertices"
-            ));
+            notes.push(format!("dropped {bad_index} faces with missing or non-finite vertices"));
         }
         if degenerate > 0 {
-            notes.push(format!(
-                "dropped {degenerate} degenerate (zero-area) faces of {n_before}"
-            ));
+            notes.push(format!("dropped {degenerate} degenerate (zero-area) faces of {n_before}"));
         }
         let boundary = self.boundary_edge_count();
         if boundary > 0 {
-            notes.push(format!("{boundary} open (boundary) edges: mesh is not watertight; volume and mass are approximate"));
+            notes.push(format!(
+                "{boundary} open (boundary) edges: mesh is not watertight; volume and mass are approximate"
+            ));
         }
         let removed = self.compact();
         if removed > 0 {
@@ -240,11 +215,7 @@ impl TriMesh {
 
     #[inline]
     fn corners(&self, t: &[u32; 3]) -> (Point3<f64>, Point3<f64>, Point3<f64>) {
-        (
-            self.vertices[t[0] as usize],
-            self.vertices[t[1] as usize],
-            self.vertices[t[2] as usize],
-        )
+        (self.vertices[t[0] as usize], self.vertices[t[1] as usize], self.vertices[t[2] as usize])
     }
 
     /// Axis-aligned bounds `(min, max)`.
@@ -270,23 +241,13 @@ impl TriMesh {
             volume += det / 6.0;
             first += det * (a + b + c) / 24.0;
             let s = a + b + c;
-            second += det / 120.0
-                * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
+            second += det / 120.0 * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
         }
-        let center = if volume.abs() > 1e-15 {
-            first / volume
-        } else {
-            Vector3::zeros()
-        };
+        let center = if volume.abs() > 1e-15 { first / volume } else { Vector3::zeros() };
         // Inertia about the origin from the second moment, then shifted to the centre of mass.
         let about_origin = Matrix3::identity() * second.trace() - second;
-        let shift =
-            volume * (Matrix3::identity() * center.norm_squared() - center * center.transpose());
-        MassProperties {
-            volume,
-            center: Point3::from(center),
-            inertia: about_origin - shift,
-        }
+        let shift = volume * (Matrix3::identity() * center.norm_squared() - center * center.transpose());
+        MassProperties { volume, center: Point3::from(center), inertia: about_origin - shift }
     }
 
     /// `n` points sampled uniformly over the surface, reproducibly from `seed`.
@@ -301,9 +262,7 @@ impl TriMesh {
         (0..n)
             .map(|_| {
                 let pick = rng.random::<f64>() * total;
-                let i = cumulative
-                    .partition_point(|&c| c < pick)
-                    .min(self.triangles.len() - 1);
+                let i = cumulative.partition_point(|&c| c < pick).min(self.triangles.len() - 1);
                 let (a, b, c) = self.corners(&self.triangles[i]);
                 let (mut u, mut v): (f64, f64) = (rng.random(), rng.random());
                 if u + v > 1.0 {
@@ -336,12 +295,7 @@ impl TriMesh {
 
     /// Approximate convex decomposition with parry3d's V-HACD. Each part is a hull
     /// (vertices, triangles). `max_parts` caps the part count.
-    pub fn convex_decomposition(
-        &self,
-        resolution: u32,
-        concavity: f64,
-        max_parts: u32,
-    ) -> Vec<TriMesh> {
+    pub fn convex_decomposition(&self, resolution: u32, concavity: f64, max_parts: u32) -> Vec<TriMesh> {
         use parry3d::transformation::vhacd::{VHACD, VHACDParameters};
         let pts: Vec<parry3d::math::Vector> = self.vertices.iter().map(to_parry).collect();
         let params = VHACDParameters {
@@ -364,11 +318,7 @@ impl TriMesh {
     /// Smallest extent of the vertices along their principal axes (0 for a flat mesh).
     pub fn min_thickness(&self) -> f64 {
         let n = self.vertices.len().max(1) as f64;
-        let mean = self
-            .vertices
-            .iter()
-            .fold(Vector3::zeros(), |a, v| a + v.coords)
-            / n;
+        let mean = self.vertices.iter().fold(Vector3::zeros(), |a, v| a + v.coords) / n;
         let cov = self.vertices.iter().fold(Matrix3::zeros(), |a, v| {
             let d = v.coords - mean;
             a + d * d.transpose()
@@ -377,13 +327,10 @@ impl TriMesh {
         (0..3)
             .map(|k| {
                 let a = axes.column(k);
-                let (lo, hi) =
-                    self.vertices
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                            let d = v.coords.dot(&a);
-                            (lo.min(d), hi.max(d))
-                        });
+                let (lo, hi) = self.vertices.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    let d = v.coords.dot(&a);
+                    (lo.min(d), hi.max(d))
+                });
                 hi - lo
             })
             .fold(f64::INFINITY, f64::min)
@@ -398,19 +345,13 @@ impl TriMesh {
 
     /// Writes a binary STL (what MuJoCo reads fastest), in metres.
     pub fn write_stl(&self, path: &Path) -> Result<(), MeshError> {
-        let err = |e: std::io::Error| MeshError::Write {
-            path: path.into(),
-            reason: e.to_string(),
-        };
+        let err = |e: std::io::Error| MeshError::Write { path: path.into(), reason: e.to_string() };
         let tris: Vec<stl_io::Triangle> = self
             .triangles
             .iter()
             .map(|t| {
                 let (a, b, c) = self.corners(t);
-                let n = (b - a)
-                    .cross(&(c - a))
-                    .try_normalize(0.0)
-                    .unwrap_or_else(Vector3::z);
+                let n = (b - a).cross(&(c - a)).try_normalize(0.0).unwrap_or_else(Vector3::z);
                 let v = |p: Point3<f64>| stl_io::Vertex::new([p.x as f32, p.y as f32, p.z as f32]);
                 stl_io::Triangle {
                     normal: stl_io::Normal::new([n.x as f32, n.y as f32, n.z as f32]),
@@ -426,10 +367,7 @@ impl TriMesh {
     /// (BOP model files: `scale = 1000` for millimetres).
     pub fn write_ply(&self, path: &Path, scale: f64) -> Result<(), MeshError> {
         use std::io::Write;
-        let err = |e: std::io::Error| MeshError::Write {
-            path: path.into(),
-            reason: e.to_string(),
-        };
+        let err = |e: std::io::Error| MeshError::Write { path: path.into(), reason: e.to_string() };
         let normals = self.vertex_normals();
         let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(err)?);
         let textured = self.uvs.is_some();
@@ -441,23 +379,12 @@ impl TriMesh {
         if textured {
             header += "property float texture_u\nproperty float texture_v\n";
         }
-        header += &format!(
-            "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
-            self.triangles.len()
-        );
+        header +=
+            &format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", self.triangles.len());
         out.write_all(header.as_bytes()).map_err(err)?;
         for (i, (v, n)) in self.vertices.iter().zip(&normals).enumerate() {
-            write!(
-                out,
-                "{} {} {} {:.5} {:.5} {:.5}",
-                v.x * scale,
-                v.y * scale,
-                v.z * scale,
-                n.x,
-                n.y,
-                n.z
-            )
-            .map_err(err)?;
+            write!(out, "{} {} {} {:.5} {:.5} {:.5}", v.x * scale, v.y * scale, v.z * scale, n.x, n.y, n.z)
+                .map_err(err)?;
             if let Some(uv) = &self.uvs {
                 write!(out, " {} {}", uv[i][0], uv[i][1]).map_err(err)?;
             }
@@ -479,22 +406,14 @@ impl TriMesh {
                 normals[i as usize] += n;
             }
         }
-        normals
-            .into_iter()
-            .map(|n| n.try_normalize(0.0).unwrap_or_else(Vector3::z))
-            .collect()
+        normals.into_iter().map(|n| n.try_normalize(0.0).unwrap_or_else(Vector3::z)).collect()
     }
 
     /// Appends another mesh (its texture is dropped unless `self` has none yet).
     pub fn append(&mut self, other: &TriMesh) {
         let offset = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.triangles.extend(
-            other
-                .triangles
-                .iter()
-                .map(|t| [t[0] + offset, t[1] + offset, t[2] + offset]),
-        );
+        self.triangles.extend(other.triangles.iter().map(|t| [t[0] + offset, t[1] + offset, t[2] + offset]));
         self.uvs = None;
     }
 }
@@ -510,32 +429,17 @@ pub fn from_parry(v: &parry3d::math::Vector) -> Point3<f64> {
 }
 
 fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
-    let opts = tobj::LoadOptions {
-        single_index: true,
-        triangulate: true,
-        ignore_points: true,
-        ignore_lines: true,
-    };
-    let (models, materials) = tobj::load_obj(path, &opts).map_err(|e| MeshError::Unreadable {
-        path: path.into(),
-        reason: e.to_string(),
-    })?;
+    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
+    let (models, materials) =
+        tobj::load_obj(path, &opts).map_err(|e| MeshError::Unreadable { path: path.into(), reason: e.to_string() })?;
     let mut mesh = TriMesh::default();
     let mut uvs: Vec<[f32; 2]> = Vec::new();
     let mut all_have_uv = true;
     for m in &models {
         let offset = mesh.vertices.len() as u32;
         let p = &m.mesh.positions;
-        mesh.vertices.extend(
-            p.chunks_exact(3)
-                .map(|c| Point3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
-        );
-        mesh.triangles.extend(
-            m.mesh
-                .indices
-                .chunks_exact(3)
-                .map(|c| [c[0] + offset, c[1] + offset, c[2] + offset]),
-        );
+        mesh.vertices.extend(p.chunks_exact(3).map(|c| Point3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+        mesh.triangles.extend(m.mesh.indices.chunks_exact(3).map(|c| [c[0] + offset, c[1] + offset, c[2] + offset]));
         let n = p.len() / 3;
         if m.mesh.texcoords.len() == 2 * n {
             uvs.extend(m.mesh.texcoords.chunks_exact(2).map(|c| [c[0], c[1]]));
@@ -544,9 +448,7 @@ fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
             uvs.extend(std::iter::repeat_n([0.0, 0.0], n));
         }
     }
-    let texture_file = materials
-        .ok()
-        .and_then(|mats| mats.iter().find_map(|m| m.diffuse_texture.clone()));
+    let texture_file = materials.ok().and_then(|mats| mats.iter().find_map(|m| m.diffuse_texture.clone()));
     if let (true, Some(name)) = (all_have_uv, texture_file) {
         let tex_path = path.parent().unwrap_or(Path::new(".")).join(name.trim());
         // A missing texture is not fatal: the object renders in its flat colour.
@@ -559,43 +461,22 @@ fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
 }
 
 fn load_stl(path: &Path) -> Result<TriMesh, MeshError> {
-    let unreadable = |reason: String| MeshError::Unreadable {
-        path: path.into(),
-        reason,
-    };
+    let unreadable = |reason: String| MeshError::Unreadable { path: path.into(), reason };
     let mut file = std::fs::File::open(path).map_err(|e| unreadable(e.to_string()))?;
     let stl = stl_io::read_stl(&mut file).map_err(|e| unreadable(e.to_string()))?;
-    let vertices = stl
-        .vertices
-        .iter()
-        .map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-        .collect();
-    let triangles = stl
-        .faces
-        .iter()
-        .map(|f| {
-            [
-                f.vertices[0] as u32,
-                f.vertices[1] as u32,
-                f.vertices[2] as u32,
-            ]
-        })
-        .collect();
+    let vertices = stl.vertices.iter().map(|v| Point3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
+    let triangles =
+        stl.faces.iter().map(|f| [f.vertices[0] as u32, f.vertices[1] as u32, f.vertices[2] as u32]).collect();
     Ok(TriMesh::new(vertices, triangles))
 }
 
 fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
     use ply_rs::parser::Parser;
     use ply_rs::ply::{DefaultElement, Property};
-    let unreadable = |reason: String| MeshError::Unreadable {
-        path: path.into(),
-        reason,
-    };
+    let unreadable = |reason: String| MeshError::Unreadable { path: path.into(), reason };
     let file = std::fs::File::open(path).map_err(|e| unreadable(e.to_string()))?;
     let mut reader = std::io::BufReader::new(file);
-    let ply = Parser::<DefaultElement>::new()
-        .read_ply(&mut reader)
-        .map_err(|e| unreadable(e.to_string()))?;
+    let ply = Parser::<DefaultElement>::new().read_ply(&mut reader).map_err(|e| unreadable(e.to_string()))?;
     let scalar = |p: Option<&Property>| -> Option<f64> {
         match p? {
             Property::Float(v) => Some(*v as f64),
@@ -610,12 +491,7 @@ fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
         }
     };
     let mut vertices = Vec::new();
-    for v in ply
-        .payload
-        .get("vertex")
-        .map(|v| v.as_slice())
-        .unwrap_or(&[])
-    {
+    for v in ply.payload.get("vertex").map(|v| v.as_slice()).unwrap_or(&[]) {
         let (x, y, z) = (scalar(v.get("x")), scalar(v.get("y")), scalar(v.get("z")));
         match (x, y, z) {
             (Some(x), Some(y), Some(z)) => vertices.push(Point3::new(x, y, z)),
@@ -645,9 +521,7 @@ mod tests {
     use super::*;
 
     fn unit_cube() -> TriMesh {
-        let v = (0..8)
-            .map(|i| Point3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64))
-            .collect();
+        let v = (0..8).map(|i| Point3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64)).collect();
         let t = vec![
             [0, 2, 1],
             [1, 2, 3],

@@ -1,8 +1,6 @@
 //! Rigid transforms. A `Pose` named `a_from_b` maps points in frame `b` to frame `a`.
 
-use nalgebra::{
-    Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3,
-};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 /// A rigid transform in metres (rotation + translation).
 pub type Pose = Isometry3<f64>;

@@ -133,34 +133,17 @@ impl ObjectModel {
                 designed_parts = parts;
                 let sym = match p {
                     PaperObject::Box => Symmetries::box_like(Point3::origin()),
-                    PaperObject::Bottle | PaperObject::Plate => {
-                        Symmetries::revolution_z(Point3::origin())
-                    }
+                    PaperObject::Bottle | PaperObject::Plate => Symmetries::revolution_z(Point3::origin()),
                     PaperObject::Spoon | PaperObject::Cup => Symmetries::none(),
                 };
-                (
-                    mesh,
-                    vec![],
-                    format!("procedural:{}", p.name()),
-                    sym,
-                    p.is_concave(),
-                )
+                (mesh, vec![], format!("procedural:{}", p.name()), sym, p.is_concave())
             }
             ObjectSource::File { path, scale } => {
                 let (mesh, notes) = TriMesh::load(path, *scale)?;
-                (
-                    mesh,
-                    notes,
-                    path.display().to_string(),
-                    Symmetries::none(),
-                    true,
-                )
+                (mesh, notes, path.display().to_string(), Symmetries::none(), true)
             }
         };
-        let invalid = |reason: String| ObjectError::Invalid {
-            name: spec.name.clone(),
-            reason,
-        };
+        let invalid = |reason: String| ObjectError::Invalid { name: spec.name.clone(), reason };
         let (lo, hi) = mesh.bounds();
         let extent = hi - lo;
         if extent.max() > 2.0 || extent.min() < 1e-4 {
@@ -180,27 +163,16 @@ impl ObjectModel {
         };
         let mass = spec.density * volume;
         if !(mass.is_finite() && mass > 0.0) {
-            return Err(invalid(format!(
-                "mass {mass} kg from density {} kg/m³ is not positive",
-                spec.density
-            )));
+            return Err(invalid(format!("mass {mass} kg from density {} kg/m³ is not positive", spec.density)));
         }
-        let mode = spec.collision.unwrap_or(if concave {
-            CollisionMode::Decompose
-        } else {
-            CollisionMode::Hull
-        });
+        let mode = spec.collision.unwrap_or(if concave { CollisionMode::Decompose } else { CollisionMode::Hull });
         let collision = match mode {
             CollisionMode::Hull => vec![hull_mesh(&mesh)],
             CollisionMode::Decompose => match designed_parts {
                 Some(parts) => parts,
                 None => {
                     let parts = mesh.convex_decomposition(64, 0.005, 24);
-                    if parts.is_empty() {
-                        vec![hull_mesh(&mesh)]
-                    } else {
-                        parts
-                    }
+                    if parts.is_empty() { vec![hull_mesh(&mesh)] } else { parts }
                 }
             },
         };

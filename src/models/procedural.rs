@@ -43,15 +43,8 @@ pub const CUP_HANDLE_HALF_HEIGHT: f64 = 0.026;
 pub const CUP_HANDLE_RADIUS: f64 = 0.0065;
 
 /// Plate: 224 mm across, 23 mm tall, 4 mm thick.
-pub const PLATE_PROFILE: &[(f64, f64)] = &[
-    (0.0, 0.0),
-    (0.070, 0.0),
-    (0.112, 0.019),
-    (0.112, 0.023),
-    (0.108, 0.023),
-    (0.068, 0.004),
-    (0.0, 0.004),
-];
+pub const PLATE_PROFILE: &[(f64, f64)] =
+    &[(0.0, 0.0), (0.070, 0.0), (0.112, 0.019), (0.112, 0.023), (0.108, 0.023), (0.068, 0.004), (0.0, 0.004)];
 
 /// Spoon: 190 mm long table spoon, 80 × 44 mm bowl, 12 mm deep, 4 mm thick.
 pub const SPOON_LENGTH: f64 = 0.190;
@@ -63,9 +56,7 @@ pub const SPOON_BOWL_DEPTH: f64 = 0.012;
 pub const SPOON_THICKNESS: f64 = 0.004;
 
 /// Identifies one of the paper's objects.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PaperObject {
     /// A closed cuboid box.
@@ -82,13 +73,8 @@ pub enum PaperObject {
 
 impl PaperObject {
     /// All five, in the paper's order.
-    pub const ALL: [PaperObject; 5] = [
-        PaperObject::Box,
-        PaperObject::Spoon,
-        PaperObject::Bottle,
-        PaperObject::Cup,
-        PaperObject::Plate,
-    ];
+    pub const ALL: [PaperObject; 5] =
+        [PaperObject::Box, PaperObject::Spoon, PaperObject::Bottle, PaperObject::Cup, PaperObject::Plate];
 
     /// Lower-case name used in scenarios and reports.
     pub fn name(self) -> &'static str {
@@ -146,10 +132,7 @@ impl PaperObject {
 
     /// Whether the shape needs a convex decomposition for collisions.
     pub fn is_concave(self) -> bool {
-        matches!(
-            self,
-            PaperObject::Spoon | PaperObject::Cup | PaperObject::Plate
-        )
+        matches!(self, PaperObject::Spoon | PaperObject::Cup | PaperObject::Plate)
     }
 }
 
@@ -190,12 +173,7 @@ const RIM_SECTORS: usize = 24;
 fn plate_parts() -> Vec<TriMesh> {
     let p = PLATE_PROFILE;
     // Base disc: the flat bottom up to where the rim starts.
-    let base = [
-        (0.0, p[0].1),
-        (p[1].0, p[1].1),
-        (p[5].0, p[5].1),
-        (0.0, p[6].1),
-    ];
+    let base = [(0.0, p[0].1), (p[1].0, p[1].1), (p[5].0, p[5].1), (0.0, p[6].1)];
     let mut parts = vec![revolved_sector(&base, 0, 1)];
     // Starts just above the table so only the base disc rests on it.
     let rim = [(p[1].0 + 0.0005, p[1].1 + 0.0008), p[2], p[3], p[4], p[5]];
@@ -205,11 +183,7 @@ fn plate_parts() -> Vec<TriMesh> {
 
 fn cup_parts() -> Vec<TriMesh> {
     let (r, h, w, b) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL, CUP_BASE);
-    let mut parts = vec![revolved_sector(
-        &[(0.0, 0.0), (r, 0.0), (r, b), (0.0, b)],
-        0,
-        1,
-    )];
+    let mut parts = vec![revolved_sector(&[(0.0, 0.0), (r, 0.0), (r, b), (0.0, b)], 0, 1)];
     let wall = [(r - w, b), (r, b), (r, h), (r - w, h)];
     parts.extend((0..RIM_SECTORS).map(|k| revolved_sector(&wall, k, RIM_SECTORS)));
     // Handle: hulls of consecutive path segments, each a short straight tube piece.
@@ -239,11 +213,7 @@ fn handle_path(n: usize) -> Vec<Point3<f64>> {
     (0..=n)
         .map(|i| {
             let s = -0.25 + (PI + 0.5) * i as f64 / n as f64;
-            Point3::new(
-                r - 0.5 * w + CUP_HANDLE_REACH * s.sin().max(-0.2),
-                0.0,
-                zc + CUP_HANDLE_HALF_HEIGHT * s.cos(),
-            )
+            Point3::new(r - 0.5 * w + CUP_HANDLE_REACH * s.sin().max(-0.2), 0.0, zc + CUP_HANDLE_HALF_HEIGHT * s.cos())
         })
         .collect()
 }
@@ -366,14 +336,7 @@ pub fn tube(path: &[Point3<f64>], radius: f64, sides: usize) -> TriMesh {
 
 fn cup() -> TriMesh {
     let (r, h, w, b) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL, CUP_BASE);
-    let profile = [
-        (0.0, 0.0),
-        (r, 0.0),
-        (r, h),
-        (r - w, h),
-        (r - w, b),
-        (0.0, b),
-    ];
+    let profile = [(0.0, 0.0), (r, 0.0), (r, h), (r - w, h), (r - w, b), (0.0, b)];
     let mut body = lathe(&profile, SEGMENTS);
     // Handle on +x: a half-ellipse whose ends sink into the wall.
     body.append(&tube(&handle_path(24), CUP_HANDLE_RADIUS, 16));
@@ -387,19 +350,11 @@ fn spoon() -> TriMesh {
     let half_width = |x: f64| -> f64 {
         let bowl = {
             let u = (x - bowl_center) / ba;
-            if u.abs() < 1.0 {
-                bb * (1.0 - u * u).sqrt()
-            } else {
-                0.0
-            }
+            if u.abs() < 1.0 { bb * (1.0 - u * u).sqrt() } else { 0.0 }
         };
         // Handle tapers from 13 mm at its end to 9 mm at the neck, with a rounded end.
         let t = ((x + half_len) / (neck + half_len)).clamp(0.0, 1.0);
-        let mut handle = if x <= neck + 0.004 {
-            0.0065 * (1.0 - t) + 0.0045 * t
-        } else {
-            0.0
-        };
+        let mut handle = if x <= neck + 0.004 { 0.0065 * (1.0 - t) + 0.0045 * t } else { 0.0 };
         let end_round = 0.0065;
         if x < -half_len + end_round {
             let u = (x - (-half_len + end_round)) / end_round;
@@ -409,22 +364,12 @@ fn spoon() -> TriMesh {
     };
     let surface = |x: f64, y: f64| -> f64 {
         let rho2 = ((x - bowl_center) / ba).powi(2) + (y / bb).powi(2);
-        let dip = if rho2 < 1.0 {
-            -SPOON_BOWL_DEPTH * (1.0 - rho2)
-        } else {
-            0.0
-        };
-        let lift = if x < neck {
-            0.014 * (neck - x) / (neck + half_len)
-        } else {
-            0.0
-        };
+        let dip = if rho2 < 1.0 { -SPOON_BOWL_DEPTH * (1.0 - rho2) } else { 0.0 };
+        let lift = if x < neck { 0.014 * (neck - x) / (neck + half_len) } else { 0.0 };
         dip + lift
     };
     let (nx, ns) = (120usize, 16usize);
-    let xs: Vec<f64> = (0..nx)
-        .map(|i| -half_len + SPOON_LENGTH * i as f64 / (nx - 1) as f64)
-        .collect();
+    let xs: Vec<f64> = (0..nx).map(|i| -half_len + SPOON_LENGTH * i as f64 / (nx - 1) as f64).collect();
     let mut vertices = Vec::with_capacity(nx * ns * 2);
     for side in [1.0, -1.0] {
         for &x in &xs {
@@ -432,11 +377,7 @@ fn spoon() -> TriMesh {
             for j in 0..ns {
                 let s = -1.0 + 2.0 * j as f64 / (ns - 1) as f64;
                 let y = s * hw;
-                vertices.push(Point3::new(
-                    x,
-                    y,
-                    surface(x, y) + side * 0.5 * SPOON_THICKNESS,
-                ));
+                vertices.push(Point3::new(x, y, surface(x, y) + side * 0.5 * SPOON_THICKNESS));
             }
         }
     }
@@ -454,12 +395,7 @@ fn spoon() -> TriMesh {
     // Side walls along both long edges, and the two end caps.
     for i in 0..nx - 1 {
         for j in [0, ns - 1] {
-            let (a, b, c, d) = (
-                idx(0, i, j),
-                idx(0, i + 1, j),
-                idx(1, i + 1, j),
-                idx(1, i, j),
-            );
+            let (a, b, c, d) = (idx(0, i, j), idx(0, i + 1, j), idx(1, i + 1, j), idx(1, i, j));
             if j == 0 {
                 triangles.push([a, d, c]);
                 triangles.push([a, c, b]);
@@ -471,12 +407,7 @@ fn spoon() -> TriMesh {
     }
     for i in [0, nx - 1] {
         for j in 0..ns - 1 {
-            let (a, b, c, d) = (
-                idx(0, i, j),
-                idx(0, i, j + 1),
-                idx(1, i, j + 1),
-                idx(1, i, j),
-            );
+            let (a, b, c, d) = (idx(0, i, j), idx(0, i, j + 1), idx(1, i, j + 1), idx(1, i, j));
             if i == 0 {
                 triangles.push([a, b, c]);
                 triangles.push([a, c, d]);
@@ -503,12 +434,7 @@ mod tests {
             assert!(props.volume > 0.0, "{} volume {}", obj.name(), props.volume);
             if obj != PaperObject::Cup {
                 // The cup's handle is a separate closed tube sunk into the wall.
-                assert_eq!(
-                    m.boundary_edge_count(),
-                    0,
-                    "{} is not watertight",
-                    obj.name()
-                );
+                assert_eq!(m.boundary_edge_count(), 0, "{} is not watertight", obj.name());
             }
         }
         let b = PaperObject::Box.mesh().mass_properties();

@@ -33,29 +33,15 @@ impl Symmetries {
     /// Half turns about each of the three axes through `center` (a box with three distinct sides).
     pub fn box_like(center: Point3<f64>) -> Self {
         let about = |axis: Vector3<f64>| {
-            let r =
-                UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), std::f64::consts::PI);
+            let r = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), std::f64::consts::PI);
             Pose::from_parts(Translation3::from(center.coords - r * center.coords), r)
         };
-        Symmetries {
-            discrete: vec![
-                about(Vector3::x()),
-                about(Vector3::y()),
-                about(Vector3::z()),
-            ],
-            continuous: vec![],
-        }
+        Symmetries { discrete: vec![about(Vector3::x()), about(Vector3::y()), about(Vector3::z())], continuous: vec![] }
     }
 
     /// Any rotation about the z axis through `center` (bottles, plates).
     pub fn revolution_z(center: Point3<f64>) -> Self {
-        Symmetries {
-            discrete: vec![],
-            continuous: vec![ContinuousSymmetry {
-                axis: Vector3::z(),
-                offset: center,
-            }],
-        }
+        Symmetries { discrete: vec![], continuous: vec![ContinuousSymmetry { axis: Vector3::z(), offset: center }] }
     }
 
     /// A short label: `none`, `discrete(N)` or `continuous(axis)`.
@@ -87,14 +73,9 @@ impl Symmetries {
             let axis = Unit::new_normalize(c.axis);
             continuous = (0..steps.max(1))
                 .flat_map(|i| {
-                    let r = UnitQuaternion::from_axis_angle(
-                        &axis,
-                        std::f64::consts::TAU * i as f64 / steps.max(1) as f64,
-                    );
-                    let s = Pose::from_parts(
-                        Translation3::from(c.offset.coords - r * c.offset.coords),
-                        r,
-                    );
+                    let r =
+                        UnitQuaternion::from_axis_angle(&axis, std::f64::consts::TAU * i as f64 / steps.max(1) as f64);
+                    let s = Pose::from_parts(Translation3::from(c.offset.coords - r * c.offset.coords), r);
                     continuous.iter().map(move |p| s * p).collect::<Vec<_>>()
                 })
                 .collect();

@@ -47,26 +47,13 @@ impl CameraSpec {
     ) -> Self {
         let fx = width as f64 * focal_mm / sensor_width_mm;
         let fovy = 2.0 * (0.5 * height as f64 / fx).atan();
-        CameraSpec {
-            name: name.into(),
-            position,
-            orientation,
-            width,
-            height,
-            fovy,
-        }
+        CameraSpec { name: name.into(), position, orientation, width, height, fovy }
     }
 
     /// The OpenCV camera model of this camera.
     pub fn camera(&self) -> crate::geometry::Camera {
         let world_from_mj = Pose::from_parts(self.position.into(), self.orientation);
-        crate::geometry::Camera::from_mujoco(
-            &self.name,
-            self.width,
-            self.height,
-            self.fovy,
-            &world_from_mj,
-        )
+        crate::geometry::Camera::from_mujoco(&self.name, self.width, self.height, self.fovy, &world_from_mj)
     }
 }
 
@@ -91,9 +78,7 @@ pub struct SceneSpec {
 #[derive(Debug, thiserror::Error)]
 pub enum ComposeError {
     /// A model file is missing.
-    #[error(
-        "{path}: model file not found (is --models pointing at the repository's models/ folder?)"
-    )]
+    #[error("{path}: model file not found (is --models pointing at the repository's models/ folder?)")]
     Missing {
         /// The missing file.
         path: PathBuf,
@@ -137,41 +122,23 @@ fn quat_attr(q: &UnitQuaternion<f64>) -> String {
 /// The composed MJCF text, before the hand is attached.
 pub fn compose_xml(spec: &SceneSpec) -> Result<String, ComposeError> {
     let scene = spec.models_dir.join("testbed").join("scene.xml");
-    for p in [
-        &scene,
-        &spec.models_dir.join("kuka_lwr4/lwr4.xml"),
-        &spec.models_dir.join("schunk_sdh/sdh.xml"),
-    ] {
+    for p in [&scene, &spec.models_dir.join("kuka_lwr4/lwr4.xml"), &spec.models_dir.join("schunk_sdh/sdh.xml")] {
         if !p.is_file() {
             return Err(ComposeError::Missing { path: p.clone() });
         }
     }
-    let scene = scene.canonicalize().map_err(|_| ComposeError::Missing {
-        path: scene.clone(),
-    })?;
+    let scene = scene.canonicalize().map_err(|_| ComposeError::Missing { path: scene.clone() })?;
     let mut x = String::new();
     let _ = writeln!(x, "<mujoco model=\"grasp_testbed\">");
     let _ = writeln!(x, "  <include file=\"{}\"/>", scene.display());
     let _ = writeln!(x, "  <compiler balanceinertia=\"true\"/>");
-    let _ = writeln!(
-        x,
-        "  <option timestep=\"{}\" noslip_iterations=\"{}\"/>",
-        spec.timestep, spec.noslip_iterations
-    );
+    let _ = writeln!(x, "  <option timestep=\"{}\" noslip_iterations=\"{}\"/>", spec.timestep, spec.noslip_iterations);
     let _ = writeln!(x, "  <size memory=\"64M\"/>");
     let _ = writeln!(x, "  <asset>");
     for (obj, _) in &spec.objects {
-        mesh_asset(
-            &mut x,
-            &format!("{OBJECT_PREFIX}{}/visual", obj.name),
-            &obj.mesh,
-        );
+        mesh_asset(&mut x, &format!("{OBJECT_PREFIX}{}/visual", obj.name), &obj.mesh);
         for (k, part) in obj.collision.iter().enumerate() {
-            mesh_asset(
-                &mut x,
-                &format!("{OBJECT_PREFIX}{}/collision/{k}", obj.name),
-                part,
-            );
+            mesh_asset(&mut x, &format!("{OBJECT_PREFIX}{}/collision/{k}", obj.name), part);
         }
     }
     let _ = writeln!(x, "  </asset>");
@@ -241,25 +208,20 @@ pub fn compose_xml(spec: &SceneSpec) -> Result<String, ComposeError> {
 /// Builds the full specification: composed XML plus the hand attached at `arm/flange`.
 pub fn build_spec(spec: &SceneSpec) -> Result<MjSpec, ComposeError> {
     let xml = compose_xml(spec)?;
-    let mut world =
-        MjSpec::from_xml_string(&xml).map_err(|e| ComposeError::MuJoCo(e.to_string()))?;
+    let mut world = MjSpec::from_xml_string(&xml).map_err(|e| ComposeError::MuJoCo(e.to_string()))?;
     let hand_path = spec.models_dir.join("schunk_sdh/sdh.xml");
-    let mut hand = MjSpec::from_xml(&hand_path)
-        .map_err(|e| ComposeError::MuJoCo(format!("{}: {e}", hand_path.display())))?;
+    let mut hand =
+        MjSpec::from_xml(&hand_path).map_err(|e| ComposeError::MuJoCo(format!("{}: {e}", hand_path.display())))?;
     let flange = world
         .site_mut(&format!("{ARM_PREFIX}flange"))
         .ok_or_else(|| ComposeError::MuJoCo("the arm has no site 'flange'".into()))?;
-    flange
-        .attach_by_deep_copy(&mut hand, HAND_PREFIX, "")
-        .map_err(|e| ComposeError::MuJoCo(e.to_string()))?;
+    flange.attach_by_deep_copy(&mut hand, HAND_PREFIX, "").map_err(|e| ComposeError::MuJoCo(e.to_string()))?;
     Ok(world)
 }
 
 /// Compiles the scene into a MuJoCo model.
 pub fn compile(spec: &SceneSpec) -> Result<(MjModel, MjSpec), ComposeError> {
     let mut s = build_spec(spec)?;
-    let model = s
-        .compile()
-        .map_err(|e| ComposeError::MuJoCo(e.to_string()))?;
+    let model = s.compile().map_err(|e| ComposeError::MuJoCo(e.to_string()))?;
     Ok((model, s))
 }

@@ -4,25 +4,14 @@ use std::sync::Arc;
 
 use mujoco_rs::prelude::*;
 
-use super::compose::{
-    self, ARM_PREFIX, CameraSpec, ComposeError, HAND_PREFIX, OBJECT_PREFIX, SceneSpec,
-};
+use super::compose::{self, ARM_PREFIX, CameraSpec, ComposeError, HAND_PREFIX, OBJECT_PREFIX, SceneSpec};
 use crate::models::ObjectModel;
 
 /// Arm joint names, base to flange (without prefix).
-pub const ARM_JOINTS: [&str; 7] = [
-    "joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7",
-];
+pub const ARM_JOINTS: [&str; 7] = ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7"];
 /// Hand actuators (without prefix): one knuckle motor and two flexion motors per finger.
-pub const HAND_ACTUATORS: [&str; 7] = [
-    "knuckle",
-    "f1_proximal",
-    "f1_distal",
-    "f2_proximal",
-    "f2_distal",
-    "thumb_proximal",
-    "thumb_distal",
-];
+pub const HAND_ACTUATORS: [&str; 7] =
+    ["knuckle", "f1_proximal", "f1_distal", "f2_proximal", "f2_distal", "thumb_proximal", "thumb_distal"];
 /// Hand joints, in actuator order plus the coupled second knuckle last.
 pub const HAND_JOINTS: [&str; 8] = [
     "f1_knuckle",
@@ -35,14 +24,7 @@ pub const HAND_JOINTS: [&str; 8] = [
     "f2_knuckle",
 ];
 /// The six tactile pads, in `[pad]` order of every tactile array.
-pub const PADS: [&str; 6] = [
-    "f1_proximal",
-    "f1_distal",
-    "f2_proximal",
-    "f2_distal",
-    "thumb_proximal",
-    "thumb_distal",
-];
+pub const PADS: [&str; 6] = ["f1_proximal", "f1_distal", "f2_proximal", "f2_distal", "thumb_proximal", "thumb_distal"];
 
 /// Home pose of the arm (radians): hand above the table's robot-side edge, pointing down,
 /// clear of both cameras' view of the workspace.
@@ -104,9 +86,7 @@ pub struct Scene {
 
 impl std::fmt::Debug for Scene {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Scene")
-            .field("objects", &self.spec.objects.len())
-            .finish()
+        f.debug_struct("Scene").field("objects", &self.spec.objects.len()).finish()
     }
 }
 
@@ -121,11 +101,7 @@ impl Scene {
     pub fn build(spec: SceneSpec) -> Result<Scene, ComposeError> {
         let (model, _) = compose::compile(&spec)?;
         let index = Self::resolve(&model, &spec)?;
-        Ok(Scene {
-            model: Arc::new(model),
-            spec,
-            index,
-        })
+        Ok(Scene { model: Arc::new(model), spec, index })
     }
 
     fn resolve(m: &MjModel, spec: &SceneSpec) -> Result<SceneIndex, ComposeError> {
@@ -162,22 +138,16 @@ impl Scene {
             index.arm_dof[i] = jnt_dofadr[j] as usize;
             index.arm_range[i] = jnt_range[j];
             index.arm_torque_limit[i] = frcrange[j][1];
-            index.arm_actuator[i] =
-                id(m, mjOBJ_ACTUATOR, &format!("{ARM_PREFIX}actuator{}", i + 1))?;
+            index.arm_actuator[i] = id(m, mjOBJ_ACTUATOR, &format!("{ARM_PREFIX}actuator{}", i + 1))?;
         }
-        let numeric = id(
-            m,
-            mjOBJ_NUMERIC,
-            &format!("{ARM_PREFIX}lwr4_velocity_limits"),
-        )?;
+        let numeric = id(m, mjOBJ_NUMERIC, &format!("{ARM_PREFIX}lwr4_velocity_limits"))?;
         let adr = m.numeric_adr()[numeric] as usize;
         let data = m.numeric_data();
         for i in 0..7 {
             index.arm_velocity_limit[i] = data[adr + i];
         }
         for (i, name) in HAND_JOINTS.iter().enumerate() {
-            index.hand_qpos[i] =
-                jnt_qposadr[id(m, mjOBJ_JOINT, &format!("{HAND_PREFIX}{name}"))?] as usize;
+            index.hand_qpos[i] = jnt_qposadr[id(m, mjOBJ_JOINT, &format!("{HAND_PREFIX}{name}"))?] as usize;
         }
         for (i, name) in HAND_ACTUATORS.iter().enumerate() {
             index.hand_actuator[i] = id(m, mjOBJ_ACTUATOR, &format!("{HAND_PREFIX}{name}"))?;
@@ -185,8 +155,7 @@ impl Scene {
         let sensor_adr = m.sensor_adr();
         for (i, pad) in PADS.iter().enumerate() {
             index.pad_geom[i] = id(m, mjOBJ_GEOM, &format!("{HAND_PREFIX}{pad}_pad"))?;
-            index.pad_sensor[i] =
-                sensor_adr[id(m, mjOBJ_SENSOR, &format!("{HAND_PREFIX}{pad}_pad"))?] as usize;
+            index.pad_sensor[i] = sensor_adr[id(m, mjOBJ_SENSOR, &format!("{HAND_PREFIX}{pad}_pad"))?] as usize;
         }
         for (obj, _) in &spec.objects {
             let name = format!("{OBJECT_PREFIX}{}", obj.name);

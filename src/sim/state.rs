@@ -122,12 +122,8 @@ impl Sim {
                     });
                 }
             }
-            if !self.data.qpos().iter().all(|v| v.is_finite())
-                || !self.data.qvel().iter().all(|v| v.is_finite())
-            {
-                return Err(SimError::NonFinite {
-                    time: self.data.time(),
-                });
+            if !self.data.qpos().iter().all(|v| v.is_finite()) || !self.data.qvel().iter().all(|v| v.is_finite()) {
+                return Err(SimError::NonFinite { time: self.data.time() });
             }
         }
         Ok(())
@@ -203,10 +199,7 @@ impl Sim {
     pub fn object_speed(&self, i: usize) -> (f64, f64) {
         let d = self.scene.index.object_dof[i];
         let v = self.data.qvel();
-        (
-            Vector3::new(v[d], v[d + 1], v[d + 2]).norm(),
-            Vector3::new(v[d + 3], v[d + 4], v[d + 5]).norm(),
-        )
+        (Vector3::new(v[d], v[d + 1], v[d + 2]).norm(), Vector3::new(v[d + 3], v[d + 4], v[d + 5]).norm())
     }
 
     /// Places object `i` at a world pose with zero velocity.
@@ -249,13 +242,7 @@ impl Sim {
         let spec = &self.scene.spec.cameras[i];
         let c = self.scene.index.camera[i];
         let world_from_mj = pose_from_mujoco(&self.data.cam_xpos()[c], &self.data.cam_xmat()[c]);
-        Camera::from_mujoco(
-            &spec.name,
-            spec.width,
-            spec.height,
-            spec.fovy,
-            &world_from_mj,
-        )
+        Camera::from_mujoco(&spec.name, spec.width, spec.height, spec.fovy, &world_from_mj)
     }
 
     /// The taxel grids.
@@ -288,11 +275,7 @@ impl Sim {
     pub fn object_min_z(&self, i: usize) -> f64 {
         let pose = self.object_pose(i);
         let obj = &self.scene.spec.objects[i].0;
-        obj.mesh
-            .vertices
-            .iter()
-            .map(|v: &Point3<f64>| (pose * v).z)
-            .fold(f64::INFINITY, f64::min)
+        obj.mesh.vertices.iter().map(|v: &Point3<f64>| (pose * v).z).fold(f64::INFINITY, f64::min)
     }
 
     /// Rotation of a body relative to the world.

@@ -44,18 +44,12 @@ impl Tactile {
 
 /// Reads the taxel grid of every pad from the current contacts.
 pub fn read<M: ModelType>(data: &MjData<M>, model: &MjModel, index: &SceneIndex) -> Tactile {
-    let mut t = Tactile {
-        pressure: [[[0.0; COLS]; ROWS]; PAD_COUNT],
-        pad_force: [0.0; PAD_COUNT],
-    };
+    let mut t = Tactile { pressure: [[[0.0; COLS]; ROWS]; PAD_COUNT], pad_force: [0.0; PAD_COUNT] };
     let sizes = model.geom_size();
     let xpos = data.geom_xpos();
     let xmat = data.geom_xmat();
     for (k, c) in data.contact().iter().enumerate() {
-        let pad = index
-            .pad_geom
-            .iter()
-            .position(|&g| g as i32 == c.geom1 || g as i32 == c.geom2);
+        let pad = index.pad_geom.iter().position(|&g| g as i32 == c.geom1 || g as i32 == c.geom2);
         let Some(pad) = pad else { continue };
         let normal_force = data.contact_force(k)[0];
         if normal_force <= 0.0 {
@@ -66,12 +60,10 @@ pub fn read<M: ModelType>(data: &MjData<M>, model: &MjModel, index: &SceneIndex)
         let local = r.transpose() * (Vector3::from(c.pos) - Vector3::from(xpos[g]));
         let half = sizes[g];
         // Pad boxes: x is the thickness, y the width (rows), z the length (columns).
-        let row = (((local.y + half[1]) / (2.0 * half[1])) * ROWS as f64)
-            .floor()
-            .clamp(0.0, ROWS as f64 - 1.0) as usize;
-        let col = (((local.z + half[2]) / (2.0 * half[2])) * COLS as f64)
-            .floor()
-            .clamp(0.0, COLS as f64 - 1.0) as usize;
+        let row =
+            (((local.y + half[1]) / (2.0 * half[1])) * ROWS as f64).floor().clamp(0.0, ROWS as f64 - 1.0) as usize;
+        let col =
+            (((local.z + half[2]) / (2.0 * half[2])) * COLS as f64).floor().clamp(0.0, COLS as f64 - 1.0) as usize;
         let cell_area = (2.0 * half[1] / ROWS as f64) * (2.0 * half[2] / COLS as f64);
         t.pressure[pad][row][col] += normal_force / cell_area;
         t.pad_force[pad] += normal_force;

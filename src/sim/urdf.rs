@@ -12,10 +12,7 @@ pub const HAND_VELOCITY_LIMIT: f64 = 1.5;
 fn urdf_pose(pos: [f64; 3], quat: [f64; 4]) -> urdf_rs::Pose {
     let q = UnitQuaternion::from_quaternion(Quaternion::new(quat[0], quat[1], quat[2], quat[3]));
     let (r, p, y) = q.euler_angles();
-    urdf_rs::Pose {
-        xyz: urdf_rs::Vec3(pos),
-        rpy: urdf_rs::Vec3([r, p, y]),
-    }
+    urdf_rs::Pose { xyz: urdf_rs::Vec3(pos), rpy: urdf_rs::Vec3([r, p, y]) }
 }
 
 fn name_of(model: &MjModel, kind: MjtObjBase, id: usize) -> String {
@@ -35,21 +32,10 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
         in_robot[b] = in_robot[parent[b] as usize];
     }
     let geom_body = m.geom_bodyid();
-    let (gtype, gsize, gpos, gquat, ggroup, grgba) = (
-        m.geom_type(),
-        m.geom_size(),
-        m.geom_pos(),
-        m.geom_quat(),
-        m.geom_group(),
-        m.geom_rgba(),
-    );
-    let (jbody, jaxis, jrange, jfrc, jtype) = (
-        m.jnt_bodyid(),
-        m.jnt_axis(),
-        m.jnt_range(),
-        m.jnt_actfrcrange(),
-        m.jnt_type(),
-    );
+    let (gtype, gsize, gpos, gquat, ggroup, grgba) =
+        (m.geom_type(), m.geom_size(), m.geom_pos(), m.geom_quat(), m.geom_group(), m.geom_rgba());
+    let (jbody, jaxis, jrange, jfrc, jtype) =
+        (m.jnt_bodyid(), m.jnt_axis(), m.jnt_range(), m.jnt_actfrcrange(), m.jnt_type());
     let mut links = Vec::new();
     let mut joints = Vec::new();
     for b in (0..nbody).filter(|&b| in_robot[b]) {
@@ -59,16 +45,13 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
         for g in (0..m.ffi().ngeom as usize).filter(|&g| geom_body[g] as usize == b) {
             let s = gsize[g];
             let geometry = match gtype[g] {
-                MjtGeomBase::mjGEOM_BOX => urdf_rs::Geometry::Box {
-                    size: urdf_rs::Vec3([2.0 * s[0], 2.0 * s[1], 2.0 * s[2]]),
-                },
+                MjtGeomBase::mjGEOM_BOX => {
+                    urdf_rs::Geometry::Box { size: urdf_rs::Vec3([2.0 * s[0], 2.0 * s[1], 2.0 * s[2]]) }
+                }
                 MjtGeomBase::mjGEOM_SPHERE => urdf_rs::Geometry::Sphere { radius: s[0] },
                 // URDF 1.0 has no capsule; its cylinder core keeps ROS tools happy.
                 MjtGeomBase::mjGEOM_CYLINDER | MjtGeomBase::mjGEOM_CAPSULE => {
-                    urdf_rs::Geometry::Cylinder {
-                        radius: s[0],
-                        length: 2.0 * s[1],
-                    }
+                    urdf_rs::Geometry::Cylinder { radius: s[0], length: 2.0 * s[1] }
                 }
                 _ => continue,
             };
@@ -82,18 +65,9 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
                     }),
                     texture: None,
                 };
-                visual.push(urdf_rs::Visual {
-                    name: None,
-                    origin,
-                    geometry,
-                    material: Some(material),
-                });
+                visual.push(urdf_rs::Visual { name: None, origin, geometry, material: Some(material) });
             } else if ggroup[g] == 3 {
-                collision.push(urdf_rs::Collision {
-                    name: None,
-                    origin,
-                    geometry,
-                });
+                collision.push(urdf_rs::Collision { name: None, origin, geometry });
             }
         }
         let inertia = m.body_inertia()[b];
@@ -101,9 +75,7 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
             name: link_name.clone(),
             inertial: urdf_rs::Inertial {
                 origin: urdf_pose(m.body_ipos()[b], m.body_iquat()[b]),
-                mass: urdf_rs::Mass {
-                    value: m.body_mass()[b],
-                },
+                mass: urdf_rs::Mass { value: m.body_mass()[b] },
                 inertia: urdf_rs::Inertia {
                     ixx: inertia[0],
                     iyy: inertia[1],
@@ -120,27 +92,16 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
             continue;
         }
         let origin = urdf_pose(m.body_pos()[b], m.body_quat()[b]);
-        let parent_link = urdf_rs::LinkName {
-            link: name_of(m, MjtObjBase::mjOBJ_BODY, parent[b] as usize),
-        };
-        let hinge = (0..m.ffi().njnt as usize)
-            .find(|&j| jbody[j] as usize == b && jtype[j] == MjtJoint::mjJNT_HINGE);
+        let parent_link = urdf_rs::LinkName { link: name_of(m, MjtObjBase::mjOBJ_BODY, parent[b] as usize) };
+        let hinge = (0..m.ffi().njnt as usize).find(|&j| jbody[j] as usize == b && jtype[j] == MjtJoint::mjJNT_HINGE);
         let joint = match hinge {
             Some(j) => {
                 let jname = name_of(m, MjtObjBase::mjOBJ_JOINT, j);
-                let arm_slot = scene
-                    .index
-                    .arm_qpos
-                    .iter()
-                    .position(|&a| a == m.jnt_qposadr()[j] as usize);
-                let velocity = arm_slot
-                    .map(|i| scene.index.arm_velocity_limit[i])
-                    .unwrap_or(HAND_VELOCITY_LIMIT);
-                let effort = if jfrc[j][1] > 0.0 {
-                    jfrc[j][1]
-                } else {
-                    actuator_effort(m, j)
-                };
+                let arm_slot = scene.index.arm_qpos.iter().position(|&a| a == m.jnt_qposadr()[j] as usize);
+                let velocity = arm_slot.map(|i| scene.index.arm_velocity_limit[i]).unwrap_or(HAND_VELOCITY_LIMIT);
+                let mimic_of = jname.ends_with("f2_knuckle").then(|| jname.replace("f2_knuckle", "f1_knuckle"));
+                let driven = mimic_of.as_deref().and_then(|n| m.name_to_id(MjtObjBase::mjOBJ_JOINT, n)).unwrap_or(j);
+                let effort = if jfrc[j][1] > 0.0 { jfrc[j][1] } else { actuator_effort(m, driven) };
                 let mimic = jname.ends_with("f2_knuckle").then(|| urdf_rs::Mimic {
                     joint: jname.replace("f2_knuckle", "f1_knuckle"),
                     multiplier: Some(1.0),
@@ -152,9 +113,7 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
                     origin,
                     parent: parent_link,
                     child: urdf_rs::LinkName { link: link_name },
-                    axis: urdf_rs::Axis {
-                        xyz: urdf_rs::Vec3(jaxis[j]),
-                    },
+                    axis: urdf_rs::Axis { xyz: urdf_rs::Vec3(jaxis[j]) },
                     limit: urdf_rs::JointLimit {
                         lower: jrange[j][0],
                         upper: jrange[j][1],
@@ -187,23 +146,14 @@ pub fn robot(scene: &Scene) -> urdf_rs::Robot {
         };
         joints.push(joint);
     }
-    urdf_rs::Robot {
-        name: "kuka_lwr4_sdh".into(),
-        version: None,
-        links,
-        joints,
-        materials: vec![],
-    }
+    urdf_rs::Robot { name: "kuka_lwr4_sdh".into(), version: None, links, joints, materials: vec![] }
 }
 
 /// Force limit of the actuator driving joint `j` (hand joints), or 0.
 fn actuator_effort(m: &MjModel, j: usize) -> f64 {
     let trn = m.actuator_trnid();
     let range = m.actuator_forcerange();
-    (0..m.ffi().nu as usize)
-        .find(|&a| trn[a][0] as usize == j)
-        .map(|a| range[a][1])
-        .unwrap_or(0.0)
+    (0..m.ffi().nu as usize).find(|&a| trn[a][0] as usize == j).map(|a| range[a][1]).unwrap_or(0.0)
 }
 
 /// Writes the URDF text.

@@ -26,11 +26,7 @@ fn main() -> ExitCode {
         "bench" => setup().and_then(|_| run_bench(&rest)),
         _ => {
             eprintln!("usage: cargo xtask <setup|run|test|bench> [args]");
-            return if task == "help" {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::from(2)
-            };
+            return if task == "help" { ExitCode::SUCCESS } else { ExitCode::from(2) };
         }
     };
     match result {
@@ -43,26 +39,18 @@ fn main() -> ExitCode {
 }
 
 fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("xtask lives in the workspace")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
 }
 
 fn project_link_dir() -> PathBuf {
-    workspace_root()
-        .join(".mujoco")
-        .join(MUJOCO_VERSION)
-        .join("lib")
+    workspace_root().join(".mujoco").join(MUJOCO_VERSION).join("lib")
 }
 
 /// Returns the directory holding `libmujoco.so`, provisioning the project-local copy if needed.
 fn setup() -> Result<PathBuf, String> {
     let own = project_link_dir();
     // `.cargo/config.toml` sets the variable to the project-local folder unless the user set it.
-    let wanted = env::var_os(LINK_DIR_VAR)
-        .map(PathBuf::from)
-        .unwrap_or_else(|| own.clone());
+    let wanted = env::var_os(LINK_DIR_VAR).map(PathBuf::from).unwrap_or_else(|| own.clone());
     if wanted != own {
         let lib = wanted.join("libmujoco.so");
         return if lib.exists() {
@@ -74,9 +62,7 @@ fn setup() -> Result<PathBuf, String> {
             ))
         };
     }
-    if own.join("libmujoco.so").exists()
-        && own.join(format!("libmujoco.so.{MUJOCO_VERSION}")).exists()
-    {
+    if own.join("libmujoco.so").exists() && own.join(format!("libmujoco.so.{MUJOCO_VERSION}")).exists() {
         return Ok(own);
     }
     provision(&own)?;
@@ -101,44 +87,23 @@ fn provision(link_dir: &Path) -> Result<(), String> {
     let python = find_python()?;
     let root = link_dir.parent().expect("lib has a parent");
     let wheel_dir = root.join("wheel");
-    fs::create_dir_all(&wheel_dir)
-        .map_err(|e| format!("cannot create {}: {e}", wheel_dir.display()))?;
-    eprintln!(
-        "xtask: downloading mujoco=={MUJOCO_VERSION} from PyPI into {}",
-        wheel_dir.display()
-    );
+    fs::create_dir_all(&wheel_dir).map_err(|e| format!("cannot create {}: {e}", wheel_dir.display()))?;
+    eprintln!("xtask: downloading mujoco=={MUJOCO_VERSION} from PyPI into {}", wheel_dir.display());
     let status = Command::new(&python)
-        .args([
-            "-m",
-            "pip",
-            "download",
-            "--quiet",
-            "--no-deps",
-            "--only-binary=:all:",
-        ])
+        .args(["-m", "pip", "download", "--quiet", "--no-deps", "--only-binary=:all:"])
         .arg(format!("mujoco=={MUJOCO_VERSION}"))
         .arg("-d")
         .arg(&wheel_dir)
         .status()
         .map_err(|e| format!("cannot run {python} -m pip: {e}"))?;
     if !status.success() {
-        return Err(format!(
-            "pip could not download mujoco=={MUJOCO_VERSION} (is PyPI reachable?)"
-        ));
+        return Err(format!("pip could not download mujoco=={MUJOCO_VERSION} (is PyPI reachable?)"));
     }
     let wheel = fs::read_dir(&wheel_dir)
         .map_err(|e| e.to_string())?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| {
-            p.extension().is_some_and(|x| x == "whl")
-                && p.to_string_lossy().contains(MUJOCO_VERSION)
-        })
-        .ok_or_else(|| {
-            format!(
-                "no mujoco {MUJOCO_VERSION} wheel in {}",
-                wheel_dir.display()
-            )
-        })?;
+        .find(|p| p.extension().is_some_and(|x| x == "whl") && p.to_string_lossy().contains(MUJOCO_VERSION))
+        .ok_or_else(|| format!("no mujoco {MUJOCO_VERSION} wheel in {}", wheel_dir.display()))?;
     // The wheel is a zip: take the shared library and the headers, nothing else.
     let script = r#"
 import sys, zipfile, os, shutil
@@ -166,10 +131,7 @@ with zipfile.ZipFile(wheel) as z:
         .map_err(|e| format!("cannot run {python}: {e}"))?;
     let real = link_dir.join(format!("libmujoco.so.{MUJOCO_VERSION}"));
     if !status.success() || !real.exists() {
-        return Err(format!(
-            "the wheel {} holds no libmujoco.so.{MUJOCO_VERSION}",
-            wheel.display()
-        ));
+        return Err(format!("the wheel {} holds no libmujoco.so.{MUJOCO_VERSION}", wheel.display()));
     }
     let link = link_dir.join("libmujoco.so");
     let _ = fs::remove_file(&link);
@@ -186,28 +148,13 @@ fn cargo() -> Command {
 }
 
 fn check(mut cmd: Command, what: &str) -> Result<(), String> {
-    let status = cmd
-        .status()
-        .map_err(|e| format!("cannot start {what}: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("{what} failed ({status})"))
-    }
+    let status = cmd.status().map_err(|e| format!("cannot start {what}: {e}"))?;
+    if status.success() { Ok(()) } else { Err(format!("{what} failed ({status})")) }
 }
 
 fn run_main_job(extra: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
-    cmd.args([
-        "run",
-        "--release",
-        "--bin",
-        "grasp-testbed",
-        "--",
-        "scene",
-        "--scenario",
-        "scenarios/paper.toml",
-    ]);
+    cmd.args(["run", "--release", "--bin", "grasp-testbed", "--", "scene", "--scenario", "scenarios/paper.toml"]);
     cmd.args(extra);
     check(cmd, "the main job")
 }
