@@ -6,8 +6,11 @@
 //! [`models`] are shared by all stages and know nothing of MuJoCo.
 #![warn(missing_docs)]
 
+pub mod bop;
 pub mod cli;
 pub mod experiment;
 pub mod geometry;
+pub mod metrics;
 pub mod models;
+pub mod render;
 pub mod sim;

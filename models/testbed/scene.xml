@@ -27,7 +27,7 @@
   <asset>
     <model name="lwr4" file="../kuka_lwr4/lwr4.xml"/>
     <texture name="floor" type="2d" builtin="checker" rgb1="0.35 0.36 0.38" rgb2="0.30 0.31 0.33" width="256" height="256"/>
-    <material name="floor" texture="floor" texrepeat="6 6"/>
+    <material name="floor" texture="floor" texrepeat="6 6" rgba="0.42 0.43 0.45 1"/>
   </asset>
 
   <worldbody>

@@ -6,6 +6,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod dataset;
+pub mod render;
 pub mod scene;
 
 /// Simulated grasp experiments: a Kuka LWR 4+ with an SDH hand, two cameras, 6D pose from 2D silhouettes.
@@ -25,7 +27,11 @@ pub struct Cli {
 pub enum Command {
     /// Summarise a scenario's scene (arm, hand, taxels, cameras, objects); export MJCF or URDF.
     Scene(scene::SceneArgs),
-    /// Benchmarks (simulation speed).
+    /// Render RGB, depth, segmentation and masks from both cameras.
+    Render(render::RenderArgs),
+    /// Write a BOP-format dataset.
+    Dataset(dataset::DatasetArgs),
+    /// Benchmarks (simulation, rendering).
     Bench(bench::BenchArgs),
 }
 
@@ -34,6 +40,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let models = cli.models.unwrap_or_else(crate::sim::compose::default_models_dir);
     match cli.command {
         Command::Scene(a) => scene::run(a, &models),
+        Command::Render(a) => render::run(a, &models),
+        Command::Dataset(a) => dataset::run(a, &models),
         Command::Bench(a) => bench::run(a, &models),
     }
 }

@@ -1,0 +1,57 @@
+//! `grasp-testbed dataset`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::Args;
+
+use crate::experiment::dataset::{PoseMode, write_dataset};
+use crate::experiment::{Scenario, setup};
+
+/// Write a BOP-format dataset of the scenario's objects seen by both cameras.
+///
+/// Layout (thodan/bop_toolkit): `OUT/models/obj_XXXXXX.ply` (mm) and `models_info.json`;
+/// `OUT/test/000001/` is camera 1 and `OUT/test/000002/` camera 2, each with
+/// `scene_camera.json`, `scene_gt.json`, `scene_gt_info.json`, `rgb/`, `depth/`, `mask/`,
+/// `mask_visib/`. The same im_id in both scenes is the same instant. One object per image;
+/// im_ids run object by object.
+///
+/// Example: `grasp-testbed dataset --scenario scenarios/paper.toml --scenes 20 --pose-mode free --seed 1 --out out/bop`
+#[derive(Args, Debug)]
+pub struct DatasetArgs {
+    /// Scenario file (objects, cameras, placement).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Images per object.
+    #[arg(long, default_value_t = 20)]
+    pub scenes: usize,
+    /// How poses are drawn.
+    #[arg(long, value_enum, default_value = "free")]
+    pub pose_mode: PoseMode,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output dataset folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs the subcommand.
+pub fn run(args: DatasetArgs, models: &Path) -> anyhow::Result<ExitCode> {
+    let scenario = Scenario::load(&args.scenario)?;
+    if args.scenes == 0 {
+        anyhow::bail!("--scenes must be at least 1");
+    }
+    let objects = setup::build_objects(&scenario)?;
+    let scene = Arc::new(setup::build_scene(&scenario, objects, models)?);
+    let summary = write_dataset(&scenario, scene, args.scenes, args.pose_mode, args.seed, &args.out)?;
+    println!(
+        "wrote {} images per camera of {} objects to {} ({} camera views with the object out of view)",
+        summary.images,
+        summary.objects.len(),
+        summary.path.display(),
+        summary.empty_masks
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,17 @@
+//! Pose-error metrics, as in the BOP toolkit (`bop_toolkit_lib/pose_error.py`), and summaries
+//! of their per-object results.
+//!
+//! Poses map the model frame to the camera (or world) frame; units are SI (metres, radians),
+//! except MSPD in pixels.
+//!
+//! - [`pose_error`]: [`add`] (ADD), [`adds`] (ADD-S over a [`NearestNeighbours`] tree built once
+//!   per model; [`adds_brute`] is the O(n²) reference), [`mssd`], [`mspd`],
+//!   [`translation_error`] and [`rotation_error`].
+//! - [`summary`]: [`Stats`] (n, mean, population std, median), [`success_rate`] at a
+//!   threshold, and [`wilson_interval`] for that rate.
+
+pub mod pose_error;
+pub mod summary;
+
+pub use pose_error::{NearestNeighbours, add, adds, adds_brute, mspd, mssd, rotation_error, translation_error};
+pub use summary::{Stats, Z_95, success_rate, wilson_interval};
