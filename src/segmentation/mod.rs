@@ -1,0 +1,1 @@
+//! Segmentation front end (being written).
