@@ -32,15 +32,18 @@ pub struct BenchArgs {
 pub enum BenchKind {
     /// Steps per second and real-time factor of the full scene (arm, hand, taxels, one object), one core.
     Sim,
+    /// Time to render one camera of the full scene at its resolution: depth + segmentation, and with RGB.
+    Render,
 }
 
 /// Runs the subcommand.
 pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
-    let which = if args.which.is_empty() { vec![BenchKind::Sim] } else { args.which.clone() };
+    let which = if args.which.is_empty() { vec![BenchKind::Sim, BenchKind::Render] } else { args.which.clone() };
     let scenario = Scenario::load(&args.scenario)?;
     for kind in which {
         match kind {
             BenchKind::Sim => bench_sim(&scenario, models, args.seconds)?,
+            BenchKind::Render => bench_render(&scenario, models)?,
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -96,4 +99,68 @@ fn resting_pose(scene: &Scene) -> Pose {
     let obj = &scene.spec.objects[0].0;
     let (lo, _) = obj.bounds();
     Pose::translation(0.0, 0.0, -lo.z + 0.002)
+}
+
+/// Runs `f` on a pool of `threads` threads.
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool").install(f)
+}
+
+/// Median wall time of `reps` calls, milliseconds.
+pub fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut times: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    times[times.len() / 2]
+}
+
+fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
+    use crate::render::{Outputs, SceneRenderer};
+    let objects = setup::build_objects(scenario)?;
+    let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    println!("bench render: full scene (table, arm, hand, one object), median of 30 frames, {cpus} cores available");
+    println!(
+        "{:<8} {:<6} {:>16} {:>16} {:>16} {:>16}",
+        "object",
+        "camera",
+        "depth+seg 1 core",
+        format!("depth+seg {cpus} cores"),
+        "+RGB 1 core",
+        format!("+RGB {cpus} cores")
+    );
+    for obj in objects.into_iter().filter(|o| o.name == "cup" || o.name == "plate") {
+        let name = obj.name.clone();
+        let scene = Arc::new(setup::build_scene(scenario, vec![obj], models)?);
+        let mut sim = Sim::new(scene.clone());
+        sim.set_object_pose(0, &resting_pose(&scene));
+        sim.forward();
+        let renderer = SceneRenderer::new(&scene);
+        for cam in 0..scene.cameras().len() {
+            let mut row = Vec::new();
+            for rgb in [false, true] {
+                for threads in [1, cpus] {
+                    row.push(on_threads(threads, || {
+                        median_ms(30, || {
+                            std::hint::black_box(renderer.render(&sim, cam, Outputs { rgb }).expect("camera"));
+                        })
+                    }));
+                }
+            }
+            println!(
+                "{:<8} {:<6} {:>13.2} ms {:>13.2} ms {:>13.2} ms {:>13.2} ms",
+                name,
+                scene.cameras()[cam].name,
+                row[0],
+                row[1],
+                row[2],
+                row[3]
+            );
+        }
+    }
+    Ok(())
 }

@@ -245,7 +245,8 @@ pub fn bbox(mask: &[bool], width: usize) -> [i64; 4] {
     if x1 < 0 { [-1, -1, -1, -1] } else { [x0, y0, x1 - x0 + 1, y1 - y0 + 1] }
 }
 
-fn gt_info(all: &[bool], visib: &[bool], frame: &Frame) -> GtInfo {
+/// BOP `scene_gt_info` entry from the full and visible masks of one object.
+pub fn gt_info(all: &[bool], visib: &[bool], frame: &Frame) -> GtInfo {
     let count = |m: &[bool]| m.iter().filter(|&&v| v).count() as u64;
     let px_all = count(all);
     let px_visib = count(visib);

@@ -1,5 +1,6 @@
 //! The integration tests, one binary (as ripgrep's `tests/tests.rs`), grouped by area.
 
+mod cameras;
 mod common;
 mod foundation;
 mod scenario_errors;
