@@ -1,29 +1,27 @@
-use grasp_testbed::experiment::{Scenario, setup};
-use grasp_testbed::geometry::Pose;
-use grasp_testbed::render::*;
-use grasp_testbed::sim::Sim;
 use std::sync::Arc;
+use grasp_testbed::experiment::{Scenario, setup, evaluate::synthetic_samples};
+use grasp_testbed::estimator::*;
+use grasp_testbed::segmentation::NoiseModel;
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let want: u32 = args[1].parse().unwrap();
     let sc = Scenario::load(std::path::Path::new("scenarios/paper.toml")).unwrap();
-    let objs = setup::build_objects(&sc).unwrap();
-    let cup = objs.into_iter().find(|o| o.name == "cup").unwrap();
-    let scene =
-        Arc::new(setup::build_scene(&sc, vec![cup], &grasp_testbed::sim::compose::default_models_dir()).unwrap());
-    let mut sim = Sim::new(scene.clone());
-    sim.set_object_pose(0, &Pose::new(nalgebra::Vector3::new(0.0, 0.0, 0.048), nalgebra::Vector3::new(0.0, 0.0, 0.5)));
-    sim.forward();
-    let r = SceneRenderer::new(&scene);
-    for cam in 0..2 {
-        let t = std::time::Instant::now();
-        let f = r.render(&sim, cam, Outputs { rgb: true }).unwrap();
-        println!("rgb render {:?}", t.elapsed());
-        let t = std::time::Instant::now();
-        for _ in 0..10 {
-            std::hint::black_box(r.render(&sim, cam, Outputs { rgb: false }).unwrap());
-        }
-        println!("depth+seg render {:?}", t.elapsed() / 10);
-        io::write_rgb(&f, std::path::Path::new(&format!("/tmp/cam{}.png", cam + 1))).unwrap();
-        let n = f.seg.iter().filter(|&&s| s == 100).count();
-        println!("object pixels {n}");
+    let scene = Arc::new(setup::build_scene(&sc, setup::build_objects(&sc).unwrap(), &grasp_testbed::sim::compose::default_models_dir()).unwrap());
+    let samples = synthetic_samples(&scene, 20, 1, &NoiseModel::perfect()).unwrap();
+    let s = samples.iter().find(|s| s.im_id == want).unwrap();
+    let obj = scene.spec.objects[(s.obj_id - 1) as usize].0.clone();
+    let model = EstimatorModel::from_object(&obj);
+    for (c, m) in s.masks.iter().enumerate() {
+        println!("cam{} area {} bbox {:?} centroid {:?}", c+1, m.area(), m.bbox(), m.centroid());
+        grasp_testbed::render::io::write_mask(&m.data, m.width, m.height, std::path::Path::new(&format!("/tmp/dbg_mask{}.png", c+1))).unwrap();
+    }
+    println!("gt cam1 {:?}", s.gt_cam1_from_model.translation.vector.transpose());
+    let est = Estimator::new(model, &s.cameras[0], EstimatorConfig::default(), None).unwrap();
+    let cams: Vec<_> = s.cameras.iter().collect();
+    let obs: Vec<_> = s.masks.iter().zip(&s.cameras).enumerate().map(|(i,(m,c))| observe::observe(m, c, 360, i).unwrap()).collect();
+    let hyps = refine::hypotheses(&est, &cams, &obs);
+    for h in hyps.iter().take(8) {
+        let p = s.cameras[0].camera_from_world * h.world_from_model;
+        println!("hyp tmpl {} theta3 {:.2} cost {:.3} t {:?}", h.template, h.theta3, h.cost, p.translation.vector.transpose());
     }
 }

@@ -7,6 +7,7 @@
 #![warn(missing_docs)]
 
 pub mod bop;
+pub mod estimator;
 pub mod cli;
 pub mod experiment;
 pub mod geometry;

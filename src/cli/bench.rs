@@ -34,16 +34,23 @@ pub enum BenchKind {
     Sim,
     /// Time to render one camera of the full scene at its resolution: depth + segmentation, and with RGB.
     Render,
+    /// Pose estimation per object: paper method (1 camera) and refined (2 cameras), template build.
+    Estimate,
 }
 
 /// Runs the subcommand.
 pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
-    let which = if args.which.is_empty() { vec![BenchKind::Sim, BenchKind::Render] } else { args.which.clone() };
+    let which = if args.which.is_empty() {
+        vec![BenchKind::Sim, BenchKind::Render, BenchKind::Estimate]
+    } else {
+        args.which.clone()
+    };
     let scenario = Scenario::load(&args.scenario)?;
     for kind in which {
         match kind {
             BenchKind::Sim => bench_sim(&scenario, models, args.seconds)?,
             BenchKind::Render => bench_render(&scenario, models)?,
+            BenchKind::Estimate => bench_estimate(&scenario, models)?,
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -161,6 +168,59 @@ fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
                 row[3]
             );
         }
+    }
+    Ok(())
+}
+
+fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
+    use crate::estimator::{CameraView, Estimator, EstimatorConfig, EstimatorModel, Method};
+    use crate::experiment::evaluate::synthetic_samples;
+    use crate::segmentation::NoiseModel;
+    let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let scene = Arc::new(setup::build_scene(scenario, setup::build_objects(scenario)?, models)?);
+    let samples = synthetic_samples(&scene, 10, 7, &NoiseModel::perfect()).map_err(anyhow::Error::msg)?;
+    println!(
+        "bench estimate: 1024×736 masks, 200 templates, median over 10 free poses per object (template build: median of 3, no cache)"
+    );
+    println!(
+        "{:<8} {:>12} {:>14} {:>14} {:>16} {:>16}",
+        "object",
+        "build 1 core",
+        "paper 1 cam 1c",
+        format!("paper 1 cam {cpus}c"),
+        "refined 2 cam 1c",
+        format!("refined 2 cam {cpus}c")
+    );
+    for (i, obj) in scene.objects().enumerate() {
+        let model = EstimatorModel::from_object(obj);
+        let cam1 = &samples[i * 10].cameras[0];
+        let build = on_threads(1, || {
+            median_ms(3, || {
+                std::hint::black_box(
+                    Estimator::new(model.clone(), cam1, EstimatorConfig::default(), None).expect("templates"),
+                );
+            })
+        });
+        let mut row = vec![build];
+        for (method, cams) in [(Method::Paper, 1usize), (Method::Refined, 2)] {
+            let est = Estimator::new(model.clone(), cam1, EstimatorConfig { method, ..Default::default() }, None)?;
+            for threads in [1, cpus] {
+                let mut k = 0;
+                row.push(on_threads(threads, || {
+                    median_ms(10, || {
+                        let s = &samples[i * 10 + k % 10];
+                        k += 1;
+                        let views: Vec<CameraView> =
+                            (0..cams).map(|c| CameraView { camera: &s.cameras[c], mask: &s.masks[c] }).collect();
+                        std::hint::black_box(est.estimate(&views).ok());
+                    })
+                }));
+            }
+        }
+        println!(
+            "{:<8} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms",
+            obj.name, row[0], row[1], row[2], row[3], row[4]
+        );
     }
     Ok(())
 }

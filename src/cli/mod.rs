@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod dataset;
+pub mod eval;
 pub mod render;
 pub mod scene;
 
@@ -31,6 +32,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Write a BOP-format dataset.
     Dataset(dataset::DatasetArgs),
+    /// Evaluate the pose estimator (BOP datasets or the paper's synthetic protocol).
+    Eval(eval::EvalArgs),
     /// Benchmarks (simulation, rendering).
     Bench(bench::BenchArgs),
 }
@@ -42,6 +45,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Scene(a) => scene::run(a, &models),
         Command::Render(a) => render::run(a, &models),
         Command::Dataset(a) => dataset::run(a, &models),
+        Command::Eval(a) => eval::run(a, &models),
         Command::Bench(a) => bench::run(a, &models),
     }
 }

@@ -1,6 +1,7 @@
 //! Experiments: scenarios and the scenes they describe.
 
 pub mod dataset;
+pub mod evaluate;
 pub mod placement;
 pub mod scenario;
 pub mod setup;

@@ -27,8 +27,11 @@ pub const BOTTLE_PROFILE: &[(f64, f64)] = &[
     (0.0, 0.210),
 ];
 
-/// Cup: 82 mm outer diameter, 95 mm tall, 5 mm wall, 8 mm base.
-pub const CUP_OUTER_RADIUS: f64 = 0.041;
+/// Cup: tapered like most cups, 84 mm across the rim and 70 mm at the foot, 95 mm tall,
+/// 5 mm wall, 8 mm base.
+pub const CUP_OUTER_RADIUS: f64 = 0.042;
+/// Outer radius at the foot.
+pub const CUP_FOOT_RADIUS: f64 = 0.035;
 /// Cup height.
 pub const CUP_HEIGHT: f64 = 0.095;
 /// Cup wall thickness.
@@ -181,10 +184,28 @@ fn plate_parts() -> Vec<TriMesh> {
     parts
 }
 
+/// Outer radius of the cup at height `z`.
+fn cup_radius(z: f64) -> f64 {
+    CUP_FOOT_RADIUS + (CUP_OUTER_RADIUS - CUP_FOOT_RADIUS) * z / CUP_HEIGHT
+}
+
+/// The cup's profile (r, z), axis to axis: outer wall, rim, inner wall, inner floor.
+fn cup_profile() -> [(f64, f64); 6] {
+    let (h, w, b) = (CUP_HEIGHT, CUP_WALL, CUP_BASE);
+    [
+        (0.0, 0.0),
+        (CUP_FOOT_RADIUS, 0.0),
+        (CUP_OUTER_RADIUS, h),
+        (CUP_OUTER_RADIUS - w, h),
+        (cup_radius(b) - w, b),
+        (0.0, b),
+    ]
+}
+
 fn cup_parts() -> Vec<TriMesh> {
-    let (r, h, w, b) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL, CUP_BASE);
-    let mut parts = vec![revolved_sector(&[(0.0, 0.0), (r, 0.0), (r, b), (0.0, b)], 0, 1)];
-    let wall = [(r - w, b), (r, b), (r, h), (r - w, h)];
+    let (h, w, b) = (CUP_HEIGHT, CUP_WALL, CUP_BASE);
+    let mut parts = vec![revolved_sector(&[(0.0, 0.0), (CUP_FOOT_RADIUS, 0.0), (cup_radius(b), b), (0.0, b)], 0, 1)];
+    let wall = [(cup_radius(b) - w, b), (cup_radius(b), b), (CUP_OUTER_RADIUS, h), (CUP_OUTER_RADIUS - w, h)];
     parts.extend((0..RIM_SECTORS).map(|k| revolved_sector(&wall, k, RIM_SECTORS)));
     // Handle: hulls of consecutive path segments, each a short straight tube piece.
     let path = cup_handle_path();
@@ -208,12 +229,13 @@ fn cup_handle_path() -> Vec<Point3<f64>> {
 }
 
 fn handle_path(n: usize) -> Vec<Point3<f64>> {
-    let (r, h, w) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL);
+    let (h, w) = (CUP_HEIGHT, CUP_WALL);
     let zc = 0.5 * h + 0.003;
     (0..=n)
         .map(|i| {
             let s = -0.25 + (PI + 0.5) * i as f64 / n as f64;
-            Point3::new(r - 0.5 * w + CUP_HANDLE_REACH * s.sin().max(-0.2), 0.0, zc + CUP_HANDLE_HALF_HEIGHT * s.cos())
+            let z = zc + CUP_HANDLE_HALF_HEIGHT * s.cos();
+            Point3::new(cup_radius(z) - 0.5 * w + CUP_HANDLE_REACH * s.sin().max(-0.2), 0.0, z)
         })
         .collect()
 }
@@ -335,9 +357,7 @@ pub fn tube(path: &[Point3<f64>], radius: f64, sides: usize) -> TriMesh {
 }
 
 fn cup() -> TriMesh {
-    let (r, h, w, b) = (CUP_OUTER_RADIUS, CUP_HEIGHT, CUP_WALL, CUP_BASE);
-    let profile = [(0.0, 0.0), (r, 0.0), (r, h), (r - w, h), (r - w, b), (0.0, b)];
-    let mut body = lathe(&profile, SEGMENTS);
+    let mut body = lathe(&cup_profile(), SEGMENTS);
     // Handle on +x: a half-ellipse whose ends sink into the wall.
     body.append(&tube(&handle_path(24), CUP_HANDLE_RADIUS, 16));
     body

@@ -8,6 +8,7 @@ pub mod io;
 pub mod raster;
 pub mod scene;
 pub mod seg;
+pub mod silhouette;
 pub mod tessellate;
 
 pub use raster::{DrawItem, Frame, Lighting, Outputs, RenderMesh};

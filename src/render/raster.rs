@@ -30,6 +30,8 @@ pub struct RenderMesh {
     pub uvs: Option<Vec<[f32; 2]>>,
     /// Diffuse texture.
     pub texture: Option<Arc<Texture>>,
+    /// Closed, outward-facing surface: silhouettes may skip back faces.
+    pub closed: bool,
 }
 
 impl From<&TriMesh> for RenderMesh {
@@ -39,6 +41,7 @@ impl From<&TriMesh> for RenderMesh {
             triangles: m.triangles.clone(),
             uvs: m.uvs.clone(),
             texture: m.texture.clone(),
+            closed: m.boundary_edge_count() == 0 && m.mass_properties().volume > 0.0,
         }
     }
 }

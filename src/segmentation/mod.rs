@@ -1,1 +1,153 @@
-//! Segmentation front end (being written).
+//! Segmentation front end: from rendered segmentation ids to the binary silhouette and shape
+//! signature the pose estimator consumes.
+//!
+//! Entry points:
+//! - [`Segmenter`]: the front-end interface (labels → [`Mask`]). [`GroundTruthSegmenter`] is the
+//!   renderer's ground truth, optionally degraded by a [`NoiseModel`]; a learned front end will
+//!   implement the same trait.
+//! - [`Mask`] ([`mask`]): binary mask with area, centroid, bounding box, disk erosion/dilation
+//!   and IoU.
+//! - [`components()`] and [`largest_component`] ([`mod@components`]): 8-connected labelling.
+//! - [`outer_contour`] and [`polar_signature`] ([`contour`]): Suzuki–Abe outer border following
+//!   (OpenCV `findContours`, `RETR_EXTERNAL`, `CHAIN_APPROX_NONE`) and the polar shape
+//!   signature r(φ).
+//! - [`NoiseModel`] ([`noise`]): controlled segmentation errors, to study how segmentation
+//!   quality moves pose accuracy.
+//!
+//! Conventions: masks are row-major (pixel (x, y) at `y * width + x`), x right, y down, pixel
+//! centres at integer coordinates (OpenCV).
+
+pub mod components;
+pub mod contour;
+mod distance;
+pub mod mask;
+pub mod noise;
+
+pub use components::{Component, Labeling, components, label_components, largest_component};
+pub use contour::{outer_contour, polar_signature};
+pub use mask::Mask;
+pub use noise::NoiseModel;
+
+/// Errors of the segmentation front end.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SegmentationError {
+    /// The object has no pixel in the mask.
+    #[error("object {object_id} is not visible: {}", not_visible_reason(.erased_by_noise))]
+    NotVisible {
+        /// The segmentation id asked for.
+        object_id: u16,
+        /// True when the object had pixels but the noise model removed them all.
+        erased_by_noise: bool,
+    },
+    /// A pixel buffer whose length is not `width * height`.
+    #[error("{what} has {len} pixels but the image is {width}×{height}; the length must be width × height")]
+    SizeMismatch {
+        /// Which buffer ("labels", "mask data", "other mask").
+        what: &'static str,
+        /// Its length.
+        len: usize,
+        /// Expected width.
+        width: usize,
+        /// Expected height.
+        height: usize,
+    },
+}
+
+fn not_visible_reason(erased_by_noise: &bool) -> &'static str {
+    if *erased_by_noise {
+        "the segmentation noise model removed every pixel of its mask (reduce erosion)"
+    } else {
+        "no pixel of the segmentation image has its id"
+    }
+}
+
+/// The front-end interface: turns a rendered segmentation image into one object's silhouette.
+pub trait Segmenter {
+    /// The mask of `object_id` in `labels` (row-major, `width * height` ids).
+    ///
+    /// Errors when `labels` does not have `width * height` entries, or when the resulting mask
+    /// is empty (the object is not visible).
+    fn segment(
+        &self,
+        labels: &[u16],
+        width: usize,
+        height: usize,
+        object_id: u16,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<Mask, SegmentationError>;
+}
+
+/// The renderer's ground-truth segmentation, degraded by `noise` (none by default).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GroundTruthSegmenter {
+    /// Errors applied to the ground-truth mask.
+    pub noise: NoiseModel,
+}
+
+impl Segmenter for GroundTruthSegmenter {
+    fn segment(
+        &self,
+        labels: &[u16],
+        width: usize,
+        height: usize,
+        object_id: u16,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<Mask, SegmentationError> {
+        let truth = Mask::from_labels(labels, width, height, object_id)?;
+        if truth.area() == 0 {
+            return Err(SegmentationError::NotVisible { object_id, erased_by_noise: false });
+        }
+        let noisy = self.noise.apply(&truth, rng);
+        if noisy.area() == 0 {
+            return Err(SegmentationError::NotVisible { object_id, erased_by_noise: true });
+        }
+        Ok(noisy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn labels_with_box(w: usize, h: usize, id: u16) -> Vec<u16> {
+        (0..w * h).map(|i| if (10..30).contains(&(i % w)) && (5..25).contains(&(i / w)) { id } else { 1 }).collect()
+    }
+
+    #[test]
+    fn ground_truth_is_the_label_mask() {
+        let labels = labels_with_box(40, 30, 100);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let m = GroundTruthSegmenter::default().segment(&labels, 40, 30, 100, &mut rng).unwrap();
+        assert_eq!(m.area(), 400);
+        assert_eq!(m.bbox(), Some((10, 5, 29, 24)));
+    }
+
+    #[test]
+    fn absent_object_is_not_visible() {
+        let labels = labels_with_box(40, 30, 100);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let e = GroundTruthSegmenter::default().segment(&labels, 40, 30, 101, &mut rng).unwrap_err();
+        assert_eq!(e, SegmentationError::NotVisible { object_id: 101, erased_by_noise: false });
+        assert!(e.to_string().contains("not visible"), "{e}");
+    }
+
+    #[test]
+    fn noise_that_erases_everything_is_reported() {
+        let labels = labels_with_box(40, 30, 100);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let seg = GroundTruthSegmenter { noise: NoiseModel { erode_dilate_px: -15, ..NoiseModel::perfect() } };
+        let e = seg.segment(&labels, 40, 30, 100, &mut rng).unwrap_err();
+        assert_eq!(e, SegmentationError::NotVisible { object_id: 100, erased_by_noise: true });
+    }
+
+    #[test]
+    fn wrong_size_is_an_error() {
+        let labels = labels_with_box(40, 30, 100);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let e = GroundTruthSegmenter::default().segment(&labels, 41, 30, 100, &mut rng).unwrap_err();
+        assert_eq!(e, SegmentationError::SizeMismatch { what: "labels", len: 1200, width: 41, height: 30 });
+        assert!(e.to_string().contains("1200 pixels"), "{e}");
+    }
+}

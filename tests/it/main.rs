@@ -2,5 +2,6 @@
 
 mod cameras;
 mod common;
+mod motion;
 mod foundation;
 mod scenario_errors;

@@ -1,0 +1,170 @@
+//! `grasp-testbed eval`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Args;
+
+use crate::estimator::{EstimatorConfig, Method, TemplateParams};
+use crate::experiment::evaluate::{self, EstimatorPool, Report};
+use crate::experiment::{Scenario, setup};
+use crate::segmentation::NoiseModel;
+
+/// Evaluate the pose estimator on a BOP-format dataset or on the paper's synthetic protocol.
+///
+/// Prints per object ADD-S mean ± std, success at 10/15/20 % of the diameter, MSSD success
+/// at 10 %, median translation and rotation errors, and time per image.
+///
+/// Examples:
+///   `grasp-testbed eval --synthetic --scenes 100 --seed 1`
+///   `grasp-testbed eval --dataset out/bop --cameras 2 --method paper --results out/paper.csv`
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// A BOP-format dataset folder (ours, or single-camera ones such as LINEMOD).
+    #[arg(long, conflicts_with = "synthetic")]
+    pub dataset: Option<PathBuf>,
+    /// Generate the paper's synthetic protocol on the fly (free poses, both cameras).
+    #[arg(long)]
+    pub synthetic: bool,
+    /// Scenario for `--synthetic` (objects and cameras).
+    #[arg(long, default_value = "scenarios/paper.toml")]
+    pub scenario: PathBuf,
+    /// Images per object for `--synthetic`.
+    #[arg(long, default_value_t = 100)]
+    pub scenes: usize,
+    /// Seed for `--synthetic` and the noise model.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Cameras used: 1 (camera 1 alone) or 2.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub cameras: u8,
+    /// Estimation method.
+    #[arg(long, value_enum, default_value = "refined")]
+    pub method: Method,
+    /// Segmentation noise: perfect or realistic (about 2 px of boundary error).
+    #[arg(long, default_value = "perfect")]
+    pub noise: String,
+    /// Template views on the sphere.
+    #[arg(long, default_value_t = 200)]
+    pub views: usize,
+    /// Refined: template views kept as hypotheses.
+    #[arg(long, default_value_t = EstimatorConfig::default().top_views)]
+    pub top_views: usize,
+    /// Refined: hypotheses refined in 6 DoF.
+    #[arg(long, default_value_t = EstimatorConfig::default().refine_hypotheses)]
+    pub refine_hypotheses: usize,
+    /// Refined: refinement iterations.
+    #[arg(long, default_value_t = EstimatorConfig::default().refine_iterations)]
+    pub refine_iterations: usize,
+    /// Use `mask/` (full silhouettes) instead of `mask_visib/` for datasets.
+    #[arg(long)]
+    pub full_masks: bool,
+    /// Write a BOP results CSV here.
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Print every image's errors (scene, image, object, ADD-S, MSSD, te, re, confidence).
+    #[arg(long)]
+    pub per_image: bool,
+    /// Template cache folder.
+    #[arg(long, default_value = ".cache/templates")]
+    pub cache: PathBuf,
+}
+
+/// Runs the subcommand.
+pub fn run(args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
+    let noise = NoiseModel::from_name(&args.noise)
+        .with_context(|| format!("--noise '{}': allowed are perfect, realistic", args.noise))?;
+    let config = EstimatorConfig {
+        method: args.method,
+        templates: TemplateParams { views: args.views, ..Default::default() },
+        top_views: args.top_views,
+        refine_hypotheses: args.refine_hypotheses,
+        refine_iterations: args.refine_iterations,
+        ..Default::default()
+    };
+    let (samples, objects) = if let Some(dir) = &args.dataset {
+        evaluate::load_bop(dir, args.cameras as usize, None, !args.full_masks, &noise, args.seed)
+            .map_err(anyhow::Error::msg)?
+    } else if args.synthetic {
+        let scenario = Scenario::load(&args.scenario)?;
+        let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
+        let samples =
+            evaluate::synthetic_samples(&scene, args.scenes, args.seed, &noise).map_err(anyhow::Error::msg)?;
+        (samples, evaluate::scene_objects(&scene))
+    } else {
+        anyhow::bail!("give --dataset DIR or --synthetic");
+    };
+    let pool = EstimatorPool::new(config, Some(&args.cache));
+    let results = evaluate::evaluate(&samples, &objects, &pool, args.cameras as usize);
+    let report = evaluate::summarize(&results, &objects);
+    if let Some(path) = &args.results {
+        crate::bop::save_results_csv(path, &evaluate::result_rows(&results))?;
+        eprintln!("wrote {}", path.display());
+    }
+    if args.per_image {
+        for r in &results {
+            let name = objects.get(&r.obj_id).map(|o| o.name.as_str()).unwrap_or("?");
+            let d = objects.get(&r.obj_id).map(|o| o.model.diameter).unwrap_or(1.0);
+            match (r.adds_m, r.mssd_m, r.te_m, r.re_rad) {
+                (Some(a), Some(m), Some(t), Some(re)) => eprintln!(
+                    "{:06} {:06} {:<8} ADD-S {:6.2}%D MSSD {:6.2}%D te {:6.1} mm re {:6.1}° conf {:.3}",
+                    r.scene_id,
+                    r.im_id,
+                    name,
+                    100.0 * a / d,
+                    100.0 * m / d,
+                    t * 1e3,
+                    re.to_degrees(),
+                    r.score
+                ),
+                _ => eprintln!(
+                    "{:06} {:06} {:<8} refused: {}",
+                    r.scene_id,
+                    r.im_id,
+                    name,
+                    r.error.as_deref().unwrap_or("")
+                ),
+            }
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_table(&report, &args);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_table(r: &Report, args: &EvalArgs) {
+    println!("method {:?}, {} camera(s), noise {}, {} views", args.method, args.cameras, args.noise, args.views);
+    println!(
+        "{:<10} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>7}",
+        "object", "n", "ADD-S mm", "<10%D", "<15%D", "<20%D", "MSSD<10%", "te mm", "re °", "refused"
+    );
+    let row = |name: &str, s: &crate::experiment::evaluate::ObjectSummary| {
+        println!(
+            "{:<10} {:>5} {:>9.1} ± {:>6.1} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>8.1} {:>8.2} {:>7}",
+            name,
+            s.n,
+            s.adds_mean_m * 1e3,
+            s.adds_std_m * 1e3,
+            100.0 * s.success_10,
+            100.0 * s.success_15,
+            100.0 * s.success_20,
+            100.0 * s.mssd_success_10,
+            s.median_te_m * 1e3,
+            s.median_re_deg,
+            s.refused
+        )
+    };
+    for (name, s) in &r.objects {
+        row(name, s);
+    }
+    row("mean", &r.mean);
+    println!("time per image {:.2} ms (all cores)", r.time_per_image_s * 1e3);
+}

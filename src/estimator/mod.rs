@@ -1,0 +1,294 @@
+//! 6D pose and 3D reconstruction of a known object from its 2D silhouette in one or two
+//! calibrated cameras — "3D object reconstruction and 6D-pose estimation from 2D shape for
+//! robotic grasping of objects" (Wolnitza et al.), and a refined method that goes further.
+//!
+//! This module takes masks, cameras and an object model; it knows nothing of MuJoCo.
+//!
+//! Entry points:
+//! - [`Estimator::new`] builds (or loads from the cache) the model's templates ([`templates`]).
+//! - [`Estimator::estimate`] takes one [`CameraView`] per camera (camera 1 first) and returns an
+//!   [`Estimate`].
+//!
+//! The stages, one file each: [`views`] (view sphere, R_s), [`templates`] (offline silhouettes),
+//! [`shape`] (contour and polar signature), [`matching`] (θ3 by correlation), [`location`]
+//! (depth from area, R_c), [`paper`] (the paper's method), [`refine`] (beyond the paper).
+
+pub mod location;
+pub mod matching;
+pub mod model;
+pub mod observe;
+pub mod paper;
+pub mod refine;
+pub mod shape;
+pub mod templates;
+pub mod views;
+
+use std::path::Path;
+use std::time::Instant;
+
+pub use model::EstimatorModel;
+pub use templates::{TemplateParams, TemplateSet};
+
+use crate::geometry::{Camera, Pose};
+use crate::segmentation::Mask;
+
+/// Which method estimates the pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper, faithfully: best template in camera 1; with camera 2, its cost decides.
+    Paper,
+    /// Hypotheses with flips, silhouette scoring in all cameras, 6-DoF contour refinement.
+    Refined,
+}
+
+/// Estimator settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EstimatorConfig {
+    /// Method.
+    pub method: Method,
+    /// Template generation.
+    pub templates: TemplateParams,
+    /// Template views kept as hypotheses per camera (refined).
+    pub top_views: usize,
+    /// Hypotheses refined in 6 DoF (refined).
+    pub refine_hypotheses: usize,
+    /// Iterations of the contour refinement (refined).
+    pub refine_iterations: usize,
+    /// Below this silhouette agreement (mean IoU) an estimate is flagged low-confidence.
+    pub min_confidence: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            method: Method::Refined,
+            templates: TemplateParams::default(),
+            top_views: 6,
+            refine_hypotheses: 4,
+            refine_iterations: 15,
+            min_confidence: 0.8,
+        }
+    }
+}
+
+/// One camera's input: the camera (intrinsics and world-to-camera extrinsics) and the
+/// object's binary mask in its image.
+#[derive(Clone, Copy, Debug)]
+pub struct CameraView<'a> {
+    /// The camera.
+    pub camera: &'a Camera,
+    /// The object's mask, the camera's size.
+    pub mask: &'a Mask,
+}
+
+/// Errors of the estimator: bad input it cannot estimate from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EstimateError {
+    /// No camera given.
+    #[error("no camera view given (camera 1, and optionally camera 2)")]
+    NoViews,
+    /// A mask's size differs from its camera's image.
+    #[error("camera {}: mask is {}×{} but the image is {}×{}", camera + 1, mask.0, mask.1, image.0, image.1)]
+    MaskSize {
+        /// Camera index (0-based).
+        camera: usize,
+        /// Mask size.
+        mask: (usize, usize),
+        /// Image size.
+        image: (usize, usize),
+    },
+    /// The mask is empty.
+    #[error("camera {}: empty mask (the object is not visible)", camera + 1)]
+    EmptyMask {
+        /// Camera index (0-based).
+        camera: usize,
+    },
+    /// The segment is too small to describe a shape.
+    #[error("camera {}: segment of {area} px is smaller than the {min} px the estimator needs", camera + 1)]
+    SegmentTooSmall {
+        /// Camera index.
+        camera: usize,
+        /// Its area.
+        area: usize,
+        /// The minimum.
+        min: usize,
+    },
+    /// The segment covers most of the image: not an object on the table.
+    #[error("camera {}: segment of {area} px exceeds the plausible {max} px", camera + 1)]
+    SegmentTooLarge {
+        /// Camera index.
+        camera: usize,
+        /// Its area.
+        area: usize,
+        /// The maximum.
+        max: usize,
+    },
+    /// Camera 1's intrinsics differ from those the templates were made with.
+    #[error("camera 1's K or size differs from the templates' ({reason}); build the estimator for this camera")]
+    InconsistentCamera {
+        /// What differs.
+        reason: String,
+    },
+    /// A camera's K is unusable.
+    #[error("camera {}: {reason}", camera + 1)]
+    BadCamera {
+        /// Camera index.
+        camera: usize,
+        /// Why.
+        reason: String,
+    },
+    /// No template silhouette could be made (degenerate model).
+    #[error("the model has no usable template silhouettes")]
+    NoTemplates,
+}
+
+/// Wall times of one estimate, seconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Timings {
+    /// Checking the masks and describing their shapes.
+    pub observe_s: f64,
+    /// Template matching (and, for the paper with two cameras, camera-2 scoring).
+    pub match_s: f64,
+    /// Hypothesis scoring and refinement.
+    pub refine_s: f64,
+    /// Everything.
+    pub total_s: f64,
+}
+
+/// A pose hypothesis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    /// Template it came from.
+    pub template: usize,
+    /// Its in-plane angle θ3.
+    pub theta3: f64,
+    /// Object pose in the world.
+    pub world_from_model: Pose,
+    /// Its cost (lower is better).
+    pub cost: f64,
+}
+
+/// The result of an estimate.
+#[derive(Clone, Debug)]
+pub struct Estimate {
+    /// Object pose in camera 1's frame (the paper's P).
+    pub camera_from_model: Pose,
+    /// Object pose in the world (through camera 1's extrinsics).
+    pub world_from_model: Pose,
+    /// Confidence in [0, 1]: the silhouettes' mean IoU over the cameras.
+    pub confidence: f64,
+    /// The deciding cost of the chosen hypothesis.
+    pub cost: f64,
+    /// Template view index and its angles (θ1, θ2) and θ3, radians.
+    pub view: (usize, f64, f64, f64),
+    /// Why the result deserves less trust, if it does.
+    pub low_confidence: Vec<String>,
+    /// Wall times.
+    pub timings: Timings,
+}
+
+impl Estimate {
+    /// The reconstruction: the model point cloud in camera 1's frame.
+    pub fn reconstruction(&self, model: &EstimatorModel) -> Vec<nalgebra::Point3<f64>> {
+        model.points.iter().map(|p| self.camera_from_model * p).collect()
+    }
+}
+
+/// An estimator for one object model and one reference camera (camera 1).
+pub struct Estimator {
+    /// The model.
+    pub model: EstimatorModel,
+    /// Its templates for camera 1's intrinsics.
+    pub templates: TemplateSet,
+    /// Settings.
+    pub config: EstimatorConfig,
+    /// Whether the templates came from the cache.
+    pub templates_cached: bool,
+}
+
+impl Estimator {
+    /// Builds the templates (or loads them from `cache_dir`) for `camera1`'s intrinsics.
+    pub fn new(
+        model: EstimatorModel,
+        camera1: &Camera,
+        config: EstimatorConfig,
+        cache_dir: Option<&Path>,
+    ) -> Result<Estimator, EstimateError> {
+        camera1.validate().map_err(|reason| EstimateError::BadCamera { camera: 0, reason })?;
+        let (templates, templates_cached) = TemplateSet::load_or_build(&model, camera1, config.templates, cache_dir);
+        if templates.templates.is_empty() {
+            return Err(EstimateError::NoTemplates);
+        }
+        Ok(Estimator { model, templates, config, templates_cached })
+    }
+
+    /// Estimates the pose from one view (camera 1) or two (camera 1, camera 2).
+    pub fn estimate(&self, views: &[CameraView]) -> Result<Estimate, EstimateError> {
+        let start = Instant::now();
+        let cam1 = views.first().ok_or(EstimateError::NoViews)?.camera;
+        if cam1.k != self.templates.k || cam1.width != self.templates.width || cam1.height != self.templates.height {
+            return Err(EstimateError::InconsistentCamera {
+                reason: format!(
+                    "K {:?} {}×{} vs {:?} {}×{}",
+                    cam1.k.as_slice(),
+                    cam1.width,
+                    cam1.height,
+                    self.templates.k.as_slice(),
+                    self.templates.width,
+                    self.templates.height
+                ),
+            });
+        }
+        for (i, v) in views.iter().enumerate() {
+            v.camera.validate().map_err(|reason| EstimateError::BadCamera { camera: i, reason })?;
+        }
+        let samples = self.templates.params.samples;
+        let obs = views
+            .iter()
+            .enumerate()
+            .map(|(i, v)| observe::observe(v.mask, v.camera, samples, i))
+            .collect::<Result<Vec<_>, _>>()?;
+        let cams: Vec<&Camera> = views.iter().map(|v| v.camera).collect();
+        let t_obs = start.elapsed().as_secs_f64();
+        let (best, t_match) = match self.config.method {
+            Method::Paper => {
+                let c = paper::candidates(self, &cams, &obs);
+                (c.into_iter().next().ok_or(EstimateError::NoTemplates)?, start.elapsed().as_secs_f64() - t_obs)
+            }
+            Method::Refined => {
+                let hyps = refine::hypotheses(self, &cams, &obs);
+                let t_match = start.elapsed().as_secs_f64() - t_obs;
+                let refined: Vec<Candidate> = {
+                    use rayon::prelude::*;
+                    hyps.par_iter()
+                        .take(self.config.refine_hypotheses)
+                        .map(|h| refine::refine(self, &cams, &obs, h))
+                        .collect()
+                };
+                let best = refined
+                    .into_iter()
+                    .min_by(|a, b| a.cost.total_cmp(&b.cost).then(a.template.cmp(&b.template)))
+                    .ok_or(EstimateError::NoTemplates)?;
+                (best, t_match)
+            }
+        };
+        let confidence = 1.0 - refine::silhouette_cost(self, &cams, &obs, &best.world_from_model);
+        let mut low_confidence: Vec<String> = obs.iter().flat_map(|o| o.flags.iter().cloned()).collect();
+        if confidence < self.config.min_confidence {
+            low_confidence
+                .push(format!("silhouette agreement {confidence:.2} is below {:.2}", self.config.min_confidence));
+        }
+        let t = &self.templates.templates[best.template];
+        let total = start.elapsed().as_secs_f64();
+        Ok(Estimate {
+            camera_from_model: cam1.camera_from_world * best.world_from_model,
+            world_from_model: best.world_from_model,
+            confidence,
+            cost: best.cost,
+            view: (best.template, t.view.theta1, t.view.theta2, best.theta3),
+            low_confidence,
+            timings: Timings { observe_s: t_obs, match_s: t_match, refine_s: total - t_obs - t_match, total_s: total },
+        })
+    }
+}

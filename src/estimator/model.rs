@@ -1,0 +1,74 @@
+//! What the estimator knows of an object: its surface, point cloud, centre and symmetries.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use crate::geometry::TriMesh;
+use crate::models::{ObjectModel, Symmetries};
+use crate::render::RenderMesh;
+
+/// An object model as the estimator uses it (no MuJoCo, no physics).
+#[derive(Clone, Debug)]
+pub struct EstimatorModel {
+    /// Name.
+    pub name: String,
+    /// Surface used to render silhouettes.
+    pub mesh: RenderMesh,
+    /// Surface point cloud (reconstruction and metrics).
+    pub points: Vec<Point3<f64>>,
+    /// Centre of the bounding box: the point templates are rendered around.
+    pub center: Point3<f64>,
+    /// Diameter, metres.
+    pub diameter: f64,
+    /// Declared symmetries.
+    pub symmetries: Symmetries,
+    /// Principal axes of the point cloud (columns), for flip hypotheses.
+    pub principal_axes: Matrix3<f64>,
+    /// Content hash of the surface (template cache key).
+    pub hash: u64,
+}
+
+/// FNV-1a, 64 bit: a stable hash (unlike `DefaultHasher`) for cache keys.
+pub fn fnv1a(bytes: impl IntoIterator<Item = u8>, seed: u64) -> u64 {
+    let mut h = 0xcbf29ce484222325u64 ^ seed;
+    for b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+impl EstimatorModel {
+    /// From a built object model.
+    pub fn from_object(object: &ObjectModel) -> Self {
+        Self::from_mesh(&object.name, &object.mesh, object.points.clone(), object.symmetries.clone())
+    }
+
+    /// From a mesh and a point cloud on its surface.
+    pub fn from_mesh(name: &str, mesh: &TriMesh, points: Vec<Point3<f64>>, symmetries: Symmetries) -> Self {
+        let (lo, hi) = mesh.bounds();
+        let center = Point3::from((lo.coords + hi.coords) * 0.5);
+        let n = points.len().max(1) as f64;
+        let mean = points.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+        let cov = points.iter().fold(Matrix3::zeros(), |a, p| {
+            let d = p.coords - mean;
+            a + d * d.transpose()
+        }) / n;
+        let eig = cov.symmetric_eigen();
+        let bytes = mesh
+            .vertices
+            .iter()
+            .flat_map(|v| [v.x, v.y, v.z])
+            .flat_map(|c| c.to_le_bytes())
+            .chain(mesh.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()));
+        EstimatorModel {
+            name: name.into(),
+            mesh: RenderMesh::from(mesh),
+            diameter: mesh.diameter(),
+            points,
+            center,
+            symmetries,
+            principal_axes: eig.eigenvectors,
+            hash: fnv1a(bytes, 0),
+        }
+    }
+}

@@ -1,0 +1,460 @@
+//! Pose-estimation evaluation: BOP-format datasets (ours, LINEMOD, YCB-V) or the paper's
+//! synthetic protocol generated on the fly; errors per image first, scores afterwards (as
+//! BOP's `eval_bop19_pose.py`).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::dataset::image_rng;
+use super::placement::free_pose;
+use crate::bop::{self, ResultRow};
+use crate::estimator::{CameraView, Estimate, Estimator, EstimatorConfig, EstimatorModel};
+use crate::geometry::{Camera, Pose, TriMesh};
+use crate::metrics::pose_error::{NearestNeighbours, add, adds, mspd, mssd, rotation_error, translation_error};
+use crate::metrics::summary::{Stats, success_rate};
+use crate::models::{ObjectModel, Symmetries};
+use crate::render::{Outputs, SceneRenderer, seg};
+use crate::segmentation::{GroundTruthSegmenter, Mask, NoiseModel, Segmenter};
+use crate::sim::{Scene, Sim};
+
+/// One image to estimate: ground truth and the masks of each camera (camera 1 first).
+pub struct Sample {
+    /// BOP scene id (camera 1's scene).
+    pub scene_id: u32,
+    /// BOP image id.
+    pub im_id: u32,
+    /// Object id (1-based).
+    pub obj_id: u32,
+    /// Ground-truth pose in camera 1.
+    pub gt_cam1_from_model: Pose,
+    /// Cameras with world extrinsics (camera 1 first).
+    pub cameras: Vec<Camera>,
+    /// The object's mask per camera.
+    pub masks: Vec<Mask>,
+}
+
+/// Errors of one estimate against its ground truth (metres, radians, pixels).
+#[derive(Clone, Debug, Serialize)]
+pub struct SampleResult {
+    /// Scene id.
+    pub scene_id: u32,
+    /// Image id.
+    pub im_id: u32,
+    /// Object id.
+    pub obj_id: u32,
+    /// ADD-S, metres (`None` when the estimator refused the input).
+    pub adds_m: Option<f64>,
+    /// ADD, metres.
+    pub add_m: Option<f64>,
+    /// Symmetry-aware MSSD, metres.
+    pub mssd_m: Option<f64>,
+    /// Symmetry-aware MSPD in camera 1, pixels.
+    pub mspd_px: Option<f64>,
+    /// Translation error, metres.
+    pub te_m: Option<f64>,
+    /// Rotation error, radians.
+    pub re_rad: Option<f64>,
+    /// Confidence.
+    pub score: f64,
+    /// Seconds spent.
+    pub time_s: f64,
+    /// The estimate, camera 1 from model.
+    #[serde(skip)]
+    pub estimate: Option<Pose>,
+    /// Why the estimator refused, if it did.
+    pub error: Option<String>,
+}
+
+/// An object as the evaluation knows it.
+pub struct EvalObject {
+    /// Name.
+    pub name: String,
+    /// Estimator model.
+    pub model: EstimatorModel,
+    /// Point cloud for metrics.
+    pub nn: NearestNeighbours,
+    /// Symmetry transforms for MSSD/MSPD.
+    pub symmetry_transforms: Vec<Pose>,
+}
+
+impl EvalObject {
+    /// From an estimator model.
+    pub fn new(model: EstimatorModel) -> Self {
+        let symmetry_transforms = model.symmetries.transforms(36);
+        EvalObject { name: model.name.clone(), nn: NearestNeighbours::new(&model.points), model, symmetry_transforms }
+    }
+}
+
+/// Per-object summary, the paper-style table row.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ObjectSummary {
+    /// Images.
+    pub n: usize,
+    /// Mean ADD-S, metres (refused images excluded).
+    pub adds_mean_m: f64,
+    /// Std of ADD-S, metres.
+    pub adds_std_m: f64,
+    /// ADD-S < 10 % of the diameter (refused images count as failures).
+    pub success_10: f64,
+    /// ADD-S < 15 % D.
+    pub success_15: f64,
+    /// ADD-S < 20 % D.
+    pub success_20: f64,
+    /// MSSD < 10 % D.
+    pub mssd_success_10: f64,
+    /// Median translation error, metres.
+    pub median_te_m: f64,
+    /// Median rotation error, degrees.
+    pub median_re_deg: f64,
+    /// Images the estimator refused.
+    pub refused: usize,
+}
+
+/// The evaluation report.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    /// Per object name.
+    pub objects: BTreeMap<String, ObjectSummary>,
+    /// Mean over objects of each field.
+    pub mean: ObjectSummary,
+    /// Mean wall time per image, seconds.
+    pub time_per_image_s: f64,
+}
+
+/// Estimates every sample (in parallel; results in sample order) and scores it.
+pub fn evaluate(
+    samples: &[Sample],
+    objects: &BTreeMap<u32, EvalObject>,
+    estimators: &EstimatorPool,
+    cameras_used: usize,
+) -> Vec<SampleResult> {
+    samples
+        .par_iter()
+        .map(|s| {
+            let obj = &objects[&s.obj_id];
+            let n = cameras_used.min(s.cameras.len());
+            let views: Vec<CameraView> =
+                (0..n).map(|c| CameraView { camera: &s.cameras[c], mask: &s.masks[c] }).collect();
+            let t = std::time::Instant::now();
+            let result = estimators
+                .get(s.obj_id, &obj.model, &s.cameras[0])
+                .and_then(|e| e.estimate(&views).map_err(|e| e.to_string()));
+            let time_s = t.elapsed().as_secs_f64();
+            score_sample(s, obj, result, time_s)
+        })
+        .collect()
+}
+
+fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, String>, time_s: f64) -> SampleResult {
+    let base = SampleResult {
+        scene_id: s.scene_id,
+        im_id: s.im_id,
+        obj_id: s.obj_id,
+        adds_m: None,
+        add_m: None,
+        mssd_m: None,
+        mspd_px: None,
+        te_m: None,
+        re_rad: None,
+        score: 0.0,
+        time_s,
+        estimate: None,
+        error: None,
+    };
+    match result {
+        Err(e) => SampleResult { error: Some(e), ..base },
+        Ok(est) => {
+            let (e, g) = (&est.camera_from_model, &s.gt_cam1_from_model);
+            let pts = &obj.model.points;
+            SampleResult {
+                adds_m: Some(adds(&obj.nn, pts, e, g)),
+                add_m: Some(add(pts, e, g)),
+                mssd_m: Some(mssd(pts, e, g, &obj.symmetry_transforms)),
+                mspd_px: Some(mspd(pts, e, g, &obj.symmetry_transforms, &s.cameras[0].k)),
+                te_m: Some(translation_error(e, g)),
+                re_rad: Some(rotation_error(e, g)),
+                score: est.confidence,
+                estimate: Some(*e),
+                ..base
+            }
+        }
+    }
+}
+
+/// Builds the report from per-image results.
+pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) -> Report {
+    let mut per: BTreeMap<String, ObjectSummary> = BTreeMap::new();
+    for (id, obj) in objects {
+        let rs: Vec<&SampleResult> = results.iter().filter(|r| r.obj_id == *id).collect();
+        if rs.is_empty() {
+            continue;
+        }
+        let d = obj.model.diameter;
+        // A refused image counts as a failure: its error is +∞.
+        let errs = |f: fn(&SampleResult) -> Option<f64>| -> Vec<f64> {
+            rs.iter().map(|r| f(r).unwrap_or(f64::INFINITY)).collect()
+        };
+        let adds_all = errs(|r| r.adds_m);
+        let adds_ok: Vec<f64> = rs.iter().filter_map(|r| r.adds_m).collect();
+        let st = Stats::new(&adds_ok);
+        let te: Vec<f64> = rs.iter().filter_map(|r| r.te_m).collect();
+        let re: Vec<f64> = rs.iter().filter_map(|r| r.re_rad.map(f64::to_degrees)).collect();
+        per.insert(
+            obj.name.clone(),
+            ObjectSummary {
+                n: rs.len(),
+                adds_mean_m: st.mean,
+                adds_std_m: st.std,
+                success_10: success_rate(&adds_all, 0.10 * d),
+                success_15: success_rate(&adds_all, 0.15 * d),
+                success_20: success_rate(&adds_all, 0.20 * d),
+                mssd_success_10: success_rate(&errs(|r| r.mssd_m), 0.10 * d),
+                median_te_m: Stats::new(&te).median,
+                median_re_deg: Stats::new(&re).median,
+                refused: rs.iter().filter(|r| r.error.is_some()).count(),
+            },
+        );
+    }
+    let k = per.len().max(1) as f64;
+    let mean_of = |f: fn(&ObjectSummary) -> f64| per.values().map(f).sum::<f64>() / k;
+    let mean = ObjectSummary {
+        n: per.values().map(|s| s.n).sum(),
+        adds_mean_m: mean_of(|s| s.adds_mean_m),
+        adds_std_m: mean_of(|s| s.adds_std_m),
+        success_10: mean_of(|s| s.success_10),
+        success_15: mean_of(|s| s.success_15),
+        success_20: mean_of(|s| s.success_20),
+        mssd_success_10: mean_of(|s| s.mssd_success_10),
+        median_te_m: mean_of(|s| s.median_te_m),
+        median_re_deg: mean_of(|s| s.median_re_deg),
+        refused: per.values().map(|s| s.refused).sum(),
+    };
+    let time = results.iter().map(|r| r.time_s).sum::<f64>() / results.len().max(1) as f64;
+    Report { objects: per, mean, time_per_image_s: time }
+}
+
+/// Estimators shared by all worker threads, one per (object, camera-1 intrinsics).
+pub struct EstimatorPool {
+    config: EstimatorConfig,
+    cache_dir: Option<std::path::PathBuf>,
+    built: Mutex<BTreeMap<(u32, [u64; 11]), Arc<Estimator>>>,
+}
+
+impl EstimatorPool {
+    /// A pool with the given settings and template cache.
+    pub fn new(config: EstimatorConfig, cache_dir: Option<&Path>) -> Self {
+        EstimatorPool { config, cache_dir: cache_dir.map(Path::to_path_buf), built: Mutex::new(BTreeMap::new()) }
+    }
+
+    /// The estimator for `obj_id` and `camera`'s intrinsics, built on first use.
+    pub fn get(&self, obj_id: u32, model: &EstimatorModel, camera: &Camera) -> Result<Arc<Estimator>, String> {
+        let mut key = [0u64; 11];
+        for (k, v) in key.iter_mut().zip(camera.k.iter()) {
+            *k = v.to_bits();
+        }
+        key[9] = camera.width as u64;
+        key[10] = camera.height as u64;
+        let mut built = self.built.lock().expect("pool lock");
+        if let Some(e) = built.get(&(obj_id, key)) {
+            return Ok(e.clone());
+        }
+        let e = Arc::new(
+            Estimator::new(model.clone(), camera, self.config, self.cache_dir.as_deref()).map_err(|e| e.to_string())?,
+        );
+        built.insert((obj_id, key), e.clone());
+        Ok(e)
+    }
+}
+
+/// Generates the paper's synthetic protocol in memory: per object `scenes` free poses, both
+/// cameras, masks from the renderer's segmentation (degraded by `noise`).
+pub fn synthetic_samples(
+    scene: &Arc<Scene>,
+    scenes: usize,
+    seed: u64,
+    noise: &NoiseModel,
+) -> Result<Vec<Sample>, String> {
+    let renderer = SceneRenderer::new(scene);
+    let n_obj = scene.spec.objects.len();
+    let jobs: Vec<(u32, usize)> =
+        (0..n_obj).flat_map(|o| (0..scenes).map(move |s| ((o * scenes + s) as u32, o))).collect();
+    let segmenter = GroundTruthSegmenter { noise: noise.clone() };
+    jobs.par_iter()
+        .map_init(
+            || Sim::new(scene.clone()),
+            |sim, &(im_id, object)| {
+                let mut rng = image_rng(seed, im_id);
+                sim.reset();
+                sim.park_objects_except(Some(object));
+                let model = &sim.scene().spec.objects[object].0;
+                let cameras: Vec<Camera> = (0..sim.scene().cameras().len()).map(|c| sim.camera(c)).collect();
+                let pose = free_pose(model, &cameras, 4.0, &mut rng)
+                    .ok_or_else(|| format!("object '{}': no free pose in view", model.name))?;
+                sim.set_object_pose(object, &pose);
+                sim.forward();
+                let mut masks = Vec::new();
+                for cam in &cameras {
+                    let frame = renderer.render_with(sim, cam, Outputs::default());
+                    let mask = segmenter
+                        .segment(&frame.seg, frame.width, frame.height, seg::object_id(object), &mut rng)
+                        .unwrap_or_else(|_| Mask::empty(frame.width, frame.height));
+                    masks.push(mask);
+                }
+                Ok(Sample {
+                    scene_id: 1,
+                    im_id,
+                    obj_id: object as u32 + 1,
+                    gt_cam1_from_model: cameras[0].camera_from_world * pose,
+                    cameras,
+                    masks,
+                })
+            },
+        )
+        .collect()
+}
+
+/// The evaluation objects of a scene (obj_id = scene order + 1).
+pub fn scene_objects(scene: &Scene) -> BTreeMap<u32, EvalObject> {
+    scene
+        .objects()
+        .enumerate()
+        .map(|(i, o): (usize, &ObjectModel)| (i as u32 + 1, EvalObject::new(EstimatorModel::from_object(o))))
+        .collect()
+}
+
+/// Reads a BOP-format dataset: models (PLY, mm) with their info, and per image the GT and the
+/// masks of `cameras` cameras. With 2 cameras, scenes are paired as this tool writes them
+/// (scene 2k−1 and 2k: camera 1 and 2 of the same instants).
+pub fn load_bop(
+    dir: &Path,
+    cameras: usize,
+    split: Option<&str>,
+    use_visib: bool,
+    noise: &NoiseModel,
+    seed: u64,
+) -> Result<(Vec<Sample>, BTreeMap<u32, EvalObject>), String> {
+    let models_dir = dir.join("models");
+    let infos: bop::ModelsInfoFile = bop::load_json(&models_dir.join("models_info.json")).map_err(|e| e.to_string())?;
+    let names: BTreeMap<u32, String> = bop::load_json::<serde_json::Value>(&dir.join("dataset_info.json"))
+        .ok()
+        .and_then(|v| v.get("objects").cloned())
+        .and_then(|o| serde_json::from_value::<BTreeMap<u32, String>>(o).ok())
+        .unwrap_or_default();
+    let mut objects = BTreeMap::new();
+    for (id, info) in &infos {
+        let path = models_dir.join(bop::model_file_name(*id));
+        let (mesh, _) = TriMesh::load(&path, 0.001).map_err(|e| e.to_string())?;
+        let points = if mesh.vertices.len() >= 500 {
+            subsample(&mesh.vertices, 3000)
+        } else {
+            mesh.sample_surface(2000, 0x5eed)
+        };
+        let syms: Symmetries = info.symmetries();
+        let name = names.get(id).cloned().unwrap_or_else(|| format!("obj_{id:06}"));
+        let mut model = EstimatorModel::from_mesh(&name, &mesh, points, syms);
+        model.diameter = info.diameter / 1000.0;
+        objects.insert(*id, EvalObject::new(model));
+    }
+    let split_dir = ["test", "test_primesense", "val", "train"]
+        .iter()
+        .map(|s| dir.join(s))
+        .find(|p| split.is_none() && p.is_dir())
+        .or_else(|| split.map(|s| dir.join(s)))
+        .ok_or_else(|| format!("{}: no test/ (or val/, train/) split folder", dir.display()))?;
+    let mut scene_ids: Vec<u32> = std::fs::read_dir(&split_dir)
+        .map_err(|e| format!("{}: {e}", split_dir.display()))?
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+        .collect();
+    scene_ids.sort();
+    let groups: Vec<Vec<u32>> = if cameras >= 2 {
+        scene_ids.chunks(2).filter(|c| c.len() == 2).map(|c| c.to_vec()).collect()
+    } else {
+        scene_ids.iter().map(|&s| vec![s]).collect()
+    };
+    let mut samples = Vec::new();
+    let segmenter = GroundTruthSegmenter { noise: noise.clone() };
+    for group in groups {
+        let load = |sid: u32| -> Result<(bop::SceneCameraFile, bop::SceneGtFile), String> {
+            let sdir = split_dir.join(format!("{sid:06}"));
+            Ok((
+                bop::load_json(&sdir.join("scene_camera.json")).map_err(|e| e.to_string())?,
+                bop::load_json(&sdir.join("scene_gt.json")).map_err(|e| e.to_string())?,
+            ))
+        };
+        let scenes: Vec<_> = group.iter().map(|&s| load(s)).collect::<Result<_, _>>()?;
+        let (_, gts1) = &scenes[0];
+        for (im_id, gts) in gts1 {
+            for (gt_id, gt) in gts.iter().enumerate() {
+                let mut cams = Vec::new();
+                let mut masks = Vec::new();
+                for (k, (camfile, _)) in scenes.iter().enumerate() {
+                    let sc =
+                        camfile.get(im_id).ok_or_else(|| format!("scene {}: no camera for image {im_id}", group[k]))?;
+                    let sub = if use_visib { "mask_visib" } else { "mask" };
+                    let path =
+                        split_dir.join(format!("{:06}", group[k])).join(sub).join(bop::mask_file_name(*im_id, gt_id));
+                    let (data, w, h) = crate::render::io::read_mask(&path).map_err(|e| e.to_string())?;
+                    let camera_from_world = match sc.camera_from_world() {
+                        Some(p) => p,
+                        None if k == 0 => {
+                            // Single-camera datasets: camera 1 is the world frame.
+                            Pose::identity()
+                        }
+                        None => {
+                            return Err(format!(
+                                "scene {}: image {im_id} lacks cam_R_w2c/cam_t_w2c needed for two cameras",
+                                group[k]
+                            ));
+                        }
+                    };
+                    cams.push(Camera {
+                        name: format!("cam{}", k + 1),
+                        width: w as u32,
+                        height: h as u32,
+                        k: sc.k(),
+                        camera_from_world,
+                    });
+                    let labels: Vec<u16> = data.iter().map(|&m| m as u16).collect();
+                    let mut rng = image_rng(seed, *im_id * 1000 + gt_id as u32 + 1_000_000 * k as u32);
+                    masks.push(segmenter.segment(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)));
+                }
+                samples.push(Sample {
+                    scene_id: group[0],
+                    im_id: *im_id,
+                    obj_id: gt.obj_id,
+                    gt_cam1_from_model: gt.pose(),
+                    cameras: cams,
+                    masks,
+                });
+            }
+        }
+    }
+    Ok((samples, objects))
+}
+
+/// Every `len / n`-th point (deterministic).
+fn subsample(points: &[nalgebra::Point3<f64>], n: usize) -> Vec<nalgebra::Point3<f64>> {
+    let step = points.len().div_ceil(n).max(1);
+    points.iter().step_by(step).copied().collect()
+}
+
+/// The BOP results rows of per-image results.
+pub fn result_rows(results: &[SampleResult]) -> Vec<ResultRow> {
+    results
+        .iter()
+        .filter_map(|r| {
+            r.estimate.map(|pose| ResultRow {
+                scene_id: r.scene_id,
+                im_id: r.im_id,
+                obj_id: r.obj_id,
+                score: r.score,
+                pose,
+                time: r.time_s,
+            })
+        })
+        .collect()
+}
