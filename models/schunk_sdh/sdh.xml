@@ -32,24 +32,24 @@
   </default>
 
   <worldbody>
-    <body name="palm" childclass="sdh">
+    <body name="palm" childclass="sdh" gravcomp="1">
       <inertial pos="0 0 0.035" mass="1.2" diaginertia="0.0016 0.0016 0.0012"/>
       <geom class="sdh_visual" type="cylinder" size="0.047 0.03725" pos="0 0 0.03725"/>
       <geom class="sdh_collision" type="cylinder" size="0.047 0.03725" pos="0 0 0.03725"/>
       <site name="tcp" pos="0 0 0.16" size="0.005" group="5"/>
-      <body name="f1_base" pos="0.019 0.033 0.0745" quat="1 0 0 0">
+      <body name="f1_base" pos="0.019 0.033 0.0745" quat="1 0 0 0" gravcomp="1">
         <inertial pos="0 0 0.008" mass="0.08" diaginertia="2e-5 2e-5 1e-5"/>
         <joint name="f1_knuckle" class="sdh_knuckle" axis="0 0 1"/>
         <geom class="sdh_visual" type="cylinder" size="0.017 0.00825" pos="0 0 0.00825"/>
         <geom class="sdh_collision" type="cylinder" size="0.017 0.00825" pos="0 0 0.00825"/>
-        <body name="f1_proximal" pos="0 0 0.0165">
+        <body name="f1_proximal" pos="0 0 0.0165" gravcomp="1">
           <inertial pos="0 0 0.043" mass="0.12" diaginertia="9e-5 9e-5 2e-5"/>
           <joint name="f1_proximal" class="sdh_flex"/>
           <geom class="sdh_visual" type="box" size="0.01 0.015 0.04325" pos="0 0 0.04325"/>
           <geom class="sdh_collision" type="box" size="0.01 0.015 0.04325" pos="0 0 0.04325"/>
           <geom name="f1_proximal_pad" class="sdh_pad" size="0.0015 0.015 0.04325" pos="-0.0115 0 0.04325"/>
           <site name="f1_proximal_pad" class="sdh_pad_site" size="0.0035 0.0155 0.0434" pos="-0.0115 0 0.04325"/>
-          <body name="f1_distal" pos="0 0 0.0865">
+          <body name="f1_distal" pos="0 0 0.0865" gravcomp="1">
             <inertial pos="0 0 0.03" mass="0.08" diaginertia="4e-5 4e-5 1e-5"/>
             <joint name="f1_distal" class="sdh_flex"/>
             <geom class="sdh_visual" type="box" size="0.009 0.015 0.0305" pos="0 0 0.0305"/>
@@ -61,19 +61,19 @@
           </body>
         </body>
       </body>
-      <body name="f2_base" pos="0.019 -0.033 0.0745" quat="1 0 0 0">
+      <body name="f2_base" pos="0.019 -0.033 0.0745" quat="1 0 0 0" gravcomp="1">
         <inertial pos="0 0 0.008" mass="0.08" diaginertia="2e-5 2e-5 1e-5"/>
         <joint name="f2_knuckle" class="sdh_knuckle" axis="0 0 -1"/>
         <geom class="sdh_visual" type="cylinder" size="0.017 0.00825" pos="0 0 0.00825"/>
         <geom class="sdh_collision" type="cylinder" size="0.017 0.00825" pos="0 0 0.00825"/>
-        <body name="f2_proximal" pos="0 0 0.0165">
+        <body name="f2_proximal" pos="0 0 0.0165" gravcomp="1">
           <inertial pos="0 0 0.043" mass="0.12" diaginertia="9e-5 9e-5 2e-5"/>
           <joint name="f2_proximal" class="sdh_flex"/>
           <geom class="sdh_visual" type="box" size="0.01 0.015 0.04325" pos="0 0 0.04325"/>
           <geom class="sdh_collision" type="box" size="0.01 0.015 0.04325" pos="0 0 0.04325"/>
           <geom name="f2_proximal_pad" class="sdh_pad" size="0.0015 0.015 0.04325" pos="-0.0115 0 0.04325"/>
           <site name="f2_proximal_pad" class="sdh_pad_site" size="0.0035 0.0155 0.0434" pos="-0.0115 0 0.04325"/>
-          <body name="f2_distal" pos="0 0 0.0865">
+          <body name="f2_distal" pos="0 0 0.0865" gravcomp="1">
             <inertial pos="0 0 0.03" mass="0.08" diaginertia="4e-5 4e-5 1e-5"/>
             <joint name="f2_distal" class="sdh_flex"/>
             <geom class="sdh_visual" type="box" size="0.009 0.015 0.0305" pos="0 0 0.0305"/>
@@ -85,18 +85,18 @@
           </body>
         </body>
       </body>
-      <body name="thumb_base" pos="-0.038 0 0.0745" quat="0 0 0 1">
+      <body name="thumb_base" pos="-0.038 0 0.0745" quat="0 0 0 1" gravcomp="1">
         <inertial pos="0 0 0.008" mass="0.08" diaginertia="2e-5 2e-5 1e-5"/>
         <geom class="sdh_visual" type="cylinder" size="0.017 0.00825" pos="0 0 0.00825"/>
         <geom class="sdh_collision" type="cylinder" size="0.017 0.00825" pos="0 0 0.00825"/>
-        <body name="thumb_proximal" pos="0 0 0.0165">
+        <body name="thumb_proximal" pos="0 0 0.0165" gravcomp="1">
           <inertial pos="0 0 0.043" mass="0.12" diaginertia="9e-5 9e-5 2e-5"/>
           <joint name="thumb_proximal" class="sdh_flex"/>
           <geom class="sdh_visual" type="box" size="0.01 0.015 0.04325" pos="0 0 0.04325"/>
           <geom class="sdh_collision" type="box" size="0.01 0.015 0.04325" pos="0 0 0.04325"/>
           <geom name="thumb_proximal_pad" class="sdh_pad" size="0.0015 0.015 0.04325" pos="-0.0115 0 0.04325"/>
           <site name="thumb_proximal_pad" class="sdh_pad_site" size="0.0035 0.0155 0.0434" pos="-0.0115 0 0.04325"/>
-          <body name="thumb_distal" pos="0 0 0.0865">
+          <body name="thumb_distal" pos="0 0 0.0865" gravcomp="1">
             <inertial pos="0 0 0.03" mass="0.08" diaginertia="4e-5 4e-5 1e-5"/>
             <joint name="thumb_distal" class="sdh_flex"/>
             <geom class="sdh_visual" type="box" size="0.009 0.015 0.0305" pos="0 0 0.0305"/>
