@@ -2,6 +2,7 @@
 
 mod cameras;
 mod common;
+mod estimation;
 mod motion;
 mod foundation;
 mod scenario_errors;

@@ -1,0 +1,284 @@
+//! Issue 4: the pose estimator, stage by stage and end to end.
+
+use std::sync::Arc;
+
+use grasp_testbed::estimator::location::{depth_from_area, paper_pose, perspective_correction};
+use grasp_testbed::estimator::matching::{circular_correlation, match_templates};
+use grasp_testbed::estimator::shape::shape_of;
+use grasp_testbed::estimator::templates::template_pose;
+use grasp_testbed::estimator::{CameraView, EstimateError, Estimator, EstimatorConfig, EstimatorModel, Method, TemplateSet};
+use grasp_testbed::experiment::evaluate::{EstimatorPool, evaluate, scene_objects, summarize, synthetic_samples};
+use grasp_testbed::experiment::scenario::paper_rig;
+use grasp_testbed::geometry::{Camera, Pose, TriMesh};
+use grasp_testbed::models::{ObjectModel, PaperObject, Symmetries};
+use grasp_testbed::render::silhouette::silhouette;
+use grasp_testbed::segmentation::{Mask, NoiseModel};
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::common::*;
+
+fn model(obj: PaperObject) -> EstimatorModel {
+    EstimatorModel::from_object(&ObjectModel::build(&grasp_testbed::models::object::ObjectSpec::paper(obj)).unwrap())
+}
+
+fn cam1() -> Camera {
+    paper_rig()[0].camera()
+}
+
+/// The full-image mask of `model` at `cam_from_model`.
+fn render_mask(cam: &Camera, m: &EstimatorModel, cam_from_model: &Pose) -> Mask {
+    let sil = silhouette(cam, &m.mesh, cam_from_model, false, 0);
+    Mask::from_fn(cam.width as usize, cam.height as usize, |x, y| sil.contains(x as i32, y as i32))
+}
+
+#[test]
+fn in_plane_rotation_is_recovered_within_one_sample() {
+    let m = model(PaperObject::Cup);
+    let cam = cam1();
+    let set = TemplateSet::build(&m, &cam, Default::default());
+    let n = set.params.samples;
+    for (view, theta) in [(17usize, 0.7f64), (60, 2.9), (133, 5.0)] {
+        let t = &set.templates[view];
+        let pose = template_pose(&m, &t.view, set.params.distance);
+        // Turn the object about the optical axis (through its centre) by θ.
+        let c = (pose * m.center).coords;
+        let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta);
+        let turned = Pose::from_parts(Translation3::from(c - r * c), r) * pose;
+        let mask = render_mask(&cam, &m, &turned);
+        let shape = shape_of(&mask, 0, 0, n).unwrap();
+        let corr = circular_correlation(&shape.signature, &t_spectrum(&set, view));
+        let best = (0..n).max_by(|&a, &b| corr[a].total_cmp(&corr[b])).unwrap();
+        let expected = theta / std::f64::consts::TAU * n as f64;
+        let diff = ((best as f64 - expected).rem_euclid(n as f64)).min((expected - best as f64).rem_euclid(n as f64));
+        assert!(diff <= 1.0, "view {view}: shift {best}, expected {expected:.1}");
+        assert!(corr[best] > 0.97, "correlation {}", corr[best]);
+    }
+}
+
+fn t_spectrum(set: &TemplateSet, view: usize) -> Vec<rustfft::num_complex::Complex<f64>> {
+    // The template's conjugate spectrum, recomputed from its public signature.
+    let mut buf: Vec<_> = set.templates[view].signature.iter().map(|&x| rustfft::num_complex::Complex::new(x, 0.0)).collect();
+    rustfft::FftPlanner::new().plan_fft_forward(buf.len()).process(&mut buf);
+    buf.into_iter().map(|c| c.conj()).collect()
+}
+
+#[test]
+fn depth_from_area_ratio_on_rendered_views() {
+    let m = model(PaperObject::Bottle);
+    let cam = cam1();
+    let set = TemplateSet::build(&m, &cam, Default::default());
+    for view in [5usize, 80, 150] {
+        let t = &set.templates[view];
+        for d in [0.6, 1.0, 1.4] {
+            let mask = render_mask(&cam, &m, &template_pose(&m, &t.view, d));
+            let z = depth_from_area(mask.area() as f64, t.area, set.params.distance);
+            assert!((z - d).abs() < 0.015 * d, "view {view}: depth {z} vs {d}");
+        }
+    }
+}
+
+#[test]
+fn perspective_correction_for_an_off_axis_object() {
+    let m = model(PaperObject::Box);
+    let cam = cam1();
+    let set = TemplateSet::build(&m, &cam, Default::default());
+    let t = &set.templates[40];
+    // The true pose: the template view turned onto a ray 30° off the optical axis.
+    let ray = Vector3::new(0.45, -0.3, 1.0).normalize();
+    let rc = perspective_correction(&ray);
+    assert!((rc * Vector3::z() - ray).norm() < 1e-12, "R_c takes the optical axis onto the ray");
+    let rotation = rc * t.view.rotation;
+    let centre = ray * 0.9;
+    let truth = Pose::from_parts(Translation3::from(centre - rotation * m.center.coords), rotation);
+    let mask = render_mask(&cam, &m, &truth);
+    let shape = shape_of(&mask, 0, 0, set.params.samples).unwrap();
+    // Matching finds the same view with no in-plane turn; the paper's pose then carries R_c.
+    let best = match_templates(&shape.signature, &set).into_iter().find(|mm| mm.template == 40).unwrap();
+    let theta3 = if best.theta3 > std::f64::consts::PI { best.theta3 - std::f64::consts::TAU } else { best.theta3 };
+    // Perspective distorts the off-axis image a little, so θ3 is off by a few degrees.
+    assert!(theta3.abs() < 0.1, "θ3 = {theta3}");
+    let est = paper_pose(&m, &cam, &set.params, t, best.theta3, shape.area, shape.centroid);
+    let err_with = est.rotation.angle_to(&truth.rotation).to_degrees();
+    let without = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), best.theta3) * t.view.rotation;
+    let err_without = without.angle_to(&truth.rotation).to_degrees();
+    assert!(err_with < 6.0, "with R_c the rotation error is {err_with}°");
+    assert!(err_without > 25.0, "without R_c it would be {err_without}° (the ray's angle, ~31°)");
+}
+
+fn samples_for(objects: &[&str], per_object: usize, noise: &NoiseModel) -> (Vec<grasp_testbed::experiment::evaluate::Sample>, Arc<grasp_testbed::sim::Scene>) {
+    let scenario = paper_scenario();
+    let objs = objects.iter().map(|n| paper_scene(n).spec.objects[0].0.clone()).collect();
+    let scene = Arc::new(scene_with(&scenario, objs));
+    (synthetic_samples(&scene, per_object, 3, noise).unwrap(), scene)
+}
+
+#[test]
+fn refined_two_cameras_end_to_end_for_each_object() {
+    let (samples, scene) = samples_for(&["box", "spoon", "bottle", "cup", "plate"], 6, &NoiseModel::perfect());
+    let objects = scene_objects(&scene);
+    let pool = EstimatorPool::new(EstimatorConfig::default(), None);
+    let results = evaluate(&samples, &objects, &pool, 2);
+    let report = summarize(&results, &objects);
+    for (name, s) in &report.objects {
+        assert_eq!(s.refused, 0, "{name}");
+        assert_eq!(s.success_10, 1.0, "{name}: ADD-S < 10 % D in {} of {}", s.success_10, s.n);
+        assert!(s.median_te_m < 0.005, "{name}: median translation error {} m", s.median_te_m);
+    }
+    // The handle and the bowl come out the right way round (symmetry-aware MSSD).
+    assert!(report.objects["cup"].mssd_success_10 >= 5.0 / 6.0, "cup MSSD {}", report.objects["cup"].mssd_success_10);
+    assert!(report.objects["spoon"].mssd_success_10 >= 5.0 / 6.0, "spoon MSSD {}", report.objects["spoon"].mssd_success_10);
+}
+
+#[test]
+fn paper_method_is_a_working_baseline() {
+    let (samples, scene) = samples_for(&["bottle", "cup"], 8, &NoiseModel::perfect());
+    let objects = scene_objects(&scene);
+    let pool = EstimatorPool::new(EstimatorConfig { method: Method::Paper, ..Default::default() }, None);
+    for cams in [1, 2] {
+        let report = summarize(&evaluate(&samples, &objects, &pool, cams), &objects);
+        // The paper reports 100 % (bottle) and 75 % (cup) at 15 % D.
+        assert!(report.objects["bottle"].success_15 >= 0.75, "{cams} cam(s): bottle {}", report.objects["bottle"].success_15);
+        assert!(report.objects["cup"].success_15 >= 0.6, "{cams} cam(s): cup {}", report.objects["cup"].success_15);
+    }
+}
+
+#[test]
+fn realistic_segmentation_noise_keeps_refined_accurate() {
+    let (samples, scene) = samples_for(&["bottle", "cup", "box"], 6, &NoiseModel::realistic());
+    let objects = scene_objects(&scene);
+    let pool = EstimatorPool::new(EstimatorConfig::default(), None);
+    let report = summarize(&evaluate(&samples, &objects, &pool, 2), &objects);
+    for (name, s) in &report.objects {
+        assert!(s.success_10 >= 5.0 / 6.0, "{name}: {}", s.success_10);
+    }
+}
+
+#[test]
+fn bad_masks_are_errors_or_flagged() {
+    let m = model(PaperObject::Bottle);
+    let cam = cam1();
+    let est = Estimator::new(m.clone(), &cam, EstimatorConfig::default(), None).unwrap();
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let view = |mask: &Mask| est.estimate(&[CameraView { camera: &cam, mask }]);
+    assert!(matches!(view(&Mask::empty(w, h)), Err(EstimateError::EmptyMask { camera: 0 })));
+    let tiny = Mask::from_fn(w, h, |x, y| (500..504).contains(&x) && (300..304).contains(&y));
+    assert!(matches!(view(&tiny), Err(EstimateError::SegmentTooSmall { .. })));
+    let huge = Mask::from_fn(w, h, |x, _| x > 10);
+    assert!(matches!(view(&huge), Err(EstimateError::SegmentTooLarge { .. })));
+    let wrong_size = Mask::empty(w / 2, h);
+    assert!(matches!(view(&wrong_size), Err(EstimateError::MaskSize { .. })));
+    // A real silhouette plus a second blob: estimated, flagged.
+    let pose = Pose::from_parts(Translation3::new(0.0, 0.0, 0.9), UnitQuaternion::from_euler_angles(1.2, 0.3, 0.5));
+    let good = render_mask(&cam, &m, &pose);
+    let mut two = good.clone();
+    for y in 100..130 {
+        for x in 100..130 {
+            two.set(x, y, true);
+        }
+    }
+    let e = view(&two).unwrap();
+    assert!(e.low_confidence.iter().any(|f| f.contains("blobs")), "{:?}", e.low_confidence);
+    // Cut by the image border: flagged.
+    let edge_pose = Pose::from_parts(Translation3::new(-1.0, 0.0, 0.9), pose.rotation);
+    let cut = render_mask(&cam, &m, &edge_pose);
+    assert!(cut.touches_border() && cut.area() > 100);
+    let e = view(&cut).unwrap();
+    assert!(e.low_confidence.iter().any(|f| f.contains("border")), "{:?}", e.low_confidence);
+    // Other intrinsics than the templates were made for.
+    let mut other = cam.clone();
+    other.k[(0, 0)] *= 1.1;
+    assert!(matches!(est.estimate(&[CameraView { camera: &other, mask: &good }]), Err(EstimateError::InconsistentCamera { .. })));
+    assert!(matches!(est.estimate(&[]), Err(EstimateError::NoViews)));
+}
+
+#[test]
+fn templates_are_cached_and_a_corrupt_cache_is_rebuilt() {
+    let m = model(PaperObject::Spoon);
+    let cam = cam1();
+    let dir = tempfile::tempdir().unwrap();
+    let first = Estimator::new(m.clone(), &cam, EstimatorConfig::default(), Some(dir.path())).unwrap();
+    assert!(!first.templates_cached);
+    let t = std::time::Instant::now();
+    let second = Estimator::new(m.clone(), &cam, EstimatorConfig::default(), Some(dir.path())).unwrap();
+    println!("cached load: {:?}", t.elapsed());
+    assert!(second.templates_cached);
+    assert_eq!(first.templates.templates.len(), second.templates.templates.len());
+    for (a, b) in first.templates.templates.iter().zip(&second.templates.templates) {
+        assert_eq!(a.signature, b.signature);
+        assert_eq!(a.area, b.area);
+        assert!(a.view.rotation.angle_to(&b.view.rotation) < 1e-12);
+    }
+    let file = std::fs::read_dir(dir.path()).unwrap().next().unwrap().unwrap().path();
+    let len = std::fs::metadata(&file).unwrap().len();
+    std::fs::write(&file, vec![0u8; (len / 2) as usize]).unwrap();
+    let third = Estimator::new(m, &cam, EstimatorConfig::default(), Some(dir.path())).unwrap();
+    assert!(!third.templates_cached, "a corrupt cache is rebuilt, not trusted");
+}
+
+#[test]
+fn ycb_mug_scan_estimated_from_two_views() {
+    let Some(dir) = shared_objects() else { return };
+    let (mesh, _) = TriMesh::load(&dir.join("025_mug/textured.obj"), 1.0).unwrap();
+    let points = mesh.sample_surface(2000, 1);
+    let m = EstimatorModel::from_mesh("mug", &mesh, points, Symmetries::none());
+    let rig = paper_rig();
+    let (c1, c2) = (rig[0].camera(), rig[1].camera());
+    let est = Estimator::new(m.clone(), &c1, EstimatorConfig::default(), None).unwrap();
+    let world = Pose::from_parts(Translation3::new(0.05, -0.03, 0.12), UnitQuaternion::from_euler_angles(0.4, -0.9, 2.0));
+    let m1 = render_mask(&c1, &m, &(c1.camera_from_world * world));
+    let m2 = render_mask(&c2, &m, &(c2.camera_from_world * world));
+    let e = est.estimate(&[CameraView { camera: &c1, mask: &m1 }, CameraView { camera: &c2, mask: &m2 }]).unwrap();
+    let nn = grasp_testbed::metrics::pose_error::NearestNeighbours::new(&m.points);
+    let adds = grasp_testbed::metrics::pose_error::adds(&nn, &m.points, &e.world_from_model, &world);
+    assert!(adds < 0.1 * m.diameter, "ADD-S {adds} m, diameter {}", m.diameter);
+    assert!(e.confidence > 0.9, "confidence {}", e.confidence);
+    let _ = Point3::<f64>::origin();
+}
+
+#[test]
+fn eval_cli_on_a_written_dataset_and_synthetic() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    let bin = env!("CARGO_BIN_EXE_grasp-testbed");
+    let scenario = repo().join("scenarios/paper.toml");
+    let ok = std::process::Command::new(bin)
+        .args(["dataset", "--scenes", "2", "--pose-mode", "free", "--seed", "5", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&ds)
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let csv = dir.path().join("res.csv");
+    let out = std::process::Command::new(bin)
+        .args(["eval", "--cameras", "2", "--json", "--dataset"])
+        .arg(&ds)
+        .arg("--results")
+        .arg(&csv)
+        .arg("--cache")
+        .arg(dir.path().join("cache"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for name in ["box", "spoon", "bottle", "cup", "plate"] {
+        let o = &v["objects"][name];
+        assert_eq!(o["n"], 2, "{name}");
+        for key in ["adds_mean_m", "adds_std_m", "success_10", "success_15", "success_20", "mssd_success_10", "median_te_m", "median_re_deg"] {
+            assert!(o[key].is_number(), "{name}.{key}");
+        }
+    }
+    assert!(v["mean"]["success_10"].as_f64().unwrap() >= 0.8);
+    assert!(v["time_per_image_s"].as_f64().unwrap() > 0.0);
+    let rows = grasp_testbed::bop::load_results_csv(&csv).unwrap();
+    assert_eq!(rows.len(), 10);
+    assert!(rows.iter().all(|r| r.scene_id == 1 && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0));
+    // Single camera, as on LINEMOD-style datasets.
+    let out = std::process::Command::new(bin).args(["eval", "--cameras", "1", "--method", "paper", "--dataset"]).arg(&ds).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("ADD-S"));
+    // A folder that is no dataset: a clear error.
+    let out = std::process::Command::new(bin).args(["eval", "--dataset"]).arg(dir.path()).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("models_info.json"));
+}
