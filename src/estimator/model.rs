@@ -6,6 +6,12 @@ use crate::geometry::TriMesh;
 use crate::models::{ObjectModel, Symmetries};
 use crate::render::RenderMesh;
 
+/// Meshes with more triangles than this are decimated for silhouettes.
+pub const SILHOUETTE_TRIANGLES: usize = 4000;
+/// Vertex-clustering cell for silhouette meshes, as a fraction of the diameter (a 150 mm
+/// object: 1.5 mm, under a pixel of the rig's cameras at 1 m).
+pub const SILHOUETTE_CELL: f64 = 0.01;
+
 /// An object model as the estimator uses it (no MuJoCo, no physics).
 #[derive(Clone, Debug)]
 pub struct EstimatorModel {
@@ -60,10 +66,18 @@ impl EstimatorModel {
             .flat_map(|v| [v.x, v.y, v.z])
             .flat_map(|c| c.to_le_bytes())
             .chain(mesh.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()));
+        // Silhouettes need no more detail than a pixel: dense scans are clustered down (and
+        // rendered without back-face culling, as clustering can fold thin parts).
+        let diameter = mesh.diameter();
+        let render_mesh = if mesh.triangles.len() > SILHOUETTE_TRIANGLES {
+            RenderMesh::from(&mesh.decimated(SILHOUETTE_CELL * diameter))
+        } else {
+            RenderMesh::from(mesh)
+        };
         EstimatorModel {
             name: name.into(),
-            mesh: RenderMesh::from(mesh),
-            diameter: mesh.diameter(),
+            mesh: render_mesh,
+            diameter,
             points,
             center,
             symmetries,

@@ -24,8 +24,8 @@ const HUBER_PX: f64 = 2.0;
 const SPREAD_WEIGHT: f64 = 0.5;
 /// Spread below which shapes count as round (pixel noise).
 const SPREAD_FLOOR: f64 = 0.05;
-/// Most observed boundary pixels used per camera for the reverse term.
-const MAX_REVERSE: usize = 400;
+/// Most boundary pixels used per camera and direction (every k-th, spread over the outline).
+const MAX_RESIDUALS: usize = 160;
 
 /// IoU of a rendered silhouette with an observation.
 pub fn iou(sil: &Silhouette, obs: &Observation) -> f64 {
@@ -215,11 +215,12 @@ fn contour_terms(
         *h += w * j.transpose() * j;
         *g += w * j.transpose() * r;
     };
-    for (b, x_m) in boundary.iter().zip(&surface) {
+    let step = boundary.len().div_ceil(MAX_RESIDUALS).max(1);
+    for (b, x_m) in boundary.iter().zip(&surface).step_by(step) {
         add(x_m, obs.nearest_boundary(*b));
     }
     let tree = ImmutableKdTree::<f64, 2>::new_from_slice(&boundary);
-    let step = obs.boundary.len().div_ceil(MAX_REVERSE).max(1);
+    let step = obs.boundary.len().div_ceil(MAX_RESIDUALS).max(1);
     for q in obs.boundary.iter().step_by(step) {
         let nn = tree.nearest_one::<SquaredEuclidean>(q);
         add(&surface[nn.item as usize], *q);

@@ -336,6 +336,42 @@ impl TriMesh {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// A coarser copy for silhouettes: vertices within one `cell` (metres) of a grid merge
+    /// into their mean (vertex clustering); collapsed and duplicate triangles go. Textures go.
+    pub fn decimated(&self, cell: f64) -> TriMesh {
+        use std::collections::BTreeMap;
+        let mut clusters: BTreeMap<[i64; 3], u32> = BTreeMap::new();
+        let mut sums: Vec<(Vector3<f64>, f64)> = Vec::new();
+        let remap: Vec<u32> = self
+            .vertices
+            .iter()
+            .map(|v| {
+                let key = [(v.x / cell).floor() as i64, (v.y / cell).floor() as i64, (v.z / cell).floor() as i64];
+                let id = *clusters.entry(key).or_insert_with(|| {
+                    sums.push((Vector3::zeros(), 0.0));
+                    sums.len() as u32 - 1
+                });
+                sums[id as usize].0 += v.coords;
+                sums[id as usize].1 += 1.0;
+                id
+            })
+            .collect();
+        let vertices = sums.iter().map(|(s, n)| Point3::from(s / *n)).collect();
+        let mut seen = std::collections::BTreeSet::new();
+        let triangles = self
+            .triangles
+            .iter()
+            .map(|t| [remap[t[0] as usize], remap[t[1] as usize], remap[t[2] as usize]])
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .filter(|t| {
+                let mut k = *t;
+                k.sort_unstable();
+                seen.insert(k)
+            })
+            .collect();
+        TriMesh::new(vertices, triangles)
+    }
+
     /// Applies a similarity transform (scale, then rotation and translation) in place.
     pub fn transform(&mut self, pose: &super::Pose) {
         for v in &mut self.vertices {

@@ -388,7 +388,7 @@ fn spoon() -> TriMesh {
         let lift = if x < neck { 0.014 * (neck - x) / (neck + half_len) } else { 0.0 };
         dip + lift
     };
-    let (nx, ns) = (120usize, 16usize);
+    let (nx, ns) = (72usize, 10usize);
     let xs: Vec<f64> = (0..nx).map(|i| -half_len + SPOON_LENGTH * i as f64 / (nx - 1) as f64).collect();
     let mut vertices = Vec::with_capacity(nx * ns * 2);
     for side in [1.0, -1.0] {

@@ -113,6 +113,12 @@ fn fill_triangle(
     mut depth: Option<&mut [f32]>,
 ) {
     let [a, b, c] = v;
+    // Most triangles of a small silhouette cover no pixel centre: skip them before any setup.
+    let (ylo, yhi) = (a[1].min(b[1]).min(c[1]).ceil(), a[1].max(b[1]).max(c[1]).floor());
+    let (xlo, xhi) = (a[0].min(b[0]).min(c[0]).ceil(), a[0].max(b[0]).max(c[0]).floor());
+    if ylo > yhi || xlo > xhi {
+        return;
+    }
     let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
     if area.abs() < 1e-12 {
         return;
@@ -126,10 +132,13 @@ fn fill_triangle(
     };
     let edges = [edge(v[1], v[2]), edge(v[2], v[0]), edge(v[0], v[1])];
     let (mut zx, mut zy, mut z0) = (0.0, 0.0, 0.0);
-    for i in 0..3 {
-        zx += edges[i].0 * iz[i] / area;
-        zy += edges[i].1 * iz[i] / area;
-        z0 += edges[i].2 * iz[i] / area;
+    if depth.is_some() {
+        let inv_area = 1.0 / area;
+        for i in 0..3 {
+            zx += edges[i].0 * iz[i] * inv_area;
+            zy += edges[i].1 * iz[i] * inv_area;
+            z0 += edges[i].2 * iz[i] * inv_area;
+        }
     }
     let ys = (v.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min).ceil() as i32).max(y0);
     let ye = (v.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max).floor() as i32).min(y0 + hh as i32 - 1);

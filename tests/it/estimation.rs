@@ -6,7 +6,9 @@ use grasp_testbed::estimator::location::{depth_from_area, paper_pose, perspectiv
 use grasp_testbed::estimator::matching::{circular_correlation, match_templates};
 use grasp_testbed::estimator::shape::shape_of;
 use grasp_testbed::estimator::templates::template_pose;
-use grasp_testbed::estimator::{CameraView, EstimateError, Estimator, EstimatorConfig, EstimatorModel, Method, TemplateSet};
+use grasp_testbed::estimator::{
+    CameraView, EstimateError, Estimator, EstimatorConfig, EstimatorModel, Method, TemplateSet,
+};
 use grasp_testbed::experiment::evaluate::{EstimatorPool, evaluate, scene_objects, summarize, synthetic_samples};
 use grasp_testbed::experiment::scenario::paper_rig;
 use grasp_testbed::geometry::{Camera, Pose, TriMesh};
@@ -57,7 +59,8 @@ fn in_plane_rotation_is_recovered_within_one_sample() {
 
 fn t_spectrum(set: &TemplateSet, view: usize) -> Vec<rustfft::num_complex::Complex<f64>> {
     // The template's conjugate spectrum, recomputed from its public signature.
-    let mut buf: Vec<_> = set.templates[view].signature.iter().map(|&x| rustfft::num_complex::Complex::new(x, 0.0)).collect();
+    let mut buf: Vec<_> =
+        set.templates[view].signature.iter().map(|&x| rustfft::num_complex::Complex::new(x, 0.0)).collect();
     rustfft::FftPlanner::new().plan_fft_forward(buf.len()).process(&mut buf);
     buf.into_iter().map(|c| c.conj()).collect()
 }
@@ -105,7 +108,11 @@ fn perspective_correction_for_an_off_axis_object() {
     assert!(err_without > 25.0, "without R_c it would be {err_without}° (the ray's angle, ~31°)");
 }
 
-fn samples_for(objects: &[&str], per_object: usize, noise: &NoiseModel) -> (Vec<grasp_testbed::experiment::evaluate::Sample>, Arc<grasp_testbed::sim::Scene>) {
+fn samples_for(
+    objects: &[&str],
+    per_object: usize,
+    noise: &NoiseModel,
+) -> (Vec<grasp_testbed::experiment::evaluate::Sample>, Arc<grasp_testbed::sim::Scene>) {
     let scenario = paper_scenario();
     let objs = objects.iter().map(|n| paper_scene(n).spec.objects[0].0.clone()).collect();
     let scene = Arc::new(scene_with(&scenario, objs));
@@ -126,7 +133,11 @@ fn refined_two_cameras_end_to_end_for_each_object() {
     }
     // The handle and the bowl come out the right way round (symmetry-aware MSSD).
     assert!(report.objects["cup"].mssd_success_10 >= 5.0 / 6.0, "cup MSSD {}", report.objects["cup"].mssd_success_10);
-    assert!(report.objects["spoon"].mssd_success_10 >= 5.0 / 6.0, "spoon MSSD {}", report.objects["spoon"].mssd_success_10);
+    assert!(
+        report.objects["spoon"].mssd_success_10 >= 5.0 / 6.0,
+        "spoon MSSD {}",
+        report.objects["spoon"].mssd_success_10
+    );
 }
 
 #[test]
@@ -137,7 +148,11 @@ fn paper_method_is_a_working_baseline() {
     for cams in [1, 2] {
         let report = summarize(&evaluate(&samples, &objects, &pool, cams), &objects);
         // The paper reports 100 % (bottle) and 75 % (cup) at 15 % D.
-        assert!(report.objects["bottle"].success_15 >= 0.75, "{cams} cam(s): bottle {}", report.objects["bottle"].success_15);
+        assert!(
+            report.objects["bottle"].success_15 >= 0.75,
+            "{cams} cam(s): bottle {}",
+            report.objects["bottle"].success_15
+        );
         assert!(report.objects["cup"].success_15 >= 0.6, "{cams} cam(s): cup {}", report.objects["cup"].success_15);
     }
 }
@@ -187,7 +202,10 @@ fn bad_masks_are_errors_or_flagged() {
     // Other intrinsics than the templates were made for.
     let mut other = cam.clone();
     other.k[(0, 0)] *= 1.1;
-    assert!(matches!(est.estimate(&[CameraView { camera: &other, mask: &good }]), Err(EstimateError::InconsistentCamera { .. })));
+    assert!(matches!(
+        est.estimate(&[CameraView { camera: &other, mask: &good }]),
+        Err(EstimateError::InconsistentCamera { .. })
+    ));
     assert!(matches!(est.estimate(&[]), Err(EstimateError::NoViews)));
 }
 
@@ -224,7 +242,8 @@ fn ycb_mug_scan_estimated_from_two_views() {
     let rig = paper_rig();
     let (c1, c2) = (rig[0].camera(), rig[1].camera());
     let est = Estimator::new(m.clone(), &c1, EstimatorConfig::default(), None).unwrap();
-    let world = Pose::from_parts(Translation3::new(0.05, -0.03, 0.12), UnitQuaternion::from_euler_angles(0.4, -0.9, 2.0));
+    let world =
+        Pose::from_parts(Translation3::new(0.05, -0.03, 0.12), UnitQuaternion::from_euler_angles(0.4, -0.9, 2.0));
     let m1 = render_mask(&c1, &m, &(c1.camera_from_world * world));
     let m2 = render_mask(&c2, &m, &(c2.camera_from_world * world));
     let e = est.estimate(&[CameraView { camera: &c1, mask: &m1 }, CameraView { camera: &c2, mask: &m2 }]).unwrap();
@@ -264,7 +283,16 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     for name in ["box", "spoon", "bottle", "cup", "plate"] {
         let o = &v["objects"][name];
         assert_eq!(o["n"], 2, "{name}");
-        for key in ["adds_mean_m", "adds_std_m", "success_10", "success_15", "success_20", "mssd_success_10", "median_te_m", "median_re_deg"] {
+        for key in [
+            "adds_mean_m",
+            "adds_std_m",
+            "success_10",
+            "success_15",
+            "success_20",
+            "mssd_success_10",
+            "median_te_m",
+            "median_re_deg",
+        ] {
             assert!(o[key].is_number(), "{name}.{key}");
         }
     }
@@ -274,7 +302,11 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     assert_eq!(rows.len(), 10);
     assert!(rows.iter().all(|r| r.scene_id == 1 && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0));
     // Single camera, as on LINEMOD-style datasets.
-    let out = std::process::Command::new(bin).args(["eval", "--cameras", "1", "--method", "paper", "--dataset"]).arg(&ds).output().unwrap();
+    let out = std::process::Command::new(bin)
+        .args(["eval", "--cameras", "1", "--method", "paper", "--dataset"])
+        .arg(&ds)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stdout).contains("ADD-S"));
     // A folder that is no dataset: a clear error.

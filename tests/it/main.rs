@@ -5,4 +5,5 @@ mod common;
 mod estimation;
 mod motion;
 mod foundation;
+mod grasping;
 mod scenario_errors;
