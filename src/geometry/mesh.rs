@@ -556,23 +556,11 @@ fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
 mod tests {
     use super::*;
 
+    /// The unit cube with a corner at the origin.
     fn unit_cube() -> TriMesh {
-        let v = (0..8).map(|i| Point3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64)).collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        TriMesh::new(v, t)
+        let mut m = crate::models::procedural::cuboid([1.0, 1.0, 1.0]);
+        m.transform(&crate::geometry::Pose::translation(0.5, 0.5, 0.5));
+        m
     }
 
     #[test]
