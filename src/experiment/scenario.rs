@@ -94,6 +94,38 @@ pub struct Scenario {
     pub cameras: Vec<CameraSpec>,
     /// Physics.
     pub physics: Physics,
+    /// Perception.
+    pub perception: Perception,
+}
+
+/// How the estimated perception mode sees the object.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Perception {
+    /// Estimator method.
+    pub method: crate::estimator::Method,
+    /// Cameras used (1 or 2).
+    pub cameras: usize,
+    /// Template views on the sphere.
+    pub views: usize,
+    /// Segmentation noise preset name.
+    pub noise_name: String,
+    /// The noise model.
+    pub noise: crate::segmentation::NoiseModel,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct RawPerception {
+    method: crate::estimator::Method,
+    cameras: usize,
+    views: usize,
+    noise: String,
+}
+
+impl Default for RawPerception {
+    fn default() -> Self {
+        RawPerception { method: crate::estimator::Method::Refined, cameras: 2, views: 200, noise: "perfect".into() }
+    }
 }
 
 #[derive(Deserialize)]
@@ -114,6 +146,8 @@ struct RawScenario {
     cameras: RawCameras,
     #[serde(default)]
     physics: RawPhysics,
+    #[serde(default)]
+    perception: RawPerception,
 }
 
 #[derive(Deserialize)]
@@ -398,6 +432,16 @@ impl Scenario {
         }
         check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
         check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
+        let pc = &raw.perception;
+        if !(1..=2).contains(&pc.cameras) || pc.cameras > cameras.len() {
+            return Err(err("perception.cameras", format!("{} is not allowed: 1 or 2, at most the rig's {} cameras", pc.cameras, cameras.len())));
+        }
+        if !(20..=5000).contains(&pc.views) {
+            return Err(err("perception.views", format!("{} is outside 20..=5000", pc.views)));
+        }
+        let noise = crate::segmentation::NoiseModel::from_name(&pc.noise)
+            .ok_or_else(|| err("perception.noise", format!("unknown noise preset '{}' (allowed: perfect, realistic)", pc.noise)))?;
+        let perception = Perception { method: pc.method, cameras: pc.cameras, views: pc.views, noise_name: pc.noise.clone(), noise };
         Ok(Scenario {
             path: path.into(),
             name: raw.name,
@@ -413,6 +457,7 @@ impl Scenario {
                 friction: ph.friction,
                 mass_scale: ph.mass_scale,
             },
+            perception,
         })
     }
 }
