@@ -9,6 +9,7 @@ pub mod bench;
 pub mod dataset;
 pub mod eval;
 pub mod render;
+pub mod run;
 pub mod scene;
 
 /// Simulated grasp experiments: a Kuka LWR 4+ with an SDH hand, two cameras, 6D pose from 2D silhouettes.
@@ -32,6 +33,8 @@ pub enum Command {
     Render(render::RenderArgs),
     /// Write a BOP-format dataset.
     Dataset(dataset::DatasetArgs),
+    /// Run a scenario's grasp trials (success per object, trials.jsonl).
+    Run(run::RunArgs),
     /// Evaluate the pose estimator (BOP datasets or the paper's synthetic protocol).
     Eval(eval::EvalArgs),
     /// Benchmarks (simulation, rendering).
@@ -45,6 +48,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Scene(a) => scene::run(a, &models),
         Command::Render(a) => render::run(a, &models),
         Command::Dataset(a) => dataset::run(a, &models),
+        Command::Run(a) => run::run(a, &models),
         Command::Eval(a) => eval::run(a, &models),
         Command::Bench(a) => bench::run(a, &models),
     }

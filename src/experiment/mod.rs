@@ -3,7 +3,9 @@
 pub mod dataset;
 pub mod evaluate;
 pub mod placement;
+pub mod run;
 pub mod scenario;
 pub mod setup;
+pub mod trial;
 
 pub use scenario::{Scenario, ScenarioError};

@@ -432,6 +432,13 @@ impl Scenario {
         }
         check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
         check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
+        // Sampling these per trial needs a model copy per trial; until the experiment runner
+        // does that, a range must be a single value rather than be silently ignored.
+        for (key, r) in [("physics.friction", ph.friction), ("physics.mass_scale", ph.mass_scale)] {
+            if r[0] != r[1] {
+                return Err(err(key, format!("per-trial ranges are not supported yet: give equal bounds, e.g. [{0}, {0}]", r[0])));
+            }
+        }
         let pc = &raw.perception;
         if !(1..=2).contains(&pc.cameras) || pc.cameras > cameras.len() {
             return Err(err("perception.cameras", format!("{} is not allowed: 1 or 2, at most the rig's {} cameras", pc.cameras, cameras.len())));

@@ -46,7 +46,16 @@ pub fn build_objects(scenario: &Scenario) -> Result<Vec<ObjectModel>, SetupError
 /// Compiles the scene holding `objects`, each parked on the floor behind the cameras until
 /// a trial places it.
 pub fn build_scene(scenario: &Scenario, objects: Vec<ObjectModel>, models_dir: &Path) -> Result<Scene, SetupError> {
-    let placed = objects.into_iter().enumerate().map(|(i, o)| (o, crate::sim::state::parking_pose(i))).collect();
+    let scale = scenario.physics.mass_scale[0];
+    let placed = objects
+        .into_iter()
+        .enumerate()
+        .map(|(i, mut o)| {
+            o.mass *= scale;
+            o.inertia *= scale;
+            (o, crate::sim::state::parking_pose(i))
+        })
+        .collect();
     let spec = SceneSpec {
         models_dir: models_dir.to_path_buf(),
         cameras: scenario.cameras.clone(),

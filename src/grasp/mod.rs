@@ -14,12 +14,24 @@
 //! - [`ServoFeedforward`] ([`servo`]): servo targets with the planned motion's inverse dynamics
 //!   folded in, so the PD joint servos follow a trajectory without lag or gravity sag.
 
+pub mod annotation;
 pub mod cartesian;
+pub mod config;
+pub mod contacts;
+pub mod fingers;
+pub mod hand;
 pub mod ik;
+pub mod planner;
 pub mod servo;
 pub mod trajectory;
+pub mod trial;
 
+pub use annotation::{ApproachPath, GraspAnnotation, annotations_for};
 pub use cartesian::{LineLimits, cartesian_line, cartesian_line_with};
+pub use config::{GraspConfig, OrientationMode};
+pub use hand::{FingerSet, Preshape};
+pub use planner::{GraspPlan, GraspPlanner, PlanError};
+pub use trial::{FailureReason, GraspExecutor, GraspOutcome, TraceStep, execute_grasp};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
 pub use servo::ServoFeedforward;
 pub use trajectory::{

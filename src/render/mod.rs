@@ -5,6 +5,8 @@
 //! any posed meshes (the estimator's templates). Ids are in [`seg`]; files in [`io`].
 
 pub mod io;
+#[cfg(feature = "mujoco-gl")]
+pub mod mujoco_gl;
 pub mod raster;
 pub mod scene;
 pub mod seg;

@@ -1,11 +1,15 @@
 //! Fast silhouettes of one posed mesh, rendered only inside the region it covers: what the
 //! estimator needs hundreds of times per image. No depth test is needed for a binary
 //! silhouette; depth (nearest surface) is kept only when asked, for back-projection.
+//!
+//! Most triangles of a detailed mesh seen small cover no pixel centre at all, so the cost is
+//! per triangle, not per pixel: vertices are transformed once into a reused per-thread
+//! buffer, back faces are culled by the sign of their projected area, and rounding uses
+//! integer conversions (`f64::floor` is a libm call on baseline x86-64).
 
-use nalgebra::Point3;
+use std::cell::RefCell;
 
 use super::raster::{NEAR, RenderMesh};
-use crate::geometry::camera::project_with;
 use crate::geometry::{Camera, Pose};
 
 /// A silhouette inside an image window.
@@ -30,7 +34,7 @@ pub struct Silhouette {
 impl Silhouette {
     /// Number of covered pixels.
     pub fn area(&self) -> usize {
-        self.inside.iter().filter(|&&v| v).count()
+        self.inside.iter().map(|&v| v as usize).sum()
     }
 
     /// Whether image pixel (x, y) is covered.
@@ -43,6 +47,36 @@ impl Silhouette {
             && (ly as usize) < self.height
             && self.inside[ly as usize * self.width + lx as usize]
     }
+
+    /// Coverage of window row `y` (0-based in the window).
+    #[inline]
+    pub fn row(&self, y: usize) -> &[bool] {
+        &self.inside[y * self.width..(y + 1) * self.width]
+    }
+
+    /// Empties the silhouette, keeping its buffers.
+    fn reset(&mut self, x0: i32, y0: i32, clipped: bool) {
+        self.x0 = x0;
+        self.y0 = y0;
+        self.width = 0;
+        self.height = 0;
+        self.inside.clear();
+        self.depth = None;
+        self.clipped = clipped;
+    }
+}
+
+/// A projected vertex: pixel coordinates and 1/z.
+#[derive(Clone, Copy, Debug, Default)]
+struct Vertex {
+    x: f64,
+    y: f64,
+    inv_z: f64,
+}
+
+thread_local! {
+    /// Projected vertices, reused across calls on one thread (no allocation per silhouette).
+    static VERTICES: RefCell<Vec<Vertex>> = const { RefCell::new(Vec::new()) };
 }
 
 /// Renders the silhouette of `mesh` at `camera_from_model` through `camera` (whose
@@ -55,126 +89,206 @@ pub fn silhouette(
     with_depth: bool,
     pad: i32,
 ) -> Silhouette {
-    let pts: Vec<Point3<f64>> = mesh.positions.iter().map(|p| camera_from_model * p).collect();
-    let (w, h) = (camera.width as i32, camera.height as i32);
-    let mut px = Vec::with_capacity(pts.len());
-    let (mut x_lo, mut y_lo, mut x_hi, mut y_hi) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-    let mut behind = false;
-    for p in &pts {
-        if p.z < NEAR {
-            behind = true;
-            px.push([f64::NAN, f64::NAN]);
-            continue;
-        }
-        let q = project_with(&camera.k, p);
-        x_lo = x_lo.min(q.x);
-        y_lo = y_lo.min(q.y);
-        x_hi = x_hi.max(q.x);
-        y_hi = y_hi.max(q.y);
-        px.push([q.x, q.y]);
-    }
-    if behind || !x_lo.is_finite() {
-        return Silhouette { clipped: true, ..Default::default() };
-    }
-    let x0 = (x_lo.floor() as i32 - pad).max(0);
-    let y0 = (y_lo.floor() as i32 - pad).max(0);
-    let x1 = (x_hi.ceil() as i32 + pad).min(w - 1);
-    let y1 = (y_hi.ceil() as i32 + pad).min(h - 1);
-    let clipped = x_lo < 0.0 || y_lo < 0.0 || x_hi > (w - 1) as f64 || y_hi > (h - 1) as f64;
-    if x1 < x0 || y1 < y0 {
-        return Silhouette { x0, y0, clipped: true, ..Default::default() };
-    }
-    let (ww, hh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
-    let mut inside = vec![false; ww * hh];
-    let mut depth = with_depth.then(|| vec![f32::INFINITY; ww * hh]);
-    for t in &mesh.triangles {
-        let (pa, pb, pc) = (pts[t[0] as usize], pts[t[1] as usize], pts[t[2] as usize]);
-        // A closed surface's silhouette (and nearest depth) is the union of its front faces.
-        if mesh.closed && (pb - pa).cross(&(pc - pa)).dot(&pa.coords) >= 0.0 {
-            continue;
-        }
-        let (a, b, c) = (px[t[0] as usize], px[t[1] as usize], px[t[2] as usize]);
-        let iz = [1.0 / pts[t[0] as usize].z, 1.0 / pts[t[1] as usize].z, 1.0 / pts[t[2] as usize].z];
-        fill_triangle([a, b, c], iz, x0, y0, ww, hh, &mut inside, depth.as_deref_mut());
-    }
-    Silhouette { x0, y0, width: ww, height: hh, inside, depth, clipped }
+    let mut out = Silhouette::default();
+    silhouette_into(&mut out, camera, mesh, camera_from_model, with_depth, pad);
+    out
 }
 
-/// Scan-converts one triangle into the window (top-left rule, pixel centres at integers).
+/// [`silhouette`] into `out`, reusing its buffers (for loops that render many poses).
+pub fn silhouette_into(
+    out: &mut Silhouette,
+    camera: &Camera,
+    mesh: &RenderMesh,
+    camera_from_model: &Pose,
+    with_depth: bool,
+    pad: i32,
+) {
+    VERTICES.with_borrow_mut(|verts| render(out, verts, camera, mesh, camera_from_model, with_depth, pad));
+}
+
+/// Projects every vertex into `verts`; returns the pixel bounding box (x_lo, y_lo, x_hi,
+/// y_hi), or `None` when a vertex is behind the near plane.
+fn project_vertices(
+    verts: &mut Vec<Vertex>,
+    camera: &Camera,
+    mesh: &RenderMesh,
+    camera_from_model: &Pose,
+) -> Option<[f64; 4]> {
+    // A rotation matrix costs half a quaternion rotation per vertex.
+    let r = camera_from_model.rotation.to_rotation_matrix().into_inner();
+    let t = camera_from_model.translation.vector;
+    let k = &camera.k;
+    let (fx, s, cx, fy, cy) = (k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(1, 1)], k[(1, 2)]);
+    verts.clear();
+    verts.reserve(mesh.positions.len());
+    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    for p in &mesh.positions {
+        let c = r * p.coords + t;
+        if c.z < NEAR {
+            return None;
+        }
+        // The same arithmetic as `project_with`.
+        let inv_z = 1.0 / c.z;
+        let (x, y) = (fx * c.x * inv_z + s * c.y * inv_z + cx, fy * c.y * inv_z + cy);
+        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+        verts.push(Vertex { x, y, inv_z });
+    }
+    Some(b)
+}
+
 #[allow(clippy::too_many_arguments)]
-fn fill_triangle(
-    v: [[f64; 2]; 3],
-    iz: [f64; 3],
+fn render(
+    out: &mut Silhouette,
+    verts: &mut Vec<Vertex>,
+    camera: &Camera,
+    mesh: &RenderMesh,
+    camera_from_model: &Pose,
+    with_depth: bool,
+    pad: i32,
+) {
+    let (w, h) = (camera.width as i32, camera.height as i32);
+    let Some([x_lo, y_lo, x_hi, y_hi]) = project_vertices(verts, camera, mesh, camera_from_model) else {
+        return out.reset(0, 0, true);
+    };
+    if !x_lo.is_finite() {
+        return out.reset(0, 0, true);
+    }
+    let x0 = (floor_i(x_lo) - pad).max(0);
+    let y0 = (floor_i(y_lo) - pad).max(0);
+    let x1 = (ceil_i(x_hi) + pad).min(w - 1);
+    let y1 = (ceil_i(y_hi) + pad).min(h - 1);
+    let clipped = x_lo < 0.0 || y_lo < 0.0 || x_hi > (w - 1) as f64 || y_hi > (h - 1) as f64;
+    if x1 < x0 || y1 < y0 {
+        return out.reset(x0, y0, true);
+    }
+    let (ww, hh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
+    let mut depth = out.depth.take().unwrap_or_default();
+    out.reset(x0, y0, clipped);
+    (out.width, out.height) = (ww, hh);
+    out.inside.resize(ww * hh, false);
+    if with_depth {
+        depth.clear();
+        depth.resize(ww * hh, f32::INFINITY);
+    }
+    let win = Window { x0, y0, x1, y1, ww };
+    // A closed surface's silhouette (and nearest depth) is the union of its front faces. The
+    // projected area has the sign of (b − a) × (c − a) · a times det K, so it tells front from back.
+    let back = camera.k[(0, 0)] * camera.k[(1, 1)];
+    let mut d = with_depth.then_some(&mut depth[..]);
+    for t in &mesh.triangles {
+        let v = [verts[t[0] as usize], verts[t[1] as usize], verts[t[2] as usize]];
+        let area = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
+        if mesh.closed && area * back >= 0.0 {
+            continue;
+        }
+        fill_triangle(v, area, &win, &mut out.inside, d.as_deref_mut());
+    }
+    if with_depth {
+        out.depth = Some(depth);
+    }
+}
+
+/// The window in image pixels (inclusive corners) and its row stride.
+struct Window {
     x0: i32,
     y0: i32,
+    x1: i32,
+    y1: i32,
     ww: usize,
-    hh: usize,
-    inside: &mut [bool],
-    mut depth: Option<&mut [f32]>,
-) {
-    let [a, b, c] = v;
+}
+
+/// ⌊x⌋ for |x| < 2³⁰ (larger values saturate; NaN gives 0).
+#[inline]
+fn floor_i(x: f64) -> i32 {
+    let x = x.clamp(-1e9, 1e9);
+    let t = x as i32;
+    t - ((t as f64) > x) as i32
+}
+
+/// ⌈x⌉ for |x| < 2³⁰ (larger values saturate; NaN gives 0).
+#[inline]
+fn ceil_i(x: f64) -> i32 {
+    let x = x.clamp(-1e9, 1e9);
+    let t = x as i32;
+    t + ((t as f64) < x) as i32
+}
+
+/// One edge function e(x, y) = ex·x + ey·y + e0, ≥ 0 inside.
+#[derive(Clone, Copy)]
+struct Edge {
+    ex: f64,
+    ey: f64,
+    e0: f64,
+    /// Top or left edge: pixel centres exactly on it are inside (the top-left rule).
+    top_left: bool,
+    inv_ex: f64,
+}
+
+impl Edge {
+    fn new(p: &Vertex, q: &Vertex) -> Edge {
+        let (ex, ey) = (p.y - q.y, q.x - p.x);
+        let inv_ex = if ex != 0.0 { 1.0 / ex } else { 0.0 };
+        Edge { ex, ey, e0: p.x * q.y - p.y * q.x, top_left: ey > 0.0 || (ey == 0.0 && ex < 0.0), inv_ex }
+    }
+}
+
+/// Scan-converts one triangle (signed projected area `area`) into the window (top-left rule,
+/// pixel centres at integers), writing the nearest depth when `depth` is given.
+fn fill_triangle(v: [Vertex; 3], area: f64, win: &Window, inside: &mut [bool], depth: Option<&mut [f32]>) {
     // Most triangles of a small silhouette cover no pixel centre: skip them before any setup.
-    let (ylo, yhi) = (a[1].min(b[1]).min(c[1]).ceil(), a[1].max(b[1]).max(c[1]).floor());
-    let (xlo, xhi) = (a[0].min(b[0]).min(c[0]).ceil(), a[0].max(b[0]).max(c[0]).floor());
-    if ylo > yhi || xlo > xhi {
+    let ys = ceil_i(v[0].y.min(v[1].y).min(v[2].y)).max(win.y0);
+    let ye = floor_i(v[0].y.max(v[1].y).max(v[2].y)).min(win.y1);
+    if ys > ye || ceil_i(v[0].x.min(v[1].x).min(v[2].x)) > floor_i(v[0].x.max(v[1].x).max(v[2].x)) {
         return;
     }
-    let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
     if area.abs() < 1e-12 {
         return;
     }
-    let (v, iz) = if area > 0.0 { (v, iz) } else { ([a, c, b], [iz[0], iz[2], iz[1]]) };
-    let area = area.abs();
-    let edge = |p: [f64; 2], q: [f64; 2]| {
-        let (ex, ey) = (p[1] - q[1], q[0] - p[0]);
-        let inv = if ex != 0.0 { 1.0 / ex } else { 0.0 };
-        (ex, ey, p[0] * q[1] - p[1] * q[0], ey > 0.0 || (ey == 0.0 && ex < 0.0), inv)
-    };
-    let edges = [edge(v[1], v[2]), edge(v[2], v[0]), edge(v[0], v[1])];
-    let (mut zx, mut zy, mut z0) = (0.0, 0.0, 0.0);
-    if depth.is_some() {
-        let inv_area = 1.0 / area;
+    let v = if area > 0.0 { v } else { [v[0], v[2], v[1]] };
+    let edges = [Edge::new(&v[1], &v[2]), Edge::new(&v[2], &v[0]), Edge::new(&v[0], &v[1])];
+    // 1/z is affine in the image: its plane through the three vertices.
+    let plane = depth.is_some().then(|| {
+        let inv_area = 1.0 / area.abs();
+        let (mut zx, mut zy, mut z0) = (0.0, 0.0, 0.0);
         for i in 0..3 {
-            zx += edges[i].0 * iz[i] * inv_area;
-            zy += edges[i].1 * iz[i] * inv_area;
-            z0 += edges[i].2 * iz[i] * inv_area;
+            zx += edges[i].ex * v[i].inv_z * inv_area;
+            zy += edges[i].ey * v[i].inv_z * inv_area;
+            z0 += edges[i].e0 * v[i].inv_z * inv_area;
         }
-    }
-    let ys = (v.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min).ceil() as i32).max(y0);
-    let ye = (v.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max).floor() as i32).min(y0 + hh as i32 - 1);
-    let (wx0, wx1) = (x0 as f64, (x0 + ww as i32 - 1) as f64);
+        (zx, zy, z0)
+    });
+    // Bounds stay finite and within a pixel or two of the window, so integer rounding is exact.
+    let (wx0, wx1) = ((win.x0 - 2) as f64, (win.x1 + 2) as f64);
+    let mut depth = depth;
     for y in ys..=ye {
         let yf = y as f64;
-        let (mut lo, mut hi) = (wx0, wx1);
+        let (mut lo, mut hi) = (win.x0, win.x1);
         let mut empty = false;
-        for &(ex, ey, e0, tl, inv) in &edges {
-            let rest = ey * yf + e0;
-            if ex == 0.0 {
-                empty |= rest < 0.0 || (rest == 0.0 && !tl);
+        for e in &edges {
+            let rest = e.ey * yf + e.e0;
+            if e.ex == 0.0 {
+                empty |= rest < 0.0 || (rest == 0.0 && !e.top_left);
                 continue;
             }
-            let bound = -rest * inv;
-            if ex > 0.0 {
-                lo = lo.max(if tl { bound.ceil() } else { bound.floor() + 1.0 });
+            let bound = (-rest * e.inv_ex).clamp(wx0, wx1);
+            if e.ex > 0.0 {
+                lo = lo.max(if e.top_left { ceil_i(bound) } else { floor_i(bound) + 1 });
             } else {
-                hi = hi.min(if tl { bound.floor() } else { bound.ceil() - 1.0 });
+                hi = hi.min(if e.top_left { floor_i(bound) } else { ceil_i(bound) - 1 });
             }
         }
         if empty || lo > hi {
             continue;
         }
-        let row = (y - y0) as usize * ww;
-        let (xs, xe) = (lo as i32 - x0, hi as i32 - x0);
-        match depth.as_deref_mut() {
-            None => inside[row + xs as usize..=row + xe as usize].fill(true),
-            Some(d) => {
-                for x in xs..=xe {
-                    let i = row + x as usize;
-                    inside[i] = true;
-                    let z = 1.0 / (zx * (x + x0) as f64 + zy * yf + z0) as f32;
-                    if z < d[i] {
-                        d[i] = z;
-                    }
+        let row = (y - win.y0) as usize * win.ww;
+        let (xs, xe) = (row + (lo - win.x0) as usize, row + (hi - win.x0) as usize);
+        inside[xs..=xe].fill(true);
+        if let (Some(d), Some((zx, zy, z0))) = (depth.as_deref_mut(), plane) {
+            let base = zy * yf + z0;
+            for (x, dz) in (lo..=hi).zip(&mut d[xs..=xe]) {
+                let z = 1.0 / (zx * x as f64 + base) as f32;
+                if z < *dz {
+                    *dz = z;
                 }
             }
         }

@@ -1,38 +1,94 @@
-//! Scratch probe (to be replaced).
+//! Grasp execution: annotations, planning, force-feedback closing, lift and judging.
+
 use grasp_testbed::experiment::dataset::image_rng;
 use grasp_testbed::experiment::placement::table_pose;
+use grasp_testbed::geometry::Pose;
+use grasp_testbed::grasp::{GraspConfig, GraspExecutor, GraspOutcome};
 use grasp_testbed::sim::Sim;
-use grasp_testbed::sim::scene::PADS;
+
 use crate::common::*;
 
-#[test]
-fn probe_geometry() {
+/// A simulation of the paper rig with `name` placed as trial `i` of `seed` would place it,
+/// settled; returns it with the true (oracle) pose.
+fn placed(name: &str, seed: u64, i: u32) -> (Sim, Pose) {
     let scenario = paper_scenario();
-    for name in ["box", "spoon", "bottle", "cup", "plate"] {
-        let scene = paper_scene(name);
-        let obj = &scene.spec.objects[0].0;
-        let (lo, hi) = obj.bounds();
-        println!("{name}: mass {:.3} kg, bounds {:?} {:?}, com {:?}", obj.mass, lo, hi, obj.center_of_mass);
-        let mut sim = Sim::new(scene.clone());
-        let p = table_pose(obj, &scenario.placement, &mut image_rng(scenario.seed, 0));
-        sim.set_object_pose(0, &p);
-        sim.forward();
-        let t = sim.settle(1.5, 0.002).unwrap();
-        let after = sim.object_pose(0);
-        println!("  settle {t:.2}s placed {:?} -> {:?} rot {:?}", p.translation.vector, after.translation.vector, after.rotation.euler_angles());
-    }
-    let scene = paper_scene("box");
+    let scene = paper_scene(name);
     let mut sim = Sim::new(scene.clone());
+    let pose = table_pose(&scene.spec.objects[0].0, &scenario.placement, &mut image_rng(seed, i));
+    sim.set_object_pose(0, &pose);
     sim.forward();
-    let palm = sim.body_pose(scene.index.palm_body);
-    println!("palm {:?} axes x {:?} y {:?} z {:?}", palm.translation.vector, palm.rotation * nalgebra::Vector3::x(), palm.rotation*nalgebra::Vector3::y(), palm.rotation*nalgebra::Vector3::z());
-    println!("tcp {:?}", sim.site_pose(scene.index.tcp_site).translation.vector);
-    sim.set_hand_q(&[std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0, -1.5, 0.0]);
-    sim.forward();
-    let inv = palm.inverse();
-    for (i, &g) in scene.index.pad_geom.iter().enumerate() {
-        let gp = grasp_testbed::geometry::pose::pose_from_mujoco(&sim.data().geom_xpos()[g], &sim.data().geom_xmat()[g]);
-        let local = inv * gp;
-        println!("pad {} centre(palm) {:?} normal(palm) {:?}", PADS[i], local.translation.vector, local.rotation * -nalgebra::Vector3::x());
+    sim.settle(scenario.placement.settle_s, 0.002).expect("settles");
+    let oracle = sim.object_pose(0);
+    (sim, oracle)
+}
+
+fn trial(name: &str, seed: u64, i: u32, config: &GraspConfig, offset: Option<nalgebra::Vector3<f64>>) -> GraspOutcome {
+    let (mut sim, oracle) = placed(name, seed, i);
+    let believed = match offset {
+        Some(d) => nalgebra::Translation3::from(d) * oracle,
+        None => oracle,
+    };
+    let mut exec = GraspExecutor::new(sim.scene().clone());
+    exec.execute(&mut sim, 0, &believed, config)
+}
+
+#[test]
+#[ignore = "an ad-hoc measurement: GRASP_SWEEP_N trials per object (default 20), GRASP_SWEEP_OBJECTS"]
+fn oracle_success_sweep() {
+    let n: u32 = std::env::var("GRASP_SWEEP_N").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
+    let objects = std::env::var("GRASP_SWEEP_OBJECTS").unwrap_or("box,spoon,bottle,cup,plate".into());
+    let seed: u64 = std::env::var("GRASP_SWEEP_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(2026);
+    let config = GraspConfig::default();
+    for name in objects.split(',') {
+        let mut ok = 0;
+        let mut reasons = std::collections::BTreeMap::<String, usize>::new();
+        let mut wall = vec![];
+        for i in 0..n {
+            let o = trial(name, seed, i, &config, None);
+            wall.push(o.timings_s.total);
+            if o.success {
+                ok += 1;
+            } else {
+                *reasons.entry(format!("{:?}", o.reason.unwrap())).or_default() += 1;
+                println!("  {name} #{i}: {:?} in {:?}: {}", o.reason.unwrap(), o.failed_in, o.detail.clone().unwrap_or_default());
+            }
+            if std::env::var("GRASP_SWEEP_VERBOSE").is_ok() {
+                let mut o = o.clone();
+                o.trace = None;
+                println!("  {name} #{i}: {}", serde_json::to_string(&o).unwrap());
+            }
+        }
+        wall.sort_by(f64::total_cmp);
+        println!(
+            "{name}: {ok}/{n} succeeded; failures {reasons:?}; wall per trial median {:.2} s, max {:.2} s",
+            wall[wall.len() / 2],
+            wall[wall.len() - 1]
+        );
     }
+}
+
+#[test]
+#[ignore = "debug"]
+fn debug_trace() {
+    let name = std::env::var("GRASP_DEBUG_OBJECT").unwrap_or("box".into());
+    let i: u32 = std::env::var("GRASP_DEBUG_I").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
+    let every: usize = std::env::var("GRASP_DEBUG_EVERY").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
+    let config = GraspConfig { record: true, ..GraspConfig::default() };
+    let o = trial(&name, 2026, i, &config, None);
+    for (k, s) in o.trace.as_ref().unwrap().iter().enumerate() {
+        if k % every == 0 && !matches!(s.phase, grasp_testbed::grasp::trial::Phase::Reach) {
+            println!(
+                "{:.3} {:?} hand {:?} cmd {:?} P {:.0} F {:?}",
+                s.time_s,
+                s.phase,
+                s.hand_q.map(|v| (v * 1000.0).round() / 1000.0),
+                s.finger_command.map(|v| (v * 100.0).round() / 100.0),
+                s.total_pressure_pa,
+                s.pad_force_n.map(|v| (v * 100.0).round() / 100.0)
+            );
+        }
+    }
+    let mut o = o;
+    o.trace = None;
+    println!("{}", serde_json::to_string_pretty(&o).unwrap());
 }

@@ -5,5 +5,7 @@ mod common;
 mod estimation;
 mod motion;
 mod foundation;
+#[cfg(feature = "mujoco-gl")]
+mod gl;
 mod grasping;
 mod scenario_errors;

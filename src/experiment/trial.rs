@@ -1,0 +1,215 @@
+//! One grasp trial, end to end: place the object, let it settle, look with both cameras,
+//! estimate its pose (or take the truth), grasp, lift, judge. Plain data in, a record out.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::dataset::image_rng;
+use super::placement::table_pose;
+use super::scenario::Scenario;
+use crate::estimator::{CameraView, Estimator};
+use crate::geometry::Pose;
+use crate::geometry::pose::pose_to_rows;
+use crate::grasp::config::GraspConfig;
+use crate::grasp::trial::{ChosenGrasp, GraspExecutor, GraspOutcome};
+use crate::metrics::pose_error::{NearestNeighbours, adds};
+use crate::render::{Outputs, SceneRenderer, seg};
+use crate::segmentation::{GroundTruthSegmenter, Segmenter};
+use crate::sim::{Scene, Sim};
+
+/// Where the grasp's belief about the object pose comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PerceptionMode {
+    /// The ground-truth pose: isolates control failures.
+    Oracle,
+    /// Both cameras, the segmentation front end and the estimator.
+    Estimated,
+}
+
+/// Wall times of one trial, seconds.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct TrialTimings {
+    /// Placing and settling the object.
+    pub settle: f64,
+    /// Rendering and segmenting both cameras.
+    pub render: f64,
+    /// Pose estimation.
+    pub estimate: f64,
+    /// Grasp planning (IK and trajectories).
+    pub plan: f64,
+    /// Executing, lifting and holding.
+    pub execute: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+/// One line of `trials.jsonl`.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrialRecord {
+    /// Trial index in the run (object-major).
+    pub trial: usize,
+    /// The trial's seed (its random stream).
+    pub seed: u64,
+    /// Object name.
+    pub object: String,
+    /// Perception mode.
+    pub perception: PerceptionMode,
+    /// True world-from-model pose after settling, 4×4, metres.
+    pub true_pose: [[f64; 4]; 4],
+    /// The pose the grasp used, 4×4 (equal to `true_pose` for the oracle; `null` if perception failed).
+    pub estimated_pose: Option<[[f64; 4]; 4]>,
+    /// ADD-S between the used and the true pose, metres.
+    pub adds_m: Option<f64>,
+    /// ADD-S over the object's diameter.
+    pub adds_over_diameter: Option<f64>,
+    /// Estimator confidence (silhouette agreement), when estimated.
+    pub confidence: Option<f64>,
+    /// The grasp chosen.
+    pub grasp: Option<ChosenGrasp>,
+    /// Lifted and held.
+    pub success: bool,
+    /// Failure reason (snake_case), `null` on success.
+    pub reason: Option<String>,
+    /// Human-readable detail of a failure.
+    pub detail: Option<String>,
+    /// Height the object gained, metres.
+    pub height_gain_m: f64,
+    /// Pads touching the object at the end.
+    pub pads_in_contact: usize,
+    /// Wall times.
+    pub timings_s: TrialTimings,
+}
+
+/// Per-worker state for one object's scene: a simulation, its renderer and grasp executor.
+pub struct TrialWorker {
+    /// The simulation.
+    pub sim: Sim,
+    renderer: SceneRenderer,
+    executor: GraspExecutor,
+    nn: NearestNeighbours,
+}
+
+impl TrialWorker {
+    /// A worker for a one-object scene.
+    pub fn new(scene: Arc<Scene>) -> Self {
+        let nn = NearestNeighbours::new(&scene.spec.objects[0].0.points);
+        TrialWorker { renderer: SceneRenderer::new(&scene), executor: GraspExecutor::new(scene.clone()), sim: Sim::new(scene), nn }
+    }
+}
+
+/// The seed of trial `trial` of a run seeded with `seed`.
+pub fn trial_seed(seed: u64, trial: usize) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(trial as u64)
+}
+
+/// Runs one trial of object 0 of the worker's scene.
+pub fn run_trial(
+    scenario: &Scenario,
+    worker: &mut TrialWorker,
+    estimator: Option<&Estimator>,
+    perception: PerceptionMode,
+    grasp: &GraspConfig,
+    trial: usize,
+    seed: u64,
+) -> TrialRecord {
+    let t0 = Instant::now();
+    let mut timings = TrialTimings::default();
+    let mut rng = image_rng(seed, 0);
+    let sim = &mut worker.sim;
+    let model = sim.scene().spec.objects[0].0.clone();
+    let mut record = TrialRecord {
+        trial,
+        seed,
+        object: model.name.clone(),
+        perception,
+        true_pose: pose_to_rows(&Pose::identity()),
+        estimated_pose: None,
+        adds_m: None,
+        adds_over_diameter: None,
+        confidence: None,
+        grasp: None,
+        success: false,
+        reason: None,
+        detail: None,
+        height_gain_m: 0.0,
+        pads_in_contact: 0,
+        timings_s: TrialTimings::default(),
+    };
+    sim.reset();
+    sim.set_object_pose(0, &table_pose(&model, &scenario.placement, &mut rng));
+    sim.forward();
+    if let Err(e) = sim.settle(scenario.placement.settle_s, 2e-3) {
+        record.reason = Some("simulation_error".into());
+        record.detail = Some(format!("while settling: {e}"));
+        return finish(record, timings, t0);
+    }
+    timings.settle = t0.elapsed().as_secs_f64();
+    let truth = sim.object_pose(0);
+    record.true_pose = pose_to_rows(&truth);
+    let believed = match perception {
+        PerceptionMode::Oracle => Some(truth),
+        PerceptionMode::Estimated => {
+            let t = Instant::now();
+            let n = scenario.perception.cameras.min(sim.scene().cameras().len());
+            let segmenter = GroundTruthSegmenter { noise: scenario.perception.noise.clone() };
+            let mut cams = Vec::new();
+            let mut masks = Vec::new();
+            let mut failure = None;
+            for c in 0..n {
+                let cam = sim.camera(c);
+                let frame = worker.renderer.render_with(sim, &cam, Outputs::default());
+                match segmenter.segment(&frame.seg, frame.width, frame.height, seg::object_id(0), &mut rng) {
+                    Ok(m) => masks.push(m),
+                    Err(e) => failure = Some(format!("camera {}: {e}", c + 1)),
+                }
+                cams.push(cam);
+            }
+            timings.render = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let result = match (failure, estimator) {
+                (Some(f), _) => Err(f),
+                (None, None) => Err("no estimator for this object".to_string()),
+                (None, Some(est)) => {
+                    let views: Vec<CameraView> = cams.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
+                    est.estimate(&views).map_err(|e| e.to_string())
+                }
+            };
+            timings.estimate = t.elapsed().as_secs_f64();
+            match result {
+                Ok(e) => {
+                    record.confidence = Some(e.confidence);
+                    Some(e.world_from_model)
+                }
+                Err(e) => {
+                    record.reason = Some("perception_failed".into());
+                    record.detail = Some(e);
+                    None
+                }
+            }
+        }
+    };
+    let Some(believed) = believed else { return finish(record, timings, t0) };
+    let a = adds(&worker.nn, &model.points, &believed, &truth);
+    record.estimated_pose = Some(pose_to_rows(&believed));
+    record.adds_m = Some(a);
+    record.adds_over_diameter = Some(a / model.diameter);
+    let outcome: GraspOutcome = worker.executor.execute(sim, 0, &believed, grasp);
+    timings.plan = outcome.timings_s.planning;
+    timings.execute = outcome.timings_s.execution;
+    record.success = outcome.success;
+    record.reason = outcome.reason.map(|r| serde_json::to_value(r).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default());
+    record.detail = outcome.detail.clone();
+    record.grasp = outcome.grasp.clone();
+    record.height_gain_m = outcome.height_gain_m;
+    record.pads_in_contact = outcome.pads_in_contact;
+    finish(record, timings, t0)
+}
+
+fn finish(mut record: TrialRecord, mut timings: TrialTimings, t0: Instant) -> TrialRecord {
+    timings.total = t0.elapsed().as_secs_f64();
+    record.timings_s = timings;
+    record
+}

@@ -1,0 +1,373 @@
+//! The SDH hand as the grasp layer sees it: finger sets, preshapes and the hand's geometry in
+//! the palm frame, measured from the compiled model (so the layer follows `sdh.xml`).
+//!
+//! Palm frame (as in `models/schunk_sdh/README.md`): origin at the mounting face, z along the
+//! fingers, thumb on −x, finger 1 on +y, finger 2 on −y.
+
+use std::sync::Arc;
+
+use mujoco_rs::prelude::*;
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Pose;
+use crate::geometry::pose::pose_from_mujoco;
+use crate::sim::Scene;
+
+/// Hand actuators (see [`crate::sim::scene::HAND_ACTUATORS`]): knuckle, then proximal and
+/// distal flexion of finger 1, finger 2 and the thumb.
+pub const KNUCKLE: usize = 0;
+/// Actuator indices of the proximal flexion joints (finger 1, finger 2, thumb).
+pub const PROXIMAL: [usize; 3] = [1, 3, 5];
+/// Actuator indices of the distal flexion joints (finger 1, finger 2, thumb).
+pub const DISTAL: [usize; 3] = [2, 4, 6];
+/// Largest joint speed the hand's servos accept, rad/s (their `ctrlrange`).
+pub const MAX_JOINT_SPEED: f64 = 1.5;
+/// Thumb proximal angle when the thumb is parked for a two-finger pinch (flexed away from the
+/// fingers, nearly horizontal, far above the pinch).
+pub const THUMB_PARKED: f64 = -1.45;
+
+/// Which fingers grasp.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FingerSet {
+    /// Fingers 1 and 2 pinch, facing each other (knuckle at 90°); the thumb is parked.
+    Two,
+    /// All three fingers close towards the palm axis (knuckle at 60°, pads 120° apart).
+    Three,
+}
+
+impl FingerSet {
+    /// The knuckle angle of this finger set, radians.
+    pub fn knuckle_rad(self) -> f64 {
+        match self {
+            FingerSet::Two => std::f64::consts::FRAC_PI_2,
+            FingerSet::Three => std::f64::consts::FRAC_PI_3,
+        }
+    }
+
+    /// The fingers that close: finger 1, finger 2, thumb.
+    pub fn closing(self) -> [bool; 3] {
+        match self {
+            FingerSet::Two => [true, true, false],
+            FingerSet::Three => [true, true, true],
+        }
+    }
+
+    /// Number of closing fingers.
+    pub fn count(self) -> usize {
+        self.closing().iter().filter(|&&c| c).count()
+    }
+}
+
+/// An open hand posture before closing.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Preshape {
+    /// The grasping fingers.
+    pub fingers: FingerSet,
+    /// Knuckle angle, radians.
+    pub knuckle_rad: f64,
+    /// Proximal angle of the closing fingers, radians (negative opens the hand); their distal
+    /// joints take the opposite angle, so the distal links stay parallel to the approach.
+    pub proximal_rad: f64,
+}
+
+impl Preshape {
+    /// The preshape of a finger set with straight fingers.
+    pub fn straight(fingers: FingerSet) -> Self {
+        Preshape { fingers, knuckle_rad: fingers.knuckle_rad(), proximal_rad: 0.0 }
+    }
+
+    /// Joint targets in actuator order.
+    pub fn joints(&self) -> [f64; 7] {
+        let mut q = [0.0; 7];
+        q[KNUCKLE] = self.knuckle_rad;
+        for (f, closing) in self.fingers.closing().into_iter().enumerate() {
+            if closing {
+                q[PROXIMAL[f]] = self.proximal_rad;
+                q[DISTAL[f]] = -self.proximal_rad;
+            } else {
+                q[PROXIMAL[f]] = THUMB_PARKED;
+                q[DISTAL[f]] = 0.0;
+            }
+        }
+        q
+    }
+
+    /// Which actuators close the hand (the flexion joints of the grasping fingers).
+    pub fn closing_joints(&self) -> [bool; 7] {
+        let mut c = [false; 7];
+        for (f, closing) in self.fingers.closing().into_iter().enumerate() {
+            c[PROXIMAL[f]] = closing;
+            c[DISTAL[f]] = closing;
+        }
+        c
+    }
+}
+
+/// A collision primitive of the hand.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Primitive {
+    /// Half extents.
+    Box(Vector3<f64>),
+    /// Radius and half length along the local z.
+    Cylinder(f64, f64),
+    /// Radius and half length of the segment along the local z.
+    Capsule(f64, f64),
+    /// Radius.
+    Sphere(f64),
+}
+
+/// One collision geom of the hand, posed in the palm frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HandGeom {
+    /// MuJoCo geom id.
+    pub geom: usize,
+    /// Palm-frame pose of the geom.
+    pub palm_from_geom: Pose,
+    /// Its shape.
+    pub shape: Primitive,
+}
+
+impl HandGeom {
+    /// The farthest point of the geom along `d` (palm frame).
+    pub fn support(&self, d: &Vector3<f64>) -> Point3<f64> {
+        let r = self.palm_from_geom.rotation;
+        let local = r.inverse() * d;
+        let p = match self.shape {
+            Primitive::Box(h) => Vector3::new(h.x * local.x.signum(), h.y * local.y.signum(), h.z * local.z.signum()),
+            Primitive::Cylinder(rad, half) => {
+                let radial = Vector3::new(local.x, local.y, 0.0);
+                let radial = radial.try_normalize(1e-12).unwrap_or_default() * rad;
+                radial + Vector3::z() * half * local.z.signum()
+            }
+            Primitive::Capsule(rad, half) => {
+                Vector3::z() * half * local.z.signum() + local.try_normalize(1e-12).unwrap_or_default() * rad
+            }
+            Primitive::Sphere(rad) => local.try_normalize(1e-12).unwrap_or_default() * rad,
+        };
+        self.palm_from_geom * Point3::from(p)
+    }
+
+    /// Whether palm-frame point `p` lies inside the geom grown by `margin` metres.
+    pub fn contains(&self, p: &Point3<f64>, margin: f64) -> bool {
+        let l = self.palm_from_geom.inverse_transform_point(p);
+        match self.shape {
+            Primitive::Box(h) => l.x.abs() <= h.x + margin && l.y.abs() <= h.y + margin && l.z.abs() <= h.z + margin,
+            Primitive::Cylinder(rad, half) => l.z.abs() <= half + margin && l.x.hypot(l.y) <= rad + margin,
+            Primitive::Capsule(rad, half) => {
+                let z = l.z.clamp(-half, half);
+                (l.coords - Vector3::z() * z).norm() <= rad + margin
+            }
+            Primitive::Sphere(rad) => l.coords.norm() <= rad + margin,
+        }
+    }
+}
+
+/// The hand in one joint configuration, in the palm frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HandShape {
+    /// Hand joints, actuator order.
+    pub q: [f64; 7],
+    /// The collision geoms of palm and fingers.
+    pub geoms: Vec<HandGeom>,
+    /// Centre and outward normal of each pad's contact face ([`crate::sim::scene::PADS`] order).
+    pub pad_faces: [(Point3<f64>, Vector3<f64>); 6],
+    /// The TCP site in the palm frame.
+    pub palm_from_tcp: Pose,
+    /// The grasping fingers' tips: the largest palm z of their distal links.
+    pub tip_z: f64,
+    /// The point the grasping pads close towards at the height of their distal pad centres: the
+    /// mean of those pad centres, on the pinch axis (two fingers) or palm axis (three).
+    pub pinch_centre: Point3<f64>,
+    /// Distance of each grasping distal pad face from the pinch centre, across the closing
+    /// direction (half the opening), metres.
+    pub half_opening_m: f64,
+    /// Palm z of the palm's finger-side face (where the fingers' region begins).
+    pub palm_face_z: f64,
+}
+
+impl HandShape {
+    /// The farthest point of the whole hand along `d` (palm frame).
+    pub fn support(&self, d: &Vector3<f64>) -> Point3<f64> {
+        let mut best = Point3::origin();
+        let mut best_v = f64::NEG_INFINITY;
+        for g in &self.geoms {
+            let p = g.support(d);
+            let v = p.coords.dot(d);
+            if v > best_v {
+                best_v = v;
+                best = p;
+            }
+        }
+        best
+    }
+
+    /// Whether a palm-frame point lies inside any hand geom grown by `margin`.
+    pub fn contains(&self, p: &Point3<f64>, margin: f64) -> bool {
+        self.geoms.iter().any(|g| g.contains(p, margin))
+    }
+}
+
+/// Measures [`HandShape`]s on a scratch copy of the model.
+pub struct HandModel {
+    scene: Arc<Scene>,
+    data: MjData<Arc<MjModel>>,
+    /// Collision geoms of the palm and its descendants.
+    geoms: Vec<(usize, Primitive)>,
+    /// Distal bodies of finger 1, finger 2, thumb.
+    distal_bodies: [usize; 3],
+}
+
+impl std::fmt::Debug for HandModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HandModel").field("geoms", &self.geoms.len()).finish()
+    }
+}
+
+/// Index of the distal pad of finger `f` in [`crate::sim::scene::PADS`] order.
+pub fn distal_pad(f: usize) -> usize {
+    2 * f + 1
+}
+
+impl HandModel {
+    /// Reads the hand's collision geoms from a scene.
+    pub fn new(scene: Arc<Scene>) -> Self {
+        use mujoco_rs::mujoco_c::_mjtGeomBase::*;
+        let m = &scene.model;
+        let palm = scene.index.palm_body;
+        let parent = m.body_parentid();
+        let in_hand = |mut b: usize| loop {
+            if b == palm {
+                return true;
+            }
+            if b == 0 {
+                return false;
+            }
+            b = parent[b] as usize;
+        };
+        let (types, sizes, bodies) = (m.geom_type(), m.geom_size(), m.geom_bodyid());
+        let (contype, conaff) = (m.geom_contype(), m.geom_conaffinity());
+        let mut geoms = Vec::new();
+        for g in 0..m.ffi().ngeom as usize {
+            if !in_hand(bodies[g] as usize) || (contype[g] == 0 && conaff[g] == 0) {
+                continue;
+            }
+            let s = sizes[g];
+            let shape = match types[g] {
+                mjGEOM_BOX => Primitive::Box(Vector3::new(s[0], s[1], s[2])),
+                mjGEOM_CYLINDER => Primitive::Cylinder(s[0], s[1]),
+                mjGEOM_CAPSULE => Primitive::Capsule(s[0], s[1]),
+                mjGEOM_SPHERE => Primitive::Sphere(s[0]),
+                // Not used by the SDH model; a sphere of the bounding radius is conservative.
+                _ => Primitive::Sphere(m.geom_rbound()[g]),
+            };
+            geoms.push((g, shape));
+        }
+        let distal_bodies = scene.index.pad_geom.map(|g| bodies[g] as usize);
+        let distal_bodies = [distal_bodies[1], distal_bodies[3], distal_bodies[5]];
+        let data = MjData::new(scene.model.clone());
+        HandModel { scene, data, geoms, distal_bodies }
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Arc<Scene> {
+        &self.scene
+    }
+
+    /// The hand's shape at joint configuration `q` (actuator order) for a grasp with `fingers`.
+    pub fn shape(&mut self, q: &[f64; 7], fingers: FingerSet) -> HandShape {
+        let idx = self.scene.index.clone();
+        {
+            let qpos = self.data.qpos_mut();
+            for i in 0..7 {
+                qpos[idx.hand_qpos[i]] = q[i];
+            }
+            qpos[idx.hand_qpos[7]] = q[0];
+        }
+        self.data.kinematics();
+        let world_from_palm = pose_from_mujoco(&self.data.xpos()[idx.palm_body], &self.data.xmat()[idx.palm_body]);
+        let palm_from_world = world_from_palm.inverse();
+        let geom_pose = |data: &MjData<Arc<MjModel>>, g: usize| {
+            palm_from_world * pose_from_mujoco(&data.geom_xpos()[g], &data.geom_xmat()[g])
+        };
+        let geoms: Vec<HandGeom> = self
+            .geoms
+            .iter()
+            .map(|&(geom, shape)| HandGeom { geom, palm_from_geom: geom_pose(&self.data, geom), shape })
+            .collect();
+        let sizes = self.scene.model.geom_size();
+        let pad_faces = std::array::from_fn(|p| {
+            let g = idx.pad_geom[p];
+            let pose = geom_pose(&self.data, g);
+            // Pads are boxes on the links' −x faces: x is the thickness.
+            let normal = pose.rotation * -Vector3::x();
+            (Point3::from(pose.translation.vector + normal * sizes[g][0]), normal)
+        });
+        let palm_from_tcp = palm_from_world
+            * pose_from_mujoco(&self.data.site_xpos()[idx.tcp_site], &self.data.site_xmat()[idx.tcp_site]);
+        let closing = fingers.closing();
+        let bodies = self.scene.model.geom_bodyid();
+        let mut tip_z = f64::NEG_INFINITY;
+        let mut palm_face_z = f64::NEG_INFINITY;
+        for g in &geoms {
+            let b = bodies[g.geom] as usize;
+            if b == idx.palm_body {
+                palm_face_z = palm_face_z.max(g.support(&Vector3::z()).z);
+            }
+            if (0..3).any(|f| closing[f] && self.distal_bodies[f] == b) {
+                tip_z = tip_z.max(g.support(&Vector3::z()).z);
+            }
+        }
+        let faces: Vec<(Point3<f64>, Vector3<f64>)> =
+            (0..3).filter(|&f| closing[f]).map(|f| pad_faces[distal_pad(f)]).collect();
+        let n = faces.len() as f64;
+        let centre = faces.iter().fold(Vector3::zeros(), |a, (p, _)| a + p.coords) / n;
+        // Half opening: each face's distance from the centre along its own normal.
+        let half_opening_m = faces.iter().map(|(p, nrm)| (centre - p.coords).dot(nrm)).sum::<f64>() / n;
+        HandShape {
+            q: *q,
+            geoms,
+            pad_faces,
+            palm_from_tcp,
+            tip_z,
+            pinch_centre: Point3::from(centre),
+            half_opening_m,
+            palm_face_z,
+        }
+    }
+
+    /// The preshape of `fingers` whose distal pads stand `half_opening_m` from the pinch centre
+    /// (clamped to what the fingers reach), and its shape.
+    pub fn preshape_for_opening(&mut self, fingers: FingerSet, half_opening_m: f64) -> (Preshape, HandShape) {
+        // The opening grows monotonically as the proximal joints open; bisect on the angle.
+        let (mut lo, mut hi) = (-0.35f64, 1.3f64);
+        let mut pre = Preshape { proximal_rad: 0.0, ..Preshape::straight(fingers) };
+        let mut eval = |model: &mut Self, a: f64| {
+            pre.proximal_rad = a;
+            let s = model.shape(&pre.joints(), fingers);
+            (pre, s)
+        };
+        let target = if half_opening_m.is_finite() { half_opening_m } else { 0.0 };
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            let (_, s) = eval(self, -mid);
+            if s.half_opening_m < target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        eval(self, -hi)
+    }
+}
+
+/// Rotation of the palm axes given approach (palm z) and closing (palm y) directions; the
+/// closing direction is made orthogonal to the approach.
+pub fn palm_rotation(approach: &Vector3<f64>, closing: &Vector3<f64>) -> Option<nalgebra::UnitQuaternion<f64>> {
+    let z = approach.try_normalize(1e-9)?;
+    let y = (closing - z * closing.dot(&z)).try_normalize(1e-6)?;
+    let x = y.cross(&z);
+    let m = Matrix3::from_columns(&[x, y, z]);
+    Some(nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m)))
+}

@@ -1,0 +1,406 @@
+//! Grasp planning: from a believed object pose and its annotations to TCP poses (pre-grasp,
+//! grasp, lift), a preshape and arm trajectories.
+//!
+//! Candidates are every annotation under every symmetry of the object (and half a turn about
+//! the approach, where the hand allows it), mapped into the world by the believed pose, or
+//! in [`OrientationMode::Fixed`] only their position. They are tried annotation by annotation,
+//! least wrist turn from home first. A candidate is planned when:
+//! 1. the object, measured across the fingers' path, fits the hand's opening (the opening is
+//!    that width plus the clearance on each side);
+//! 2. the fingertips clear the table (else the hand is raised until they do);
+//! 3. the open hand overlaps the believed object neither at the grasp nor on the straight
+//!    approach to it;
+//! 4. IK reaches the pre-grasp, the straight approach line and the lift line, and Ruckig
+//!    plans the joint motion from the start to the pre-grasp.
+//!
+//! Nothing is forced: when no candidate passes, the error says why the best one failed.
+
+use std::sync::Arc;
+
+use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use super::annotation::{ApproachPath, GraspAnnotation, flip};
+use super::cartesian::cartesian_line;
+use super::config::{GraspConfig, OrientationMode};
+use super::hand::{FingerSet, HandModel, HandShape, Preshape};
+use super::ik::IkSolver;
+use super::trajectory::{JointLimits, JointTrajectory, point_to_point};
+use crate::geometry::Pose;
+use crate::sim::scene::ARM_HOME;
+use crate::sim::{Scene, Sim};
+
+/// Why no grasp could be planned.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// Inputs that cannot be planned with (no such object, a non-finite pose).
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
+    /// No candidate passed; the reason of the most promising one.
+    #[error("no reachable grasp among {candidates} candidates: {reason}")]
+    Unreachable {
+        /// Candidates considered.
+        candidates: usize,
+        /// Why the first candidate in preference order failed.
+        reason: String,
+    },
+}
+
+/// One candidate grasp in the world.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Candidate {
+    /// Index of its annotation.
+    pub annotation: usize,
+    /// Index of the symmetry transform applied (0: identity).
+    pub symmetry: usize,
+    /// Turned half a turn about the approach.
+    pub flipped: bool,
+    /// Grasping fingers.
+    pub fingers: FingerSet,
+    /// The grasp frame in the world.
+    pub world_from_grasp: Pose,
+    /// Unit direction from the grasp to the pre-grasp, world frame.
+    pub retreat: Unit<Vector3<f64>>,
+    /// Preference cost (smaller first): the palm's rotation away from its home orientation.
+    pub cost: f64,
+}
+
+/// A planned grasp.
+#[derive(Clone, Debug)]
+pub struct GraspPlan {
+    /// The chosen candidate.
+    pub candidate: Candidate,
+    /// Its annotation's name.
+    pub name: String,
+    /// The open hand.
+    pub preshape: Preshape,
+    /// Opening between the grasping pads, metres.
+    pub opening_m: f64,
+    /// How far the hand was raised to clear the table, metres.
+    pub raised_m: f64,
+    /// The palm at the grasp, world frame.
+    pub world_from_palm: Pose,
+    /// TCP at the pre-grasp, grasp and top of the lift.
+    pub tcp: [Pose; 3],
+    /// Arm joints at the pre-grasp and grasp.
+    pub q_pregrasp: [f64; 7],
+    /// Arm joints at the grasp.
+    pub q_grasp: [f64; 7],
+    /// From the start configuration to the pre-grasp (Ruckig).
+    pub reach: JointTrajectory,
+    /// The straight approach from the pre-grasp to the grasp.
+    pub approach: JointTrajectory,
+    /// Candidates considered.
+    pub candidates: usize,
+}
+
+/// Plans grasps in one scene; owns its IK solver and hand model (scratch data of their own).
+pub struct GraspPlanner {
+    scene: Arc<Scene>,
+    ik: IkSolver,
+    hand: HandModel,
+    home_palm: UnitQuaternion<f64>,
+    palm_from_tcp: Pose,
+    pad_half_width: f64,
+}
+
+impl std::fmt::Debug for GraspPlanner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GraspPlanner").finish_non_exhaustive()
+    }
+}
+
+/// Half the pad width plus this margin bounds, across the pads, the region measured for the
+/// opening (metres).
+const SWEEP_MARGIN: f64 = 0.005;
+/// The open hand must stay this far from the believed object's points, metres.
+const HAND_MARGIN: f64 = 0.002;
+/// The open fingertips at the pre-grasp stay this far from the object along the approach, metres.
+const PREGRASP_MARGIN: f64 = 0.02;
+/// Positions checked along the straight approach.
+const APPROACH_SAMPLES: usize = 16;
+
+impl GraspPlanner {
+    /// A planner for a scene.
+    pub fn new(scene: Arc<Scene>) -> Self {
+        let mut ik = IkSolver::tcp(scene.clone());
+        let mut hand = HandModel::new(scene.clone());
+        let home_palm = ik.forward_kinematics(&ARM_HOME).rotation * hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp.rotation.inverse();
+        let palm_from_tcp = hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp;
+        let pad_half_width = scene.model.geom_size()[scene.index.pad_geom[1]][1];
+        GraspPlanner { scene, ik, hand, home_palm, palm_from_tcp, pad_half_width }
+    }
+
+    /// The IK solver (for planning the lift from where the arm actually is).
+    pub fn ik(&mut self) -> &mut IkSolver {
+        &mut self.ik
+    }
+
+    /// The hand model.
+    pub fn hand(&mut self) -> &mut HandModel {
+        &mut self.hand
+    }
+
+    /// The palm's orientation at the arm's home pose (fingers down).
+    pub fn home_palm(&self) -> UnitQuaternion<f64> {
+        self.home_palm
+    }
+
+    /// The TCP pose that puts the palm at `world_from_palm`.
+    pub fn tcp_of_palm(&self, world_from_palm: &Pose) -> Pose {
+        world_from_palm * self.palm_from_tcp
+    }
+
+    /// Every candidate for `object` believed at `world_from_model`, in preference order.
+    pub fn candidates(
+        &self,
+        object: usize,
+        world_from_model: &Pose,
+        annotations: &[GraspAnnotation],
+        config: &GraspConfig,
+    ) -> Vec<Candidate> {
+        let Some(model) = self.scene.spec.objects.get(object).map(|o| &o.0) else { return vec![] };
+        let symmetries = model.symmetries.transforms(config.symmetry_steps.clamp(1, 720));
+        // Annotations for the requested finger set; if there are none, the others.
+        let matching: Vec<usize> =
+            (0..annotations.len()).filter(|&i| annotations[i].fingers.is_none_or(|f| f == config.fingers)).collect();
+        let usable = if matching.is_empty() { (0..annotations.len()).collect() } else { matching };
+        let down = -Vector3::z();
+        let mut out = Vec::new();
+        for &a in &usable {
+            let ann = &annotations[a];
+            let fingers = ann.fingers.unwrap_or(config.fingers);
+            let Some(model_from_grasp) = ann.model_from_grasp() else { continue };
+            let syms: Vec<usize> = if ann.use_symmetry { (0..symmetries.len()).collect() } else { vec![0] };
+            let mut per_annotation = Vec::new();
+            for &s in &syms {
+                let sym = symmetries.get(s).copied().unwrap_or_else(Pose::identity);
+                for flipped in [false, true] {
+                    if flipped && !ann.flippable {
+                        continue;
+                    }
+                    let mut grasp = sym * model_from_grasp;
+                    if flipped {
+                        grasp.rotation *= flip();
+                    }
+                    let estimated = world_from_model * grasp;
+                    let (world_from_grasp, retreat, cost) = match config.orientation {
+                        OrientationMode::Estimated => {
+                            let retreat = match ann.path {
+                                ApproachPath::AlongApproach => -(estimated.rotation * Vector3::z()),
+                                ApproachPath::ObjectZ => world_from_model.rotation * (sym.rotation * Vector3::z()),
+                            };
+                            (estimated, retreat, estimated.rotation.angle_to(&self.home_palm))
+                        }
+                        OrientationMode::Fixed => {
+                            let fixed = if flipped {
+                                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI) * self.home_palm
+                            } else {
+                                self.home_palm
+                            };
+                            // Of the symmetric variants, the one whose annotated frame is
+                            // closest to the fixed hand.
+                            let cost = estimated.rotation.angle_to(&fixed);
+                            (Pose::from_parts(estimated.translation, fixed), Vector3::z(), cost)
+                        }
+                    };
+                    let approach = world_from_grasp.rotation * Vector3::z();
+                    if approach.angle(&down) > config.max_tilt_rad {
+                        continue;
+                    }
+                    let Some(retreat) = Unit::try_new(retreat, 1e-9) else { continue };
+                    per_annotation.push(Candidate {
+                        annotation: a,
+                        symmetry: s,
+                        flipped,
+                        fingers,
+                        world_from_grasp,
+                        retreat,
+                        cost,
+                    });
+                }
+            }
+            // Cheapest first; ties keep generation order (deterministic).
+            per_annotation.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+            out.extend(per_annotation);
+        }
+        out
+    }
+
+    /// Plans a grasp of `object` believed at `world_from_model`, from the arm's configuration
+    /// in `sim`.
+    pub fn plan(
+        &mut self,
+        sim: &Sim,
+        object: usize,
+        world_from_model: &Pose,
+        annotations: &[GraspAnnotation],
+        config: &GraspConfig,
+    ) -> Result<GraspPlan, PlanError> {
+        if object >= self.scene.spec.objects.len() {
+            return Err(PlanError::InvalidInput(format!(
+                "object {object} does not exist (the scene has {})",
+                self.scene.spec.objects.len()
+            )));
+        }
+        let finite = world_from_model.translation.vector.iter().chain(world_from_model.rotation.coords.iter());
+        if !finite.into_iter().all(|v| v.is_finite()) {
+            return Err(PlanError::InvalidInput("the believed object pose is not finite".into()));
+        }
+        if annotations.is_empty() {
+            return Err(PlanError::Unreachable { candidates: 0, reason: "the object has no grasp annotations".into() });
+        }
+        let candidates = self.candidates(object, world_from_model, annotations, config);
+        if candidates.is_empty() {
+            return Err(PlanError::Unreachable {
+                candidates: 0,
+                reason: format!("no annotated grasp approaches within {:.0}° of straight down", config.max_tilt_rad.to_degrees()),
+            });
+        }
+        let points: Vec<Point3<f64>> = {
+            let model = &self.scene.spec.objects[object].0;
+            model.points.iter().map(|p| world_from_model * p).collect()
+        };
+        let table_top = {
+            let g = self.scene.index.table_geom;
+            sim.data().geom_xpos()[g][2] + self.scene.model.geom_size()[g][2]
+        };
+        let q_start = sim.arm_q();
+        let dt = sim.timestep();
+        let mut first_reason: Option<String> = None;
+        let mut ik_tries = 0;
+        for cand in &candidates {
+            let result = self.try_candidate(cand, annotations, &points, table_top, &q_start, dt, config, &mut ik_tries);
+            match result {
+                Ok(mut plan) => {
+                    plan.candidates = candidates.len();
+                    return Ok(plan);
+                }
+                Err(reason) => {
+                    if first_reason.is_none() {
+                        first_reason = Some(format!("{} (annotation '{}')", reason, annotations[cand.annotation].name));
+                    }
+                }
+            }
+            if ik_tries >= config.max_ik_candidates.max(1) {
+                break;
+            }
+        }
+        Err(PlanError::Unreachable { candidates: candidates.len(), reason: first_reason.unwrap_or_default() })
+    }
+
+    /// The half opening the object needs across the fingers of a grasp (palm frame of a hand
+    /// with straight fingers, grasp at `grasp_in_palm`): the largest distance of the believed
+    /// object's points from the pinch axis (two fingers) or the palm axis (three) within the
+    /// fingers' reach, or `None` if no point lies there.
+    fn required_half_opening(
+        &self,
+        palm_points: &[Point3<f64>],
+        pinch: &Point3<f64>,
+        straight: &HandShape,
+        fingers: FingerSet,
+    ) -> Option<f64> {
+        let w = self.pad_half_width + SWEEP_MARGIN;
+        let palm_bottom = straight.palm_face_z;
+        let mut best: Option<f64> = None;
+        for p in palm_points {
+            if p.z < palm_bottom || p.z > straight.tip_z + SWEEP_MARGIN {
+                continue;
+            }
+            let d = p - pinch;
+            let r = match fingers {
+                FingerSet::Two if d.x.abs() <= w => d.y.abs(),
+                FingerSet::Two => continue,
+                FingerSet::Three => d.x.hypot(d.y),
+            };
+            best = Some(best.map_or(r, |b: f64| b.max(r)));
+        }
+        best
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn try_candidate(
+        &mut self,
+        cand: &Candidate,
+        annotations: &[GraspAnnotation],
+        points: &[Point3<f64>],
+        table_top: f64,
+        q_start: &[f64; 7],
+        dt: f64,
+        config: &GraspConfig,
+        ik_tries: &mut usize,
+    ) -> Result<GraspPlan, String> {
+        let ann = &annotations[cand.annotation];
+        let fingers = cand.fingers;
+        // 1. The opening, measured with straight fingers (their reach is the longest).
+        let straight = self.hand.shape(&Preshape::straight(fingers).joints(), fingers);
+        let grasp_in_palm = |shape: &HandShape| {
+            Point3::new(shape.pinch_centre.x, shape.pinch_centre.y, shape.tip_z - ann.tip_depth_m)
+        };
+        let g0 = grasp_in_palm(&straight);
+        let world_from_palm0 = cand.world_from_grasp * Translation3::from(-g0.coords);
+        let palm_points: Vec<Point3<f64>> = points.iter().map(|p| world_from_palm0.inverse_transform_point(p)).collect();
+        let half = self.required_half_opening(&palm_points, &g0, &straight, fingers).unwrap_or(0.0);
+        let want = half + config.opening_clearance_m;
+        let (preshape, shape) = self.hand.preshape_for_opening(fingers, want);
+        if shape.half_opening_m < want - 1e-3 {
+            return Err(format!(
+                "the object is {:.0} mm across the fingers, the hand opens {:.0} mm",
+                2e3 * half,
+                2e3 * (shape.half_opening_m - config.opening_clearance_m)
+            ));
+        }
+        // 2. Palm pose with the open hand; raised until the hand clears the table.
+        let g = grasp_in_palm(&shape);
+        let mut world_from_palm = cand.world_from_grasp * Translation3::from(-g.coords);
+        let down_in_palm = world_from_palm.rotation.inverse() * -Vector3::z();
+        let lowest = (world_from_palm * shape.support(&down_in_palm)).z;
+        let raised_m = (table_top + config.table_clearance_m - lowest).max(0.0);
+        world_from_palm = Translation3::new(0.0, 0.0, raised_m) * world_from_palm;
+        // 3. The pre-grasp lies far enough back that the fingertips clear the whole object, so
+        //    the joint motion to it cannot sweep a finger through it; the open hand must not
+        //    overlap the believed object at the grasp or on the straight way there.
+        let along = -(world_from_palm.rotation * Vector3::z()).dot(&cand.retreat);
+        let min_z = points.iter().map(|p| world_from_palm.inverse_transform_point(p).z).fold(f64::INFINITY, f64::min);
+        let clear_m = if along > 0.2 { (shape.tip_z + PREGRASP_MARGIN - min_z) / along } else { 0.0 };
+        let approach_m = config.approach_m.max(clear_m).max(0.0);
+        for k in 0..=APPROACH_SAMPLES {
+            let s = approach_m * k as f64 / APPROACH_SAMPLES as f64;
+            let pose = Translation3::from(cand.retreat.into_inner() * s) * world_from_palm;
+            let inv = pose.inverse();
+            if let Some(p) = points.iter().find(|p| shape.contains(&(inv * **p), HAND_MARGIN)) {
+                return Err(format!(
+                    "the open hand would overlap the object {:.0} mm before the grasp (at {:.3?})",
+                    1e3 * s,
+                    p.coords.as_slice()
+                ));
+            }
+        }
+        // 4. IK and trajectories.
+        let grasp_tcp = world_from_palm * self.palm_from_tcp;
+        let pre_tcp = Translation3::from(cand.retreat.into_inner() * approach_m) * grasp_tcp;
+        let lift_tcp = Translation3::new(0.0, 0.0, config.lift_m) * grasp_tcp;
+        *ik_tries += 1;
+        let q_pre = self.ik.solve(&pre_tcp, q_start).map_err(|e| format!("pre-grasp: {e}"))?.q;
+        let approach = cartesian_line(&mut self.ik, &pre_tcp, &grasp_tcp, &q_pre, config.approach_speed_m_s, dt)
+            .map_err(|e| format!("approach line: {e}"))?;
+        let q_grasp = *approach.last_position().unwrap_or(&q_pre);
+        cartesian_line(&mut self.ik, &grasp_tcp, &lift_tcp, &q_grasp, config.lift_speed_m_s, dt)
+            .map_err(|e| format!("lift line: {e}"))?;
+        let limits = JointLimits::lwr4(&self.scene).with_speed_fraction(config.reach_speed_fraction.clamp(0.01, 1.0));
+        let reach = point_to_point(q_start, &q_pre, &limits, dt).map_err(|e| format!("reach: {e}"))?;
+        Ok(GraspPlan {
+            candidate: cand.clone(),
+            name: ann.name.clone(),
+            preshape,
+            opening_m: 2.0 * shape.half_opening_m,
+            raised_m,
+            world_from_palm,
+            tcp: [pre_tcp, grasp_tcp, lift_tcp],
+            q_pregrasp: q_pre,
+            q_grasp,
+            reach,
+            approach,
+            candidates: 0,
+        })
+    }
+}
