@@ -55,6 +55,12 @@ pub struct GraspAnnotation {
     /// The object's declared symmetries may move this grasp (a bottle grasp turns about the
     /// bottle's axis) to make it more reachable.
     pub use_symmetry: bool,
+    /// Outward lean of the distal links in the preshape, radians (see [`super::hand::Preshape`]).
+    #[serde(default)]
+    pub splay_rad: f64,
+    /// Gap between each open pad and the object, metres; `None` takes the configuration's.
+    #[serde(default)]
+    pub clearance_m: Option<f64>,
 }
 
 impl GraspAnnotation {
@@ -71,6 +77,8 @@ impl GraspAnnotation {
             fingers: None,
             flippable: true,
             use_symmetry: true,
+            splay_rad: 0.0,
+            clearance_m: None,
         }
     }
 
@@ -179,29 +187,25 @@ fn spoon_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
     out
 }
 
-/// Tilt of the plate grasp: the fingers lean towards the plate's centre.
-pub const PLATE_TILT_RAD: f64 = 0.45;
+/// Outward lean of the plate grasp's distal links, radians.
+pub const PLATE_SPLAY_RAD: f64 = 0.3;
 
-/// The plate, by its rim: the outer finger hooks under the rim's edge from outside, the inner
-/// one presses on the rim from inside. The hand leans towards the plate's centre and comes
-/// straight down along the plate's z (the paper's approach offset), so the outer finger
-/// passes outside the rim. Revolution symmetry picks the most reachable point of the rim.
+/// The plate, across its whole diameter at the rim. A pinch at one point of the rim cannot lift
+/// it level: with the table under the rim, no contact can oppose the plate's weight about the
+/// rim's tangent (0.44 kg at 0.11 m), so it hinges down. Across the diameter the centre of
+/// mass lies between the pads. Parallel fingers span at most ~215 mm, less than the 224 mm
+/// plate, so the distal links lean outward and come down just outside the rim; closing, the
+/// pads press on the rim's outer edge, inward and a little down. The approach is along the
+/// plate's z (the paper's approach offset); its revolution symmetry picks the turn.
 fn plate_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
     let (lo, _) = model.bounds();
-    let rim = PLATE_PROFILE[2];
-    let lip = Point3::new(rim.0 - 0.003, 0.0, lo.z + rim.1);
-    let t = PLATE_TILT_RAD;
-    vec![GraspAnnotation {
-        name: "rim".into(),
-        point: lip,
-        approach: Vector3::new(-t.sin(), 0.0, -t.cos()),
-        closing: Vector3::new(t.cos(), 0.0, -t.sin()),
-        tip_depth_m: 0.01,
-        path: ApproachPath::ObjectZ,
-        fingers: Some(FingerSet::Two),
-        flippable: true,
-        use_symmetry: true,
-    }]
+    let rim = PLATE_PROFILE[3];
+    let mut g = GraspAnnotation::from_above("rim_diameter", Point3::new(0.0, 0.0, lo.z + rim.1 - 0.002), Vector3::x(), 0.012);
+    g.path = ApproachPath::ObjectZ;
+    g.fingers = Some(FingerSet::Two);
+    g.splay_rad = PLATE_SPLAY_RAD;
+    g.clearance_m = Some(0.008);
+    vec![g]
 }
 
 /// Default grasps from the point cloud, for objects without annotations: for each principal
@@ -259,6 +263,8 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
                     fingers: None,
                     flippable: true,
                     use_symmetry: true,
+                    splay_rad: 0.0,
+                    clearance_m: None,
                 });
             }
         }

@@ -68,14 +68,18 @@ pub struct Preshape {
     /// Knuckle angle, radians.
     pub knuckle_rad: f64,
     /// Proximal angle of the closing fingers, radians (negative opens the hand); their distal
-    /// joints take the opposite angle, so the distal links stay parallel to the approach.
+    /// joints take the opposite angle, so the distal links stay parallel to the approach...
     pub proximal_rad: f64,
+    /// ...unless splayed: the distal links then lean outward by this much, radians (to span
+    /// more than parallel fingers can, as for the plate).
+    #[serde(default)]
+    pub distal_splay_rad: f64,
 }
 
 impl Preshape {
     /// The preshape of a finger set with straight fingers.
     pub fn straight(fingers: FingerSet) -> Self {
-        Preshape { fingers, knuckle_rad: fingers.knuckle_rad(), proximal_rad: 0.0 }
+        Preshape { fingers, knuckle_rad: fingers.knuckle_rad(), proximal_rad: 0.0, distal_splay_rad: 0.0 }
     }
 
     /// Joint targets in actuator order.
@@ -85,7 +89,7 @@ impl Preshape {
         for (f, closing) in self.fingers.closing().into_iter().enumerate() {
             if closing {
                 q[PROXIMAL[f]] = self.proximal_rad;
-                q[DISTAL[f]] = -self.proximal_rad;
+                q[DISTAL[f]] = -self.proximal_rad - self.distal_splay_rad;
             } else {
                 q[PROXIMAL[f]] = THUMB_PARKED;
                 q[DISTAL[f]] = 0.0;
@@ -185,6 +189,12 @@ pub struct HandShape {
     pub half_opening_m: f64,
     /// Palm z of the palm's finger-side face (where the fingers' region begins).
     pub palm_face_z: f64,
+    /// The grasping fingers.
+    pub fingers: FingerSet,
+    /// Width axis (pad y) of each finger's distal pad, palm frame.
+    pub pad_width_axis: [Vector3<f64>; 3],
+    /// Half length of the distal pads along their links, metres.
+    pub distal_pad_half_length: f64,
 }
 
 impl HandShape {
@@ -201,6 +211,32 @@ impl HandShape {
             }
         }
         best
+    }
+
+    /// Distance from the pinch axis (two fingers) or palm axis (three) to the grasping distal
+    /// pad faces at palm height `z`, averaged over the fingers, metres. Along a splayed pad
+    /// this grows towards the tip.
+    pub fn half_opening_at(&self, z: f64) -> f64 {
+        let closing = self.fingers.closing();
+        let mut sum = 0.0;
+        let mut n = 0.0;
+        for f in (0..3).filter(|&f| closing[f]) {
+            let (c, normal) = self.pad_faces[distal_pad(f)];
+            // Along the pad in the finger's flexion plane: normal × (pad width axis).
+            let width_axis = self.pad_width_axis[f];
+            let along = normal.cross(&width_axis);
+            let t = if along.z.abs() > 1e-6 { (z - c.z) / along.z } else { 0.0 };
+            let t = t.clamp(-self.distal_pad_half_length, self.distal_pad_half_length);
+            let p = c + along * t;
+            let axis = Point3::new(self.pinch_centre.x, self.pinch_centre.y, p.z);
+            let d = match self.fingers {
+                FingerSet::Two => (axis - p).dot(&normal),
+                FingerSet::Three => (axis - p).xy().norm(),
+            };
+            sum += d;
+            n += 1.0;
+        }
+        sum / n
     }
 
     /// Whether a palm-frame point lies inside any hand geom grown by `margin`.
@@ -297,6 +333,9 @@ impl HandModel {
             .map(|&(geom, shape)| HandGeom { geom, palm_from_geom: geom_pose(&self.data, geom), shape })
             .collect();
         let sizes = self.scene.model.geom_size();
+        let pad_width_axis =
+            std::array::from_fn(|f| geom_pose(&self.data, idx.pad_geom[distal_pad(f)]).rotation * Vector3::y());
+        let distal_pad_half_length = sizes[idx.pad_geom[1]][2];
         let pad_faces = std::array::from_fn(|p| {
             let g = idx.pad_geom[p];
             let pose = geom_pose(&self.data, g);
@@ -334,33 +373,46 @@ impl HandModel {
             pinch_centre: Point3::from(centre),
             half_opening_m,
             palm_face_z,
+            fingers,
+            pad_width_axis,
+            distal_pad_half_length,
         }
     }
 
-    /// The preshape of `fingers` whose distal pads stand `half_opening_m` from the pinch centre
-    /// (clamped to what the fingers reach), and its shape.
-    pub fn preshape_for_opening(&mut self, fingers: FingerSet, half_opening_m: f64) -> (Preshape, HandShape) {
+    /// The preshape of `fingers` (distal links splayed by `splay_rad`) whose distal pads stand
+    /// `half_opening_m` from the pinch axis `tip_depth_m` before the fingertips (clamped to what
+    /// the fingers reach), and its shape.
+    pub fn preshape_for_opening(
+        &mut self,
+        fingers: FingerSet,
+        splay_rad: f64,
+        tip_depth_m: f64,
+        half_opening_m: f64,
+    ) -> (Preshape, HandShape) {
         // The opening grows monotonically as the proximal joints open; bisect on the angle.
-        let (mut lo, mut hi) = (-0.35f64, 1.3f64);
-        let mut pre = Preshape { proximal_rad: 0.0, ..Preshape::straight(fingers) };
+        let (mut lo, mut hi) = (-0.35f64, MAX_OPENING_RAD);
+        let splay = if splay_rad.is_finite() { splay_rad.clamp(0.0, 1.0) } else { 0.0 };
         let mut eval = |model: &mut Self, a: f64| {
-            pre.proximal_rad = a;
+            let pre = Preshape { proximal_rad: -a, distal_splay_rad: splay, ..Preshape::straight(fingers) };
             let s = model.shape(&pre.joints(), fingers);
             (pre, s)
         };
         let target = if half_opening_m.is_finite() { half_opening_m } else { 0.0 };
         for _ in 0..30 {
             let mid = 0.5 * (lo + hi);
-            let (_, s) = eval(self, -mid);
-            if s.half_opening_m < target {
+            let (_, s) = eval(self, mid);
+            if s.half_opening_at(s.tip_z - tip_depth_m) < target {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        eval(self, -hi)
+        eval(self, hi)
     }
 }
+
+/// Widest proximal opening a preshape uses, radians (the joints stop at 1.5708).
+pub const MAX_OPENING_RAD: f64 = 1.5;
 
 /// Rotation of the palm axes given approach (palm z) and closing (palm y) directions; the
 /// closing direction is made orthogonal to the approach.

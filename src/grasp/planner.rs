@@ -340,13 +340,18 @@ impl GraspPlanner {
         let world_from_palm0 = cand.world_from_grasp * Translation3::from(-g0.coords);
         let palm_points: Vec<Point3<f64>> = points.iter().map(|p| world_from_palm0.inverse_transform_point(p)).collect();
         let half = self.required_half_opening(&palm_points, &g0, &straight, fingers).unwrap_or(0.0);
-        let want = half + config.opening_clearance_m;
-        let (preshape, shape) = self.hand.preshape_for_opening(fingers, want);
-        if shape.half_opening_m < want - 1e-3 {
+        let clearance = ann.clearance_m.unwrap_or(config.opening_clearance_m).max(0.0);
+        let want = half + clearance;
+        let (preshape, shape) = self.hand.preshape_for_opening(fingers, ann.splay_rad, ann.tip_depth_m, want);
+        let opening = shape.half_opening_at(shape.tip_z - ann.tip_depth_m);
+        if opening < want - 1e-3 {
             return Err(format!(
-                "the object is {:.0} mm across the fingers, the hand opens {:.0} mm",
+                "the object is {:.0} mm across the fingers; with {:.0} mm clearance a side the hand would open {:.0} mm, \
+                 it opens {:.0} mm",
                 2e3 * half,
-                2e3 * (shape.half_opening_m - config.opening_clearance_m)
+                1e3 * clearance,
+                2e3 * want,
+                2e3 * opening
             ));
         }
         // 2. Palm pose with the open hand; raised until the hand clears the table.
@@ -392,7 +397,7 @@ impl GraspPlanner {
             candidate: cand.clone(),
             name: ann.name.clone(),
             preshape,
-            opening_m: 2.0 * shape.half_opening_m,
+            opening_m: 2.0 * opening,
             raised_m,
             world_from_palm,
             tcp: [pre_tcp, grasp_tcp, lift_tcp],

@@ -9,3 +9,4 @@ mod foundation;
 mod gl;
 mod grasping;
 mod scenario_errors;
+mod trials;
