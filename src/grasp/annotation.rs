@@ -188,7 +188,7 @@ fn spoon_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
 }
 
 /// Outward lean of the plate grasp's distal links, radians.
-pub const PLATE_SPLAY_RAD: f64 = 0.3;
+pub const PLATE_SPLAY_RAD: f64 = 0.4;
 
 /// The plate, across its whole diameter at the rim. A pinch at one point of the rim cannot lift
 /// it level: with the table under the rim, no contact can oppose the plate's weight about the

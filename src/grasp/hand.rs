@@ -392,7 +392,7 @@ impl HandModel {
         // The opening grows monotonically as the proximal joints open; bisect on the angle.
         let (mut lo, mut hi) = (-0.35f64, MAX_OPENING_RAD);
         let splay = if splay_rad.is_finite() { splay_rad.clamp(0.0, 1.0) } else { 0.0 };
-        let mut eval = |model: &mut Self, a: f64| {
+        let eval = |model: &mut Self, a: f64| {
             let pre = Preshape { proximal_rad: -a, distal_splay_rad: splay, ..Preshape::straight(fingers) };
             let s = model.shape(&pre.joints(), fingers);
             (pre, s)

@@ -158,6 +158,8 @@ pub struct TraceStep {
     pub total_pressure_pa: f64,
     /// Normal force per pad, newton.
     pub pad_force_n: [f64; 6],
+    /// The object's true pose.
+    pub object_pose: PoseRecord,
 }
 
 /// What a trial produced.
@@ -389,6 +391,7 @@ impl<'a> Run<'a> {
             finger_command: *hand,
             total_pressure_pa: tactile.total_pressure(),
             pad_force_n: tactile.pad_force,
+            object_pose: PoseRecord::from(&self.sim.object_pose(self.object)),
         };
         (self.observer)(&step);
         if let Some(t) = &mut self.trace {

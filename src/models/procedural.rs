@@ -344,10 +344,11 @@ pub fn tube(path: &[Point3<f64>], radius: f64, sides: usize) -> TriMesh {
         vertices.push(end);
         for s in 0..k {
             let s1 = (s + 1) % k;
+            // Each cap runs its ring opposite to the side wall's edges (consistent winding).
             if ring == 0 {
-                triangles.push([c, ring + s1, ring + s]);
-            } else {
                 triangles.push([c, ring + s, ring + s1]);
+            } else {
+                triangles.push([c, ring + s1, ring + s]);
             }
         }
     }
@@ -456,6 +457,18 @@ mod tests {
                 // The cup's handle is a separate closed tube sunk into the wall.
                 assert_eq!(m.boundary_edge_count(), 0, "{} is not watertight", obj.name());
             }
+        }
+        // Consistent winding: every edge is used once in each direction (a test that also
+        // covers the cup's separately closed handle).
+        for obj in PaperObject::ALL {
+            let m = obj.mesh();
+            let mut directed = std::collections::BTreeMap::new();
+            for t in &m.triangles {
+                for k in 0..3 {
+                    *directed.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
+                }
+            }
+            assert!(directed.values().all(|&n| n == 1), "{}: an edge runs twice in one direction", obj.name());
         }
         let b = PaperObject::Box.mesh().mass_properties();
         assert!((b.volume - BOX_SIZE.iter().product::<f64>()).abs() < 1e-12);

@@ -78,13 +78,15 @@ fn debug_trace() {
     for (k, s) in o.trace.as_ref().unwrap().iter().enumerate() {
         if k % every == 0 && !matches!(s.phase, grasp_testbed::grasp::trial::Phase::Reach) {
             println!(
-                "{:.3} {:?} hand {:?} cmd {:?} P {:.0} F {:?}",
+                "{:.3} {:?} hand {:?} cmd {:?} P {:.0} F {:?} obj {:?} {:?}",
                 s.time_s,
                 s.phase,
                 s.hand_q.map(|v| (v * 1000.0).round() / 1000.0),
                 s.finger_command.map(|v| (v * 100.0).round() / 100.0),
                 s.total_pressure_pa,
-                s.pad_force_n.map(|v| (v * 100.0).round() / 100.0)
+                s.pad_force_n.map(|v| (v * 100.0).round() / 100.0),
+                s.object_pose.position.map(|v| (v * 1000.0).round() / 1000.0),
+                s.object_pose.quaternion_wxyz.map(|v| (v * 1000.0).round() / 1000.0),
             );
         }
     }
