@@ -1,10 +1,13 @@
 //! What the estimator knows of an object: its surface, point cloud, centre and symmetries.
 
+use std::cell::RefCell;
+
 use nalgebra::{Matrix3, Point3, Vector3};
 
-use crate::geometry::TriMesh;
+use crate::geometry::{Camera, Pose, TriMesh};
 use crate::models::{ObjectModel, Symmetries};
 use crate::render::RenderMesh;
+use crate::render::silhouette::{OutlineMesh, OutlineScratch, Silhouette};
 
 /// Meshes with more triangles than this are decimated for silhouettes.
 pub const SILHOUETTE_TRIANGLES: usize = 4000;
@@ -19,6 +22,8 @@ pub struct EstimatorModel {
     pub name: String,
     /// Surface used to render silhouettes.
     pub mesh: RenderMesh,
+    /// The same surface prepared for fast silhouettes (contour edges).
+    pub outline: OutlineMesh,
     /// Surface point cloud (reconstruction and metrics).
     pub points: Vec<Point3<f64>>,
     /// Centre of the bounding box: the point templates are rendered around.
@@ -76,6 +81,7 @@ impl EstimatorModel {
         };
         EstimatorModel {
             name: name.into(),
+            outline: OutlineMesh::new(&render_mesh),
             mesh: render_mesh,
             diameter,
             points,
@@ -84,5 +90,25 @@ impl EstimatorModel {
             principal_axes: eig.eigenvectors,
             hash: fnv1a(bytes, 0),
         }
+    }
+}
+
+thread_local! {
+    /// Buffers of [`EstimatorModel::silhouette`], one set per thread.
+    static SCRATCH: RefCell<OutlineScratch> = RefCell::new(OutlineScratch::default());
+}
+
+impl EstimatorModel {
+    /// The model's silhouette at `camera_from_model` (coverage only, as
+    /// [`crate::render::silhouette::silhouette`] renders it), into `out`.
+    pub fn silhouette_into(&self, out: &mut Silhouette, camera: &Camera, camera_from_model: &Pose, pad: i32) {
+        SCRATCH.with_borrow_mut(|scratch| self.outline.render(scratch, out, camera, camera_from_model, pad));
+    }
+
+    /// [`EstimatorModel::silhouette_into`] into a new silhouette.
+    pub fn silhouette(&self, camera: &Camera, camera_from_model: &Pose, pad: i32) -> Silhouette {
+        let mut out = Silhouette::default();
+        self.silhouette_into(&mut out, camera, camera_from_model, pad);
+        out
     }
 }

@@ -1,7 +1,5 @@
 //! The observed silhouette in one camera, checked and described once per image.
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
-
 use super::EstimateError;
 use super::shape::{Shape, shape_of};
 use crate::geometry::Camera;
@@ -20,18 +18,41 @@ pub struct Observation {
     pub origin: (i32, i32),
     /// Its shape description (image coordinates).
     pub shape: Shape,
-    /// Boundary pixels (x, y), image coordinates.
+    /// Boundary pixels (x, y), image coordinates, by row, then column.
     pub boundary: Vec<[f64; 2]>,
-    tree: ImmutableKdTree<f64, 2>,
+    /// Outward unit normal of the outline at each boundary pixel (zero where undefined).
+    pub normals: Vec<[f64; 2]>,
+    /// The same pixels, indexed for nearest-neighbour queries.
+    index: BoundaryIndex,
     /// Reasons to trust the result less (several blobs, cut by the border).
     pub flags: Vec<String>,
 }
 
 impl Observation {
-    /// The observed boundary pixel nearest to `p`.
+    /// The observed boundary pixel nearest to `p` (rounded to a pixel); the mean of those
+    /// equally near.
     pub fn nearest_boundary(&self, p: [f64; 2]) -> [f64; 2] {
-        let n = self.tree.nearest_one::<SquaredEuclidean>(&p);
-        self.boundary[n.item as usize]
+        let mut ties = Vec::new();
+        self.nearest_boundary_mean([p[0].round() as i32, p[1].round() as i32], &mut ties)
+    }
+
+    /// The mean of the observed boundary pixels nearest to pixel `q` (`ties`: a buffer).
+    #[inline]
+    pub fn nearest_boundary_mean(&self, q: [i32; 2], ties: &mut Vec<u32>) -> [f64; 2] {
+        self.nearest_with_normal(q, ties).0
+    }
+
+    /// The mean of the observed boundary pixels nearest to pixel `q`, and of their normals
+    /// (`ties`: a buffer).
+    #[inline]
+    pub fn nearest_with_normal(&self, q: [i32; 2], ties: &mut Vec<u32>) -> ([f64; 2], [f64; 2]) {
+        self.index.nearest_all(q, ties);
+        let sum = ties.iter().fold([0.0; 4], |s, &i| {
+            let (b, n) = (self.boundary[i as usize], self.normals[i as usize]);
+            [s[0] + b[0], s[1] + b[1], s[2] + n[0], s[3] + n[1]]
+        });
+        let n = ties.len().max(1) as f64;
+        ([sum[0] / n, sum[1] / n], unit([sum[2], sum[3]]))
     }
 
     /// Whether image pixel (x, y) is inside the observed silhouette.
@@ -47,7 +68,7 @@ impl Observation {
 }
 
 /// A bool slice as bytes (each bool is one byte, 0 or 1).
-fn bytemuck_bools(v: &[bool]) -> &[u8] {
+pub(crate) fn bytemuck_bools(v: &[bool]) -> &[u8] {
     // SAFETY: bool has size and alignment 1 and only the values 0 and 1, all valid u8s.
     unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, v.len()) }
 }
@@ -75,26 +96,177 @@ fn bounds(mask: &Mask) -> Option<(usize, usize, usize, usize)> {
 
 /// Pixels of `inside` (row-major `w`×`h`, offset `x0`, `y0`) with a 4-neighbour outside.
 pub fn boundary_pixels(inside: &[bool], w: usize, h: usize, x0: i32, y0: i32) -> Vec<[f64; 2]> {
-    let mut out = Vec::new();
+    let mut points = Vec::new();
+    boundary_points(inside, w, h, x0, y0, &mut points);
+    points.into_iter().map(|[x, y]| [x as f64, y as f64]).collect()
+}
+
+/// [`boundary_pixels`] as integer pixels, into `out` (cleared first), by row, then column.
+/// Pixels on the window's border count as boundary (outside the window is uncovered).
+pub fn boundary_points(inside: &[bool], w: usize, h: usize, x0: i32, y0: i32, out: &mut Vec<[i32; 2]>) {
+    out.clear();
+    let bytes = bytemuck_bools(&inside[..w * h]);
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let word = |row: &[u8], x: usize| u64::from_le_bytes(row[x..x + 8].try_into().expect("8 bytes"));
     for y in 0..h {
-        for x in 0..w {
-            if !inside[y * w + x] {
-                continue;
+        let row = &bytes[y * w..(y + 1) * w];
+        let (up, down) = (y.checked_sub(1).map(|u| &bytes[u * w..(u + 1) * w]), bytes.get((y + 1) * w..(y + 2) * w));
+        let mut x = 0;
+        while x < w {
+            // Eight pixels at once: skip runs that are all outside, or all inside with every
+            // neighbour inside too (the bulk of a silhouette).
+            if x + 8 <= w {
+                let c = word(row, x);
+                if c == 0 {
+                    x += 8;
+                    continue;
+                }
+                if let (Some(u), Some(d), true, true) = (up, down, x > 0, x + 8 < w)
+                    && c == ONES
+                    && word(u, x) == ONES
+                    && word(d, x) == ONES
+                    && row[x - 1] != 0
+                    && row[x + 8] != 0
+                {
+                    x += 8;
+                    continue;
+                }
             }
-            let edge = x == 0
-                || y == 0
-                || x + 1 == w
-                || y + 1 == h
-                || !inside[y * w + x - 1]
-                || !inside[y * w + x + 1]
-                || !inside[(y - 1) * w + x]
-                || !inside[(y + 1) * w + x];
-            if edge {
-                out.push([(x as i32 + x0) as f64, (y as i32 + y0) as f64]);
+            let end = (x + 8).min(w);
+            for xi in x..end {
+                if row[xi] == 0 {
+                    continue;
+                }
+                let interior = xi > 0
+                    && xi + 1 < w
+                    && row[xi - 1] != 0
+                    && row[xi + 1] != 0
+                    && up.is_some_and(|u| u[xi] != 0)
+                    && down.is_some_and(|d| d[xi] != 0);
+                if !interior {
+                    out.push([xi as i32 + x0, y as i32 + y0]);
+                }
+            }
+            x = end;
+        }
+    }
+}
+
+/// A unit vector along `v`, or zero.
+fn unit(v: [f64; 2]) -> [f64; 2] {
+    let n = v[0].hypot(v[1]);
+    if n > 1e-9 { [v[0] / n, v[1] / n] } else { [0.0, 0.0] }
+}
+
+/// Outward unit normals of a mask's outline at `points` (image pixels): away from the mask's
+/// mass within two pixels, which averages out the staircase of a pixelated edge.
+pub fn boundary_normals(inside: &[bool], w: usize, h: usize, x0: i32, y0: i32, points: &[[i32; 2]]) -> Vec<[f64; 2]> {
+    const R: i32 = 2;
+    points
+        .iter()
+        .map(|p| {
+            let (px, py) = (p[0] - x0, p[1] - y0);
+            let mut m = [0.0, 0.0];
+            for dy in -R..=R {
+                for dx in -R..=R {
+                    let (x, y) = (px + dx, py + dy);
+                    if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h && inside[y as usize * w + x as usize] {
+                        m = [m[0] - dx as f64, m[1] - dy as f64];
+                    }
+                }
+            }
+            unit(m)
+        })
+        .collect()
+}
+
+/// Pixels sorted by row, then column, indexed for exact nearest-neighbour queries: a query
+/// visits rows outward from its own and stops once a row is farther than the best so far.
+#[derive(Clone, Debug, Default)]
+pub struct BoundaryIndex {
+    /// First row.
+    y0: i32,
+    /// Row y0 + r holds columns `xs[rows[r]..rows[r + 1]]`.
+    rows: Vec<u32>,
+    /// Columns, row after row.
+    xs: Vec<i32>,
+}
+
+impl BoundaryIndex {
+    /// Indexes `points` (sorted by row, then column).
+    pub fn new(points: &[[i32; 2]]) -> BoundaryIndex {
+        let mut index = BoundaryIndex::default();
+        index.rebuild(points);
+        index
+    }
+
+    /// Re-indexes `points` (sorted by row, then column), reusing the buffers.
+    pub fn rebuild(&mut self, points: &[[i32; 2]]) {
+        self.rows.clear();
+        self.xs.clear();
+        let (Some(first), Some(last)) = (points.first(), points.last()) else { return };
+        self.y0 = first[1];
+        self.rows.resize((last[1] - first[1] + 2) as usize, 0);
+        for p in points {
+            self.rows[(p[1] - self.y0 + 1) as usize] += 1;
+            self.xs.push(p[0]);
+        }
+        for r in 1..self.rows.len() {
+            self.rows[r] += self.rows[r - 1];
+        }
+    }
+
+    /// Index of a point nearest to `q` (Euclidean; of equally near ones the first listed by
+    /// [`BoundaryIndex::nearest_all`]), or `None` when there are no points.
+    pub fn nearest(&self, q: [i32; 2]) -> Option<usize> {
+        let mut ties = Vec::new();
+        self.nearest_all(q, &mut ties);
+        ties.first().map(|&i| i as usize)
+    }
+
+    /// Indices of all points nearest to `q` into `ties` (cleared first; empty when there are
+    /// no points). On a pixel grid ties are common, and picking one of them would pull every
+    /// residual the same way: callers average them.
+    pub fn nearest_all(&self, q: [i32; 2], ties: &mut Vec<u32>) {
+        ties.clear();
+        let Some(rows) = self.rows.len().checked_sub(1).filter(|&n| n > 0) else { return };
+        let (qx, qy) = (q[0], q[1]);
+        let y1 = self.y0 + rows as i32 - 1;
+        let mut best = i64::MAX;
+        let mut dy = (self.y0 - qy).max(qy - y1).max(0);
+        while (dy as i64) * (dy as i64) <= best && (qy - dy >= self.y0 || qy + dy <= y1) {
+            self.search_row(qy - dy, qx, dy, &mut best, ties);
+            if dy > 0 {
+                self.search_row(qy + dy, qx, dy, &mut best, ties);
+            }
+            dy += 1;
+        }
+    }
+
+    /// Offers row `y`'s points nearest to column `qx` (the row is `dy` from the query).
+    #[inline]
+    fn search_row(&self, y: i32, qx: i32, dy: i32, best: &mut i64, ties: &mut Vec<u32>) {
+        let r = y - self.y0;
+        if r < 0 || r as usize + 1 >= self.rows.len() {
+            return;
+        }
+        let (lo, hi) = (self.rows[r as usize] as usize, self.rows[r as usize + 1] as usize);
+        let at = lo + self.xs[lo..hi].partition_point(|&x| x < qx);
+        let dy2 = (dy as i64) * (dy as i64);
+        for i in [at.wrapping_sub(1), at] {
+            if i >= lo && i < hi {
+                let dx = (self.xs[i] - qx) as i64;
+                let d2 = dx * dx + dy2;
+                if d2 < *best {
+                    *best = d2;
+                    ties.clear();
+                }
+                if d2 == *best {
+                    ties.push(i as u32);
+                }
             }
         }
     }
-    out
 }
 
 /// Checks a mask against its camera and describes its largest blob. Works on the mask's
@@ -156,7 +328,10 @@ pub fn observe(
     }
     let shape =
         shape_of(&window, origin.0, origin.1, samples).ok_or(EstimateError::EmptyMask { camera: camera_index })?;
-    let boundary = boundary_pixels(&window.data, window.width, window.height, origin.0, origin.1);
-    let tree = ImmutableKdTree::new_from_slice(&boundary);
-    Ok(Observation { window, origin, shape, boundary, tree, flags })
+    let mut points = Vec::new();
+    boundary_points(&window.data, window.width, window.height, origin.0, origin.1, &mut points);
+    let index = BoundaryIndex::new(&points);
+    let boundary = points.iter().map(|&[x, y]| [x as f64, y as f64]).collect();
+    let normals = boundary_normals(&window.data, window.width, window.height, origin.0, origin.1, &points);
+    Ok(Observation { window, origin, shape, boundary, normals, index, flags })
 }

@@ -61,6 +61,9 @@ pub struct GraspAnnotation {
     /// Gap between each open pad and the object, metres; `None` takes the configuration's.
     #[serde(default)]
     pub clearance_m: Option<f64>,
+    /// Close only the distal joints (see [`super::hand::Preshape::distal_only`]).
+    #[serde(default)]
+    pub distal_only: bool,
 }
 
 impl GraspAnnotation {
@@ -79,6 +82,7 @@ impl GraspAnnotation {
             use_symmetry: true,
             splay_rad: 0.0,
             clearance_m: None,
+            distal_only: false,
         }
     }
 
@@ -115,12 +119,14 @@ pub fn paper_annotations(object: PaperObject, model: &ObjectModel) -> Vec<GraspA
             ]
         }
         PaperObject::Bottle => {
-            // Round the body 100 mm above the base, where it is a straight 66 mm cylinder
-            // (the shoulder starts at 140 mm); the fingertips stop 60 mm above the table. The
-            // bottle's revolution symmetry lets the planner pick the most reachable turn.
+            // Round the body 125 mm above the base, where it is a straight 66 mm cylinder (the
+            // shoulder starts at 140 mm), the fingertips 95 mm above the table: the 155 mm
+            // fingers are nearly as long as the bottle is tall, and only this high do their
+            // roots and the palm pass ~35 mm above the cap. The bottle's revolution symmetry
+            // lets the planner pick the most reachable turn.
             let body_top = BOTTLE_PROFILE[2].1;
-            let z = lo.z + 0.100_f64.min(body_top - 0.03);
-            vec![GraspAnnotation::from_above("body", Point3::new(0.0, 0.0, z), Vector3::x(), 0.040)]
+            let z = lo.z + 0.125_f64.min(body_top - 0.01);
+            vec![GraspAnnotation::from_above("body", Point3::new(0.0, 0.0, z), Vector3::x(), 0.030)]
         }
         PaperObject::Cup => cup_annotations(model),
         PaperObject::Spoon => spoon_annotations(model),
@@ -200,11 +206,13 @@ pub const PLATE_SPLAY_RAD: f64 = 0.4;
 fn plate_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
     let (lo, _) = model.bounds();
     let rim = PLATE_PROFILE[3];
-    let mut g = GraspAnnotation::from_above("rim_diameter", Point3::new(0.0, 0.0, lo.z + rim.1 - 0.002), Vector3::x(), 0.012);
+    let mut g =
+        GraspAnnotation::from_above("rim_diameter", Point3::new(0.0, 0.0, lo.z + rim.1 - 0.002), Vector3::x(), 0.012);
     g.path = ApproachPath::ObjectZ;
     g.fingers = Some(FingerSet::Two);
     g.splay_rad = PLATE_SPLAY_RAD;
     g.clearance_m = Some(0.008);
+    g.distal_only = true;
     vec![g]
 }
 
@@ -265,6 +273,7 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
                     use_symmetry: true,
                     splay_rad: 0.0,
                     clearance_m: None,
+                    distal_only: false,
                 });
             }
         }

@@ -60,14 +60,16 @@ pub struct GraspConfig {
     pub lift_speed_m_s: f64,
     /// Length of the final straight approach, metres.
     pub approach_m: f64,
-    /// Gap between each open pad and the object, metres (the tolerance to position error
-    /// across the pinch before a finger lands on the object).
+    /// Gap the open fingers keep from the object along their whole length, metres (the
+    /// tolerance to pose error before a finger lands on or brushes the object).
     pub opening_clearance_m: f64,
     /// Fingertips stay at least this far above the table at the grasp pose, metres (the hand
     /// is raised if the annotation reaches lower).
     pub table_clearance_m: f64,
     /// A contact force between the robot and the table or object above this before the
-    /// fingers close is a collision, newton.
+    /// fingers close is a collision, newton. The default 0.5 N is less than what slides the
+    /// lightest paper object (the 62 g spoon) on the table, so a graze that cannot have moved
+    /// anything does not count.
     pub collision_n: f64,
     /// Steps a continuous symmetry is tried in (a bottle grasp turned every 360°/steps).
     pub symmetry_steps: usize,
@@ -100,11 +102,55 @@ impl Default for GraspConfig {
             approach_m: 0.08,
             opening_clearance_m: 0.015,
             table_clearance_m: 0.003,
-            collision_n: 0.1,
+            collision_n: 0.5,
             symmetry_steps: 24,
             max_tilt_rad: 1.05,
             max_ik_candidates: 8,
             record: false,
         }
+    }
+}
+
+impl GraspConfig {
+    /// Checks that every setting is usable; the message names the first that is not.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("grasp_pressure_pa", self.grasp_pressure_pa),
+            ("finger_gain_rad_s_per_n", self.finger_gain_rad_s_per_n),
+            ("desired_force_n", self.desired_force_n),
+            ("closing_timeout_s", self.closing_timeout_s),
+            ("reach_speed_fraction", self.reach_speed_fraction),
+            ("approach_speed_m_s", self.approach_speed_m_s),
+            ("lift_speed_m_s", self.lift_speed_m_s),
+            ("max_tilt_rad", self.max_tilt_rad),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} must be positive"));
+            }
+        }
+        let non_negative = [
+            ("grasp_confirm_s", self.grasp_confirm_s),
+            ("lift_m", self.lift_m),
+            ("hold_s", self.hold_s),
+            ("success_height_m", self.success_height_m),
+            ("pad_contact_n", self.pad_contact_n),
+            ("approach_m", self.approach_m),
+            ("opening_clearance_m", self.opening_clearance_m),
+            ("table_clearance_m", self.table_clearance_m),
+            ("collision_n", self.collision_n),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} = {v} must be zero or positive"));
+            }
+        }
+        if self.reach_speed_fraction > 1.0 {
+            return Err(format!("reach_speed_fraction = {} must be at most 1", self.reach_speed_fraction));
+        }
+        if self.symmetry_steps == 0 || self.max_ik_candidates == 0 {
+            return Err("symmetry_steps and max_ik_candidates must be at least 1".into());
+        }
+        Ok(())
     }
 }

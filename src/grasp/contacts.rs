@@ -86,7 +86,8 @@ impl ContactClassifier {
             };
             let force_n = data.contact_force(k)[0];
             if force_n > min_force_n && worst.as_ref().is_none_or(|w| force_n > w.force_n) {
-                worst = Some(RobotContact { robot_body: self.body_name[self.geom_body[robot]].clone(), obstacle, force_n });
+                worst =
+                    Some(RobotContact { robot_body: self.body_name[self.geom_body[robot]].clone(), obstacle, force_n });
             }
         }
         worst

@@ -74,12 +74,22 @@ pub struct Preshape {
     /// more than parallel fingers can, as for the plate).
     #[serde(default)]
     pub distal_splay_rad: f64,
+    /// Only the distal joints close (the proximal ones hold): with the proximal links near
+    /// horizontal, closing them would swing the fingertips down into the table.
+    #[serde(default)]
+    pub distal_only: bool,
 }
 
 impl Preshape {
     /// The preshape of a finger set with straight fingers.
     pub fn straight(fingers: FingerSet) -> Self {
-        Preshape { fingers, knuckle_rad: fingers.knuckle_rad(), proximal_rad: 0.0, distal_splay_rad: 0.0 }
+        Preshape {
+            fingers,
+            knuckle_rad: fingers.knuckle_rad(),
+            proximal_rad: 0.0,
+            distal_splay_rad: 0.0,
+            distal_only: false,
+        }
     }
 
     /// Joint targets in actuator order.
@@ -102,7 +112,7 @@ impl Preshape {
     pub fn closing_joints(&self) -> [bool; 7] {
         let mut c = [false; 7];
         for (f, closing) in self.fingers.closing().into_iter().enumerate() {
-            c[PROXIMAL[f]] = closing;
+            c[PROXIMAL[f]] = closing && !self.distal_only;
             c[DISTAL[f]] = closing;
         }
         c
@@ -131,6 +141,9 @@ pub struct HandGeom {
     pub palm_from_geom: Pose,
     /// Its shape.
     pub shape: Primitive,
+    /// The finger (0: finger 1, 1: finger 2, 2: thumb) whose flexing links carry it; `None`
+    /// for the palm and the finger bases.
+    pub finger: Option<usize>,
 }
 
 impl HandGeom {
@@ -153,18 +166,21 @@ impl HandGeom {
         self.palm_from_geom * Point3::from(p)
     }
 
-    /// Whether palm-frame point `p` lies inside the geom grown by `margin` metres.
+    /// Whether palm-frame point `p` lies within `margin` metres of the geom (or inside it).
     pub fn contains(&self, p: &Point3<f64>, margin: f64) -> bool {
         let l = self.palm_from_geom.inverse_transform_point(p);
-        match self.shape {
-            Primitive::Box(h) => l.x.abs() <= h.x + margin && l.y.abs() <= h.y + margin && l.z.abs() <= h.z + margin,
-            Primitive::Cylinder(rad, half) => l.z.abs() <= half + margin && l.x.hypot(l.y) <= rad + margin,
+        let outside = match self.shape {
+            Primitive::Box(h) => {
+                Vector3::new((l.x.abs() - h.x).max(0.0), (l.y.abs() - h.y).max(0.0), (l.z.abs() - h.z).max(0.0)).norm()
+            }
+            Primitive::Cylinder(rad, half) => (l.x.hypot(l.y) - rad).max(0.0).hypot((l.z.abs() - half).max(0.0)),
             Primitive::Capsule(rad, half) => {
                 let z = l.z.clamp(-half, half);
-                (l.coords - Vector3::z() * z).norm() <= rad + margin
+                ((l.coords - Vector3::z() * z).norm() - rad).max(0.0)
             }
-            Primitive::Sphere(rad) => l.coords.norm() <= rad + margin,
-        }
+            Primitive::Sphere(rad) => (l.coords.norm() - rad).max(0.0),
+        };
+        outside <= margin
     }
 }
 
@@ -249,8 +265,8 @@ impl HandShape {
 pub struct HandModel {
     scene: Arc<Scene>,
     data: MjData<Arc<MjModel>>,
-    /// Collision geoms of the palm and its descendants.
-    geoms: Vec<(usize, Primitive)>,
+    /// Collision geoms of the palm and its descendants, with the finger whose links carry them.
+    geoms: Vec<(usize, Primitive, Option<usize>)>,
     /// Distal bodies of finger 1, finger 2, thumb.
     distal_bodies: [usize; 3],
 }
@@ -298,7 +314,10 @@ impl HandModel {
                 // Not used by the SDH model; a sphere of the bounding radius is conservative.
                 _ => Primitive::Sphere(m.geom_rbound()[g]),
             };
-            geoms.push((g, shape));
+            let link_of = |p: usize| bodies[scene.index.pad_geom[p]] as usize;
+            let b = bodies[g] as usize;
+            let finger = (0..3).find(|&f| b == link_of(2 * f) || b == link_of(2 * f + 1));
+            geoms.push((g, shape, finger));
         }
         let distal_bodies = scene.index.pad_geom.map(|g| bodies[g] as usize);
         let distal_bodies = [distal_bodies[1], distal_bodies[3], distal_bodies[5]];
@@ -330,7 +349,7 @@ impl HandModel {
         let geoms: Vec<HandGeom> = self
             .geoms
             .iter()
-            .map(|&(geom, shape)| HandGeom { geom, palm_from_geom: geom_pose(&self.data, geom), shape })
+            .map(|&(geom, shape, finger)| HandGeom { geom, palm_from_geom: geom_pose(&self.data, geom), shape, finger })
             .collect();
         let sizes = self.scene.model.geom_size();
         let pad_width_axis =
@@ -379,37 +398,57 @@ impl HandModel {
         }
     }
 
-    /// The preshape of `fingers` (distal links splayed by `splay_rad`) whose distal pads stand
-    /// `half_opening_m` from the pinch axis `tip_depth_m` before the fingertips (clamped to what
-    /// the fingers reach), and its shape.
-    pub fn preshape_for_opening(
+    /// The narrowest preshape of `fingers` (distal links splayed by `splay_rad`) that `fits`
+    /// accepts, and its shape; `None` if none does. Openings are scanned from narrow to wide
+    /// (fitting need not be monotonic: a wide-open hand's proximal links lie across the
+    /// object's top), then refined by bisection within the first step that fits.
+    pub fn narrowest_preshape(
         &mut self,
         fingers: FingerSet,
         splay_rad: f64,
-        tip_depth_m: f64,
-        half_opening_m: f64,
-    ) -> (Preshape, HandShape) {
-        // The opening grows monotonically as the proximal joints open; bisect on the angle.
-        let (mut lo, mut hi) = (-0.35f64, MAX_OPENING_RAD);
+        mut fits: impl FnMut(&HandShape) -> bool,
+    ) -> Option<(Preshape, HandShape)> {
         let splay = if splay_rad.is_finite() { splay_rad.clamp(0.0, 1.0) } else { 0.0 };
         let eval = |model: &mut Self, a: f64| {
             let pre = Preshape { proximal_rad: -a, distal_splay_rad: splay, ..Preshape::straight(fingers) };
             let s = model.shape(&pre.joints(), fingers);
             (pre, s)
         };
-        let target = if half_opening_m.is_finite() { half_opening_m } else { 0.0 };
-        for _ in 0..30 {
-            let mid = 0.5 * (lo + hi);
-            let (_, s) = eval(self, mid);
-            if s.half_opening_at(s.tip_z - tip_depth_m) < target {
-                lo = mid;
-            } else {
-                hi = mid;
+        let steps = ((MAX_OPENING_RAD - MIN_OPENING_RAD) / OPENING_STEP_RAD).ceil() as usize;
+        let mut previous = None;
+        for k in 0..=steps {
+            let a = (MIN_OPENING_RAD + k as f64 * OPENING_STEP_RAD).min(MAX_OPENING_RAD);
+            let found = eval(self, a);
+            if !fits(&found.1) {
+                previous = Some(a);
+                continue;
             }
+            let Some(mut lo) = previous else { return Some(found) };
+            let (mut hi, mut best) = (a, found);
+            for _ in 0..OPENING_BISECTIONS {
+                let mid = 0.5 * (lo + hi);
+                let candidate = eval(self, mid);
+                if fits(&candidate.1) {
+                    hi = mid;
+                    best = candidate;
+                } else {
+                    lo = mid;
+                }
+            }
+            return Some(best);
         }
-        eval(self, hi)
+        None
     }
 }
+
+/// Step of the opening scan, radians.
+const OPENING_STEP_RAD: f64 = 0.025;
+/// Bisection steps within one scan step (resolution ~0.1 mrad).
+const OPENING_BISECTIONS: usize = 8;
+
+/// Narrowest proximal opening a preshape uses, radians (negative: slightly closed, for thin
+/// objects).
+pub const MIN_OPENING_RAD: f64 = -0.35;
 
 /// Widest proximal opening a preshape uses, radians (the joints stop at 1.5708).
 pub const MAX_OPENING_RAD: f64 = 1.5;

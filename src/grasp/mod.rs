@@ -1,6 +1,19 @@
-//! Grasp planning and control: the arm's motion layer.
+//! Grasp planning and control: the arm's motion layer and grasp execution on top of it.
 //!
-//! Entry points:
+//! Grasp execution (what a trial runner calls):
+//! - [`execute_grasp`] / [`GraspExecutor`] ([`trial`]): one trial from a believed object pose —
+//!   plan, reach, approach, close with force feedback, lift, hold, judge — returning a
+//!   serialisable [`GraspOutcome`] (success or a [`FailureReason`]), optionally with a per-step
+//!   trace and a live observer.
+//! - [`GraspConfig`] ([`config`]): orientation mode, finger set, thresholds, gains, speeds.
+//! - [`GraspAnnotation`] ([`annotation`]): candidate grasps in an object's model frame; the
+//!   paper objects' are hand-made, any other object gets defaults from its point cloud.
+//! - [`GraspPlanner`] ([`planner`]): candidates under the object's symmetries, the opening,
+//!   table clearance, overlap checks, IK and trajectories; unreachable grasps are errors.
+//! - [`fingers`]: the paper's force-feedback law v = k·(F_d − F_c); [`hand`]: preshapes and the
+//!   hand's geometry measured from the model; [`contacts`]: collisions and pad contacts.
+//!
+//! The motion layer:
 //! - [`IkSolver`] ([`ik`]): inverse kinematics of the 7 arm joints for one site (TCP or
 //!   flange) on MuJoCo's Jacobians — [`IkSolver::solve`] for a 6D pose,
 //!   [`IkSolver::solve_approach`] for a position plus approach axis, with joint limits, a

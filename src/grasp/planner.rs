@@ -22,7 +22,7 @@ use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use super::annotation::{ApproachPath, GraspAnnotation, flip};
 use super::cartesian::cartesian_line;
 use super::config::{GraspConfig, OrientationMode};
-use super::hand::{FingerSet, HandModel, HandShape, Preshape};
+use super::hand::{FingerSet, HandGeom, HandModel, HandShape, Preshape};
 use super::ik::IkSolver;
 use super::trajectory::{JointLimits, JointTrajectory, point_to_point};
 use crate::geometry::Pose;
@@ -100,7 +100,6 @@ pub struct GraspPlanner {
     hand: HandModel,
     home_palm: UnitQuaternion<f64>,
     palm_from_tcp: Pose,
-    pad_half_width: f64,
 }
 
 impl std::fmt::Debug for GraspPlanner {
@@ -109,9 +108,9 @@ impl std::fmt::Debug for GraspPlanner {
     }
 }
 
-/// Half the pad width plus this margin bounds, across the pads, the region measured for the
-/// opening (metres).
-const SWEEP_MARGIN: f64 = 0.005;
+/// The palm, the finger bases and a parked thumb keep at most this far from the believed
+/// object at the grasp, metres (less if the clearance is less).
+const PALM_CLEARANCE: f64 = 0.01;
 /// The open hand must stay this far from the believed object's points, metres.
 const HAND_MARGIN: f64 = 0.002;
 /// The open fingertips at the pre-grasp stay this far from the object along the approach, metres.
@@ -124,10 +123,10 @@ impl GraspPlanner {
     pub fn new(scene: Arc<Scene>) -> Self {
         let mut ik = IkSolver::tcp(scene.clone());
         let mut hand = HandModel::new(scene.clone());
-        let home_palm = ik.forward_kinematics(&ARM_HOME).rotation * hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp.rotation.inverse();
+        let home_palm = ik.forward_kinematics(&ARM_HOME).rotation
+            * hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp.rotation.inverse();
         let palm_from_tcp = hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp;
-        let pad_half_width = scene.model.geom_size()[scene.index.pad_geom[1]][1];
-        GraspPlanner { scene, ik, hand, home_palm, palm_from_tcp, pad_half_width }
+        GraspPlanner { scene, ik, hand, home_palm, palm_from_tcp }
     }
 
     /// The IK solver (for planning the lift from where the arm actually is).
@@ -193,7 +192,8 @@ impl GraspPlanner {
                         }
                         OrientationMode::Fixed => {
                             let fixed = if flipped {
-                                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI) * self.home_palm
+                                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+                                    * self.home_palm
                             } else {
                                 self.home_palm
                             };
@@ -253,7 +253,10 @@ impl GraspPlanner {
         if candidates.is_empty() {
             return Err(PlanError::Unreachable {
                 candidates: 0,
-                reason: format!("no annotated grasp approaches within {:.0}° of straight down", config.max_tilt_rad.to_degrees()),
+                reason: format!(
+                    "no annotated grasp approaches within {:.0}° of straight down",
+                    config.max_tilt_rad.to_degrees()
+                ),
             });
         }
         let points: Vec<Point3<f64>> = {
@@ -288,35 +291,6 @@ impl GraspPlanner {
         Err(PlanError::Unreachable { candidates: candidates.len(), reason: first_reason.unwrap_or_default() })
     }
 
-    /// The half opening the object needs across the fingers of a grasp (palm frame of a hand
-    /// with straight fingers, grasp at `grasp_in_palm`): the largest distance of the believed
-    /// object's points from the pinch axis (two fingers) or the palm axis (three) within the
-    /// fingers' reach, or `None` if no point lies there.
-    fn required_half_opening(
-        &self,
-        palm_points: &[Point3<f64>],
-        pinch: &Point3<f64>,
-        straight: &HandShape,
-        fingers: FingerSet,
-    ) -> Option<f64> {
-        let w = self.pad_half_width + SWEEP_MARGIN;
-        let palm_bottom = straight.palm_face_z;
-        let mut best: Option<f64> = None;
-        for p in palm_points {
-            if p.z < palm_bottom || p.z > straight.tip_z + SWEEP_MARGIN {
-                continue;
-            }
-            let d = p - pinch;
-            let r = match fingers {
-                FingerSet::Two if d.x.abs() <= w => d.y.abs(),
-                FingerSet::Two => continue,
-                FingerSet::Three => d.x.hypot(d.y),
-            };
-            best = Some(best.map_or(r, |b: f64| b.max(r)));
-        }
-        best
-    }
-
     #[allow(clippy::too_many_arguments)]
     fn try_candidate(
         &mut self,
@@ -331,29 +305,36 @@ impl GraspPlanner {
     ) -> Result<GraspPlan, String> {
         let ann = &annotations[cand.annotation];
         let fingers = cand.fingers;
-        // 1. The opening, measured with straight fingers (their reach is the longest).
-        let straight = self.hand.shape(&Preshape::straight(fingers).joints(), fingers);
-        let grasp_in_palm = |shape: &HandShape| {
-            Point3::new(shape.pinch_centre.x, shape.pinch_centre.y, shape.tip_z - ann.tip_depth_m)
-        };
-        let g0 = grasp_in_palm(&straight);
-        let world_from_palm0 = cand.world_from_grasp * Translation3::from(-g0.coords);
-        let palm_points: Vec<Point3<f64>> = points.iter().map(|p| world_from_palm0.inverse_transform_point(p)).collect();
-        let half = self.required_half_opening(&palm_points, &g0, &straight, fingers).unwrap_or(0.0);
+        // 1. The opening: the narrowest at which every link of the grasping fingers keeps the
+        //    clearance from the believed object, and the rest of the hand (palm, finger bases,
+        //    parked thumb) up to PALM_CLEARANCE of it.
         let clearance = ann.clearance_m.unwrap_or(config.opening_clearance_m).max(0.0);
-        let want = half + clearance;
-        let (preshape, shape) = self.hand.preshape_for_opening(fingers, ann.splay_rad, ann.tip_depth_m, want);
-        let opening = shape.half_opening_at(shape.tip_z - ann.tip_depth_m);
-        if opening < want - 1e-3 {
+        let palm_clearance = clearance.min(PALM_CLEARANCE);
+        let grasp_in_palm =
+            |shape: &HandShape| Point3::new(shape.pinch_centre.x, shape.pinch_centre.y, shape.tip_z - ann.tip_depth_m);
+        let world_from_grasp = cand.world_from_grasp;
+        let fits = |shape: &HandShape| {
+            let palm_from_world = (world_from_grasp * Translation3::from(-grasp_in_palm(shape).coords)).inverse();
+            let closing = shape.fingers.closing();
+            let margins: Vec<(&HandGeom, f64)> = shape
+                .geoms
+                .iter()
+                .map(|g| (g, if g.finger.is_some_and(|f| closing[f]) { clearance } else { palm_clearance }))
+                .collect();
+            !points.iter().any(|p| {
+                let q = palm_from_world * p;
+                margins.iter().any(|(g, m)| g.contains(&q, *m))
+            })
+        };
+        let Some((mut preshape, shape)) = self.hand.narrowest_preshape(fingers, ann.splay_rad, fits) else {
             return Err(format!(
-                "the object is {:.0} mm across the fingers; with {:.0} mm clearance a side the hand would open {:.0} mm, \
-                 it opens {:.0} mm",
-                2e3 * half,
-                1e3 * clearance,
-                2e3 * want,
-                2e3 * opening
+                "at no opening do the fingers keep {:.0} mm from the object (it is too wide for the hand, or the \
+                 open fingers would lie across it)",
+                1e3 * clearance
             ));
-        }
+        };
+        preshape.distal_only = ann.distal_only;
+        let opening = shape.half_opening_at(shape.tip_z - ann.tip_depth_m);
         // 2. Palm pose with the open hand; raised until the hand clears the table.
         let g = grasp_in_palm(&shape);
         let mut world_from_palm = cand.world_from_grasp * Translation3::from(-g.coords);

@@ -214,7 +214,12 @@ impl GraspOutcome {
 /// annotations ([`annotations_for`]). The object must already rest on the table; the arm
 /// starts where it is (normally home). A convenience over [`GraspExecutor`], which keeps
 /// the planner's scratch data across trials.
-pub fn execute_grasp(sim: &mut Sim, object: usize, believed_world_from_model: &Pose, config: &GraspConfig) -> GraspOutcome {
+pub fn execute_grasp(
+    sim: &mut Sim,
+    object: usize,
+    believed_world_from_model: &Pose,
+    config: &GraspConfig,
+) -> GraspOutcome {
     let mut exec = GraspExecutor::new(sim.scene().clone());
     exec.execute(sim, object, believed_world_from_model, config)
 }
@@ -281,6 +286,9 @@ impl GraspExecutor {
                 "the simulation is not of the executor's scene".into(),
                 None,
             );
+        }
+        if let Err(e) = config.validate() {
+            return GraspOutcome::failure(FailureReason::InvalidInput, format!("configuration: {e}"), None);
         }
         let plan = self.planner.plan(sim, object, believed, annotations, config);
         let planning = t0.elapsed().as_secs_f64();
@@ -454,7 +462,9 @@ impl<'a> Run<'a> {
         let gain = self.sim.object_pose(self.object).translation.z - rest_z;
         let pads = self.pads_touching();
         let slip = match self.slip {
-            Some((phase, t)) => format!("; it began to lag the hand in the {phase:?} phase at t = {t:.2} s").to_lowercase(),
+            Some((phase, t)) => {
+                format!("; it began to lag the hand in the {phase:?} phase at t = {t:.2} s").to_lowercase()
+            }
             None => String::new(),
         };
         let (success, reason, detail, failed_in) = match result {

@@ -116,10 +116,9 @@ fn project(verts: &mut Vec<Vertex>, positions: &[Point3<f64>], camera: &Camera, 
     let t = camera_from_model.translation.vector;
     let k = &camera.k;
     let (fx, s, cx, fy, cy) = (k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(1, 1)], k[(1, 2)]);
-    verts.clear();
-    verts.reserve(positions.len());
+    verts.resize(positions.len(), Vertex::default());
     let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    for p in positions {
+    for (p, v) in positions.iter().zip(verts.iter_mut()) {
         let c = r * p.coords + t;
         if c.z < NEAR {
             return None;
@@ -127,8 +126,20 @@ fn project(verts: &mut Vec<Vertex>, positions: &[Point3<f64>], camera: &Camera, 
         // The same arithmetic as `project_with`.
         let inv_z = 1.0 / c.z;
         let (x, y) = (fx * c.x * inv_z + s * c.y * inv_z + cx, fy * c.y * inv_z + cy);
-        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
-        verts.push(Vertex { x, y, inv_z });
+        // Plain comparisons: `f64::min` spends instructions on NaN, which cannot occur here.
+        if x < b[0] {
+            b[0] = x;
+        }
+        if y < b[1] {
+            b[1] = y;
+        }
+        if x > b[2] {
+            b[2] = x;
+        }
+        if y > b[3] {
+            b[3] = y;
+        }
+        *v = Vertex { x, y, inv_z };
     }
     b[0].is_finite().then_some(b)
 }
@@ -296,36 +307,40 @@ fn fill_triangle(v: [Vertex; 3], area: f64, win: &Window, inside: &mut [bool], d
     }
 }
 
-/// A closed mesh prepared for fast silhouettes: its vertices welded by position and its
-/// edges with the triangles on either side.
+/// A closed mesh prepared for fast silhouettes: its vertices welded by position, its face
+/// planes and its edges with the faces on either side.
 ///
 /// The silhouette of a closed surface is the union of its front faces, and the number of
 /// front faces over a pixel is the winding number of their boundary: the contour edges
 /// (front on one side, back on the other). So only the contour edges are scan-converted,
 /// with the same edge functions and top-left rule as [`silhouette`]: the coverage agrees
-/// with it except for pixel centres within rounding of a vertex. Meshes that are not closed
-/// fall back to rasterizing every triangle.
+/// with it except for pixel centres within rounding of a vertex or of an edge-on face.
+/// Meshes that are not closed fall back to rasterizing every triangle.
 #[derive(Clone, Debug, Default)]
 pub struct OutlineMesh {
     /// Distinct vertex positions (local frame).
     positions: Vec<Point3<f64>>,
     /// Triangles over `positions`.
     triangles: Vec<[u32; 3]>,
-    /// Each triangle's edges: index into `edges`, the top bit set when the triangle runs the
-    /// edge from its second vertex to its first.
-    triangle_edges: Vec<[u32; 3]>,
-    /// Edges (vertex pairs, first < second).
-    edges: Vec<[u32; 2]>,
+    /// Face planes n · x = d with n = (b − a) × (c − a), as columns for a vectorised test.
+    planes: [Vec<f64>; 4],
+    /// Edges (vertex pairs, first < second) between exactly two faces, and those faces.
+    pairs: Vec<[u32; 2]>,
+    pair_faces: Vec<[u32; 2]>,
+    /// +1 where the face runs its edge from the first vertex to the second, else −1.
+    pair_signs: Vec<[i32; 2]>,
+    /// The other edges (open or shared by more than two faces): faces and signs of edge k
+    /// are `other_faces[other_start[k]..other_start[k + 1]]`.
+    others: Vec<[u32; 2]>,
+    other_start: Vec<u32>,
+    other_faces: Vec<(u32, i32)>,
     /// Closed and outward-facing: only then are back faces culled and contours used.
     closed: bool,
 }
 
-/// The top bit of a [`OutlineMesh::triangle_edges`] entry: the edge runs backwards.
-const REVERSED: u32 = 1 << 31;
-
 impl OutlineMesh {
     /// Welds `mesh`'s vertices (equal positions are one vertex, as in its closedness test)
-    /// and lists its edges.
+    /// and lists its face planes and edges.
     pub fn new(mesh: &RenderMesh) -> OutlineMesh {
         use std::collections::HashMap;
         let mut ids: HashMap<[u64; 3], u32> = HashMap::new();
@@ -342,22 +357,42 @@ impl OutlineMesh {
             .collect();
         let triangles: Vec<[u32; 3]> =
             mesh.triangles.iter().map(|t| [welded[t[0] as usize], welded[t[1] as usize], welded[t[2] as usize]]).collect();
-        let mut edge_ids: HashMap<[u32; 2], u32> = HashMap::new();
-        let mut edges = Vec::new();
-        let triangle_edges = triangles
-            .iter()
-            .map(|t| {
-                std::array::from_fn(|k| {
-                    let (a, b) = (t[k], t[(k + 1) % 3]);
-                    let id = *edge_ids.entry([a.min(b), a.max(b)]).or_insert_with(|| {
-                        edges.push([a.min(b), a.max(b)]);
-                        edges.len() as u32 - 1
-                    });
-                    if a < b { id } else { id | REVERSED }
-                })
-            })
-            .collect();
-        OutlineMesh { positions, triangles, triangle_edges, edges, closed: mesh.closed }
+        let mut planes: [Vec<f64>; 4] = Default::default();
+        for t in &triangles {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            let n = (b - a).cross(&(c - a));
+            for (column, v) in planes.iter_mut().zip([n.x, n.y, n.z, n.dot(&a.coords)]) {
+                column.push(v);
+            }
+        }
+        // Every edge with the faces that use it, in first-use order (deterministic).
+        let mut edge_ids: HashMap<[u32; 2], usize> = HashMap::new();
+        let mut edges: Vec<([u32; 2], Vec<(u32, i32)>)> = Vec::new();
+        for (f, t) in triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let key = [a.min(b), a.max(b)];
+                let id = *edge_ids.entry(key).or_insert_with(|| {
+                    edges.push((key, Vec::new()));
+                    edges.len() - 1
+                });
+                edges[id].1.push((f as u32, if a < b { 1 } else { -1 }));
+            }
+        }
+        let mut out = OutlineMesh { positions, triangles, planes, closed: mesh.closed, ..Default::default() };
+        out.other_start.push(0);
+        for (key, faces) in edges {
+            if let [(f0, s0), (f1, s1)] = faces[..] {
+                out.pairs.push(key);
+                out.pair_faces.push([f0, f1]);
+                out.pair_signs.push([s0, s1]);
+            } else {
+                out.others.push(key);
+                out.other_faces.extend(faces);
+                out.other_start.push(out.other_faces.len() as u32);
+            }
+        }
+        out
     }
 
     /// Renders the silhouette at `camera_from_model` into `out` (as [`silhouette`] without
@@ -370,108 +405,213 @@ impl OutlineMesh {
         camera_from_model: &Pose,
         pad: i32,
     ) {
-        scratch.valid = false;
+        scratch.rendered = false;
         let Some(bounds) = project(&mut scratch.verts, &self.positions, camera, camera_from_model) else {
             return out.reset(0, 0, true);
         };
         let Some(win) = window(out, camera, bounds, pad) else { return };
-        scratch.valid = true;
-        // Front faces have a projected area of the sign opposite to det K (see `render`).
-        let back = camera.k[(0, 0)] * camera.k[(1, 1)];
+        scratch.rendered = true;
+        // A face is in front when the camera is on its outer side (a closed mesh's normals
+        // point out); a vectorised plane test, without gathering its vertices.
+        let eye = camera_from_model.inverse().translation.vector;
+        let [nx, ny, nz, nd] = &self.planes;
         scratch.front.clear();
-        scratch.front.extend(self.triangles.iter().map(|t| {
-            let v = [scratch.verts[t[0] as usize], scratch.verts[t[1] as usize], scratch.verts[t[2] as usize]];
-            !self.closed || signed_area(&v) * back < 0.0
-        }));
-        if !self.closed {
-            for (t, _) in self.triangles.iter().zip(&scratch.front) {
-                let v = [scratch.verts[t[0] as usize], scratch.verts[t[1] as usize], scratch.verts[t[2] as usize]];
+        scratch.front.extend(
+            nx.iter()
+                .zip(ny)
+                .zip(nz)
+                .zip(nd)
+                .map(|(((x, y), z), d)| (!self.closed || x * eye.x + y * eye.y + z * eye.z > *d) as u8),
+        );
+        if self.closed {
+            self.fill_contours(scratch, out, &win, camera.k[(0, 0)] * camera.k[(1, 1)]);
+        } else {
+            for t in &self.triangles {
+                let v = t.map(|i| scratch.verts[i as usize]);
                 fill_triangle(v, signed_area(&v), &win, &mut out.inside, None);
             }
-            return;
         }
-        self.fill_contours(scratch, out, &win, back.signum());
+    }
+
+    /// The contour edges under the last render's front faces, with their windings.
+    fn contours<'a>(&'a self, front: &'a [u8]) -> impl Iterator<Item = ([u32; 2], i32)> + 'a {
+        let pairs = self.pairs.iter().zip(&self.pair_faces).zip(&self.pair_signs).filter_map(|((e, f), s)| {
+            let n = s[0] * front[f[0] as usize] as i32 + s[1] * front[f[1] as usize] as i32;
+            (n != 0).then_some((*e, n))
+        });
+        let others = self.others.iter().enumerate().filter_map(|(k, e)| {
+            let faces = &self.other_faces[self.other_start[k] as usize..self.other_start[k + 1] as usize];
+            let n: i32 = faces.iter().map(|&(f, s)| s * front[f as usize] as i32).sum();
+            (n != 0).then_some((*e, n))
+        });
+        pairs.chain(others)
     }
 
     /// Coverage from the contour edges: each adds its winding to the rows it crosses, at
-    /// the first pixel right of it; a running sum along each row counts the front faces.
-    fn fill_contours(&self, scratch: &mut OutlineScratch, out: &mut Silhouette, win: &Window, sign: f64) {
-        let net = &mut scratch.net;
-        net.clear();
-        net.resize(self.edges.len(), 0);
-        for (te, &front) in self.triangle_edges.iter().zip(&scratch.front) {
-            if front {
-                for &e in te {
-                    net[(e & !REVERSED) as usize] += if e & REVERSED == 0 { 1 } else { -1 };
-                }
-            }
-        }
-        // One spare column: a crossing right of the window still ends a run.
-        let stride = win.ww + 1;
+    /// the first pixel right of it; sweeping each row's crossings left to right counts the
+    /// front faces over every pixel, and runs with a positive count are covered.
+    fn fill_contours(&self, scratch: &mut OutlineScratch, out: &mut Silhouette, win: &Window, det_k: f64) {
+        let OutlineScratch { verts, front, crossings, rows, cursor, .. } = scratch;
         let hh = (win.y1 - win.y0 + 1) as usize;
-        let acc = &mut scratch.acc;
-        acc.clear();
-        acc.resize(stride * hh, 0);
+        rows.clear();
+        rows.resize(hh + 1, 0);
+        crossings.clear();
         let (wx0, wx1) = ((win.x0 - 2) as f64, (win.x1 + 2) as f64);
-        for (edge, &n) in self.edges.iter().zip(net.iter()) {
-            if n == 0 {
-                continue;
-            }
-            let (a, b) = (&scratch.verts[edge[0] as usize], &scratch.verts[edge[1] as usize]);
+        for (edge, n) in self.contours(front) {
+            let (a, b) = (&verts[edge[0] as usize], &verts[edge[1] as usize]);
             // Walk the edge in the direction a triangle's left edge has (ex > 0); a front
-            // triangle, turned to positive area, runs the stored edge against its winding.
+            // face, turned to positive projected area, runs the edge against its winding
+            // when det K > 0.
             let (p, q, w) = if a.y > b.y { (a, b, n) } else { (b, a, -n) };
-            let w = if sign > 0.0 { -w } else { w };
+            let w = if det_k > 0.0 { -w } else { w };
             let e = Edge::new(p, q);
-            if e.ex == 0.0 {
-                continue;
-            }
             // Rows y with q.y ≤ y < p.y: the half-open rule splits rows at shared vertices.
             let ys = ceil_i(q.y).max(win.y0);
             let ye = (ceil_i(p.y) - 1).min(win.y1);
             for y in ys..=ye {
                 let bound = (-(e.ey * y as f64 + e.e0) * e.inv_ex).clamp(wx0, wx1);
                 let start = if e.top_left { ceil_i(bound) } else { floor_i(bound) + 1 };
-                let col = (start - win.x0).clamp(0, win.ww as i32) as usize;
-                acc[(y - win.y0) as usize * stride + col] += w;
+                let col = (start - win.x0).clamp(0, win.ww as i32);
+                rows[(y - win.y0) as usize + 1] += 1;
+                crossings.push(Crossing { row: (y - win.y0) as u32, col, winding: w });
             }
         }
-        for (row, cover) in acc.chunks_exact(stride).zip(out.inside.chunks_exact_mut(win.ww)) {
-            let mut winding = 0;
-            for (c, &d) in cover.iter_mut().zip(row) {
-                winding += d;
-                *c = winding > 0;
+        // Bucket the crossings by row (counting sort), then sweep each row.
+        for r in 1..rows.len() {
+            rows[r] += rows[r - 1];
+        }
+        cursor.clear();
+        cursor.extend_from_slice(&rows[..hh]);
+        let sorted = &mut scratch.sorted;
+        sorted.resize(crossings.len(), (0, 0));
+        for c in crossings.iter() {
+            let at = &mut cursor[c.row as usize];
+            sorted[*at as usize] = (c.col, c.winding);
+            *at += 1;
+        }
+        for (r, cover) in out.inside.chunks_exact_mut(win.ww).enumerate() {
+            let row = &mut sorted[rows[r] as usize..rows[r + 1] as usize];
+            row.sort_unstable_by_key(|c| c.0);
+            let (mut winding, mut from) = (0, 0);
+            for &(col, w) in row.iter() {
+                if winding > 0 {
+                    cover[from..col as usize].fill(true);
+                }
+                winding += w;
+                from = col as usize;
+            }
+            if winding > 0 {
+                cover[from..].fill(true);
             }
         }
     }
 
-    /// Nearest depth (z, metres) of the front faces at each of `pixels` (image pixel
-    /// centres, sorted by row), for the pose of the last [`OutlineMesh::render`] into
-    /// `scratch`; `f32::INFINITY` where no face covers the pixel.
-    pub fn depth_at(&self, scratch: &mut OutlineScratch, pixels: &[[i32; 2]], depth: &mut Vec<f32>) {
+    /// Nearest depth (z, metres) of the front faces at each of `pixels` (distinct image
+    /// pixels inside `sil`'s window, sorted by row, then column), for the pose of the last
+    /// [`OutlineMesh::render`] into `scratch` (which rendered `sil`); `f32::INFINITY` where
+    /// no face covers the pixel. Exact, and cheap when few pixels are asked for.
+    pub fn depth_at(&self, scratch: &mut OutlineScratch, sil: &Silhouette, pixels: &[[i32; 2]], depth: &mut Vec<f32>) {
         depth.clear();
         depth.resize(pixels.len(), f32::INFINITY);
-        let (Some(first), Some(last)) = (pixels.first(), pixels.last()) else { return };
-        if !scratch.valid {
+        if pixels.is_empty() || !scratch.rendered {
             return;
         }
-        // Row r's pixels are pixels[rows[r − y0] .. rows[r − y0 + 1]].
-        let (y0, y1) = (first[1], last[1]);
-        let rows = &mut scratch.rows;
-        rows.clear();
-        rows.resize((y1 - y0 + 2) as usize, 0);
+        // below[r · (w + 1) + c]: how many listed pixels precede (c, r) of the window, so a
+        // triangle's row range [xs, xe] maps to a slice of `pixels` at once.
+        let stride = sil.width + 1;
+        let below = &mut scratch.below;
+        below.clear();
+        below.resize(stride * sil.height + 1, 0);
         for p in pixels {
-            rows[(p[1] - y0 + 1) as usize] += 1;
+            below[(p[1] - sil.y0) as usize * stride + (p[0] - sil.x0) as usize + 1] += 1;
         }
-        for r in 1..rows.len() {
-            rows[r] += rows[r - 1];
+        let mut n = 0;
+        for b in below.iter_mut() {
+            n += *b;
+            *b = n;
         }
-        for (t, &front) in self.triangles.iter().zip(&scratch.front) {
-            if front {
-                let v = [scratch.verts[t[0] as usize], scratch.verts[t[1] as usize], scratch.verts[t[2] as usize]];
-                depth_in_triangle(v, pixels, rows, y0, y1, depth);
-            }
+        let (y0, y1) = (pixels[0][1], pixels[pixels.len() - 1][1]);
+        let (x0, x1) = pixels.iter().fold((i32::MAX, i32::MIN), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
+        let lookup = Lookup { below, stride, x0: sil.x0, y0: sil.y0 };
+        // Faces whose bounding box holds a pixel centre near a listed pixel, compacted
+        // without branches (most tiny faces hold none).
+        let OutlineScratch { verts, front, faces, boxes, .. } = scratch;
+        // Sized once, never shrunk: every slot used is written first.
+        if faces.len() < self.triangles.len() {
+            faces.resize(self.triangles.len(), 0);
+            boxes.resize(self.triangles.len(), Candidate::default());
         }
+        // The drawn faces, then those whose box holds a pixel centre near a listed pixel,
+        // each compacted without branches (a face is in front, a tiny face holds a centre,
+        // about as often as not).
+        let mut m = 0;
+        for (f, &flag) in front.iter().enumerate() {
+            faces[m] = f as u32;
+            m += flag as usize;
+        }
+        let mut n = 0;
+        for &t in &faces[..m] {
+            let [a, b, c] = self.triangles[t as usize].map(|i| verts[i as usize]);
+            let ys = ceil_i(min3(a.y, b.y, c.y)).max(y0);
+            let ye = floor_i(max3(a.y, b.y, c.y)).min(y1);
+            let xs = ceil_i(min3(a.x, b.x, c.x)).max(x0);
+            let xe = floor_i(max3(a.x, b.x, c.x)).min(x1);
+            boxes[n] = Candidate { triangle: t, ys, ye, xs, xe };
+            n += (ys <= ye && xs <= xe) as usize;
+        }
+        for c in &boxes[..n] {
+            let t = self.triangles[c.triangle as usize];
+            let v = [verts[t[0] as usize], verts[t[1] as usize], verts[t[2] as usize]];
+            depth_in_triangle(v, c, pixels, &lookup, depth);
+        }
+    }
+}
+
+/// A contour edge crossing a window row: the first covered column right of it (window
+/// coordinates, up to the width) and its winding.
+#[derive(Clone, Copy, Debug)]
+struct Crossing {
+    row: u32,
+    col: i32,
+    winding: i32,
+}
+
+/// A front face and the pixel box (inclusive) it may cover.
+#[derive(Clone, Copy, Debug, Default)]
+struct Candidate {
+    triangle: u32,
+    ys: i32,
+    ye: i32,
+    xs: i32,
+    xe: i32,
+}
+
+#[inline]
+fn min3(a: f64, b: f64, c: f64) -> f64 {
+    let m = if a < b { a } else { b };
+    if m < c { m } else { c }
+}
+
+#[inline]
+fn max3(a: f64, b: f64, c: f64) -> f64 {
+    let m = if a > b { a } else { b };
+    if m > c { m } else { c }
+}
+
+/// Listed pixels by window position: see [`OutlineMesh::depth_at`].
+struct Lookup<'a> {
+    below: &'a [u32],
+    stride: usize,
+    x0: i32,
+    y0: i32,
+}
+
+impl Lookup<'_> {
+    /// Indices of the listed pixels of row `y` in columns `xs..=xe` (within the window).
+    #[inline]
+    fn range(&self, y: i32, xs: i32, xe: i32) -> std::ops::Range<usize> {
+        let row = (y - self.y0) as usize * self.stride;
+        self.below[row + (xs - self.x0) as usize] as usize..self.below[row + (xe - self.x0) as usize + 1] as usize
     }
 }
 
@@ -479,12 +619,19 @@ impl OutlineMesh {
 #[derive(Clone, Debug, Default)]
 pub struct OutlineScratch {
     verts: Vec<Vertex>,
-    front: Vec<bool>,
-    net: Vec<i32>,
-    acc: Vec<i32>,
-    rows: Vec<usize>,
+    /// Per face: 1 when the last render drew it (front faces of a closed mesh).
+    front: Vec<u8>,
     /// Whether `verts` and `front` hold a rendered pose.
-    valid: bool,
+    rendered: bool,
+    /// Drawn faces, listed by [`OutlineMesh::depth_at`].
+    faces: Vec<u32>,
+    crossings: Vec<Crossing>,
+    /// Crossings bucketed by row: row r's are `sorted[rows[r]..rows[r + 1]]`.
+    rows: Vec<u32>,
+    cursor: Vec<u32>,
+    sorted: Vec<(i32, i32)>,
+    below: Vec<u32>,
+    boxes: Vec<Candidate>,
 }
 
 /// Twice the signed projected area of a triangle.
@@ -493,21 +640,33 @@ fn signed_area(v: &[Vertex; 3]) -> f64 {
     (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x)
 }
 
-/// Lowers `depth[i]` to the triangle's depth at each listed pixel it covers (edges included,
-/// with a rounding margin: the pixels come from a coverage computed another way).
-fn depth_in_triangle(v: [Vertex; 3], pixels: &[[i32; 2]], rows: &[usize], y0: i32, y1: i32, depth: &mut [f32]) {
-    let ys = ceil_i(v[0].y.min(v[1].y).min(v[2].y)).max(y0);
-    let ye = floor_i(v[0].y.max(v[1].y).max(v[2].y)).min(y1);
-    if ys > ye {
-        return;
+/// Lowers `depth[i]` to the triangle's depth at each listed pixel it covers within its box
+/// (edges included, with a rounding margin: the pixels come from a coverage computed
+/// another way).
+fn depth_in_triangle(v: [Vertex; 3], b: &Candidate, pixels: &[[i32; 2]], lookup: &Lookup, depth: &mut [f32]) {
+    let mut setup = None;
+    for y in b.ys..=b.ye {
+        for i in lookup.range(y, b.xs, b.xe) {
+            // Most boxes hold no listed pixel: set up edges and depth only when one does.
+            let Some((edges, slack, (zx, zy, z0))) = *setup.get_or_insert_with(|| depth_setup(v)) else { return };
+            let (xf, yf) = (pixels[i][0] as f64, y as f64);
+            if (0..3).all(|k| edges[k].ex * xf + edges[k].ey * yf + edges[k].e0 >= slack[k]) {
+                let z = 1.0 / (zx * xf + zy * yf + z0) as f32;
+                if z < depth[i] {
+                    depth[i] = z;
+                }
+            }
+        }
     }
-    let (xs, xe) = (ceil_i(v[0].x.min(v[1].x).min(v[2].x)), floor_i(v[0].x.max(v[1].x).max(v[2].x)));
-    if xs > xe {
-        return;
-    }
+}
+
+/// Edge functions (positive inside), their rounding margins and the 1/z plane of a triangle;
+/// `None` when it is degenerate.
+#[allow(clippy::type_complexity)]
+fn depth_setup(v: [Vertex; 3]) -> Option<([Edge; 3], [f64; 3], (f64, f64, f64))> {
     let area = signed_area(&v);
     if area.abs() < 1e-12 {
-        return;
+        return None;
     }
     let v = if area > 0.0 { v } else { [v[0], v[2], v[1]] };
     let edges = [Edge::new(&v[1], &v[2]), Edge::new(&v[2], &v[0]), Edge::new(&v[0], &v[1])];
@@ -519,20 +678,5 @@ fn depth_in_triangle(v: [Vertex; 3], pixels: &[[i32; 2]], rows: &[usize], y0: i3
         zy += edges[i].ey * v[i].inv_z * inv_area;
         z0 += edges[i].e0 * v[i].inv_z * inv_area;
     }
-    for y in ys..=ye {
-        let r = (y - y0) as usize;
-        for i in rows[r]..rows[r + 1] {
-            let x = pixels[i][0];
-            if x < xs || x > xe {
-                continue;
-            }
-            let (xf, yf) = (x as f64, y as f64);
-            if (0..3).all(|k| edges[k].ex * xf + edges[k].ey * yf + edges[k].e0 >= slack[k]) {
-                let z = 1.0 / (zx * xf + zy * yf + z0) as f32;
-                if z < depth[i] {
-                    depth[i] = z;
-                }
-            }
-        }
-    }
+    Some((edges, slack, (zx, zy, z0)))
 }

@@ -1,61 +1,265 @@
 //! Grasp execution: annotations, planning, force-feedback closing, lift and judging.
 
+use std::sync::Arc;
+
 use grasp_testbed::experiment::dataset::image_rng;
 use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::geometry::Pose;
-use grasp_testbed::grasp::{GraspConfig, GraspExecutor, GraspOutcome};
-use grasp_testbed::sim::Sim;
+use grasp_testbed::grasp::{
+    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, GraspPlanner, OrientationMode, annotations_for,
+    execute_grasp,
+};
+use grasp_testbed::models::ObjectModel;
+use grasp_testbed::models::procedural::lathe;
+use grasp_testbed::sim::{Scene, Sim};
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
 use crate::common::*;
 
-/// A simulation of the paper rig with `name` placed as trial `i` of `seed` would place it,
-/// settled; returns it with the true (oracle) pose.
-fn placed(name: &str, seed: u64, i: u32) -> (Sim, Pose) {
+const PAPER_OBJECTS: [&str; 5] = ["box", "spoon", "bottle", "cup", "plate"];
+
+/// A simulation of `scene` with its object placed as trial `i` of `seed` places it (the paper
+/// scenario's placement distribution) and settled; with the true (oracle) pose.
+fn placed_in(scene: &Arc<Scene>, seed: u64, i: u32) -> (Sim, Pose) {
     let scenario = paper_scenario();
-    let scene = paper_scene(name);
     let mut sim = Sim::new(scene.clone());
     let pose = table_pose(&scene.spec.objects[0].0, &scenario.placement, &mut image_rng(seed, i));
     sim.set_object_pose(0, &pose);
     sim.forward();
-    sim.settle(scenario.placement.settle_s, 0.002).expect("settles");
+    sim.settle(scenario.placement.settle_s, 0.002).expect("the object settles");
     let oracle = sim.object_pose(0);
     (sim, oracle)
 }
 
-fn trial(name: &str, seed: u64, i: u32, config: &GraspConfig, offset: Option<nalgebra::Vector3<f64>>) -> GraspOutcome {
+fn placed(name: &str, seed: u64, i: u32) -> (Sim, Pose) {
+    placed_in(&paper_scene(name), seed, i)
+}
+
+/// One trial of a paper object with the oracle pose, optionally shifted by `offset` (world).
+fn trial(name: &str, seed: u64, i: u32, config: &GraspConfig, offset: Option<Vector3<f64>>) -> GraspOutcome {
     let (mut sim, oracle) = placed(name, seed, i);
-    let believed = match offset {
-        Some(d) => nalgebra::Translation3::from(d) * oracle,
-        None => oracle,
-    };
-    let mut exec = GraspExecutor::new(sim.scene().clone());
-    exec.execute(&mut sim, 0, &believed, config)
+    let believed = offset.map_or(oracle, |d| Translation3::from(d) * oracle);
+    execute_grasp(&mut sim, 0, &believed, config)
+}
+
+fn summary(o: &GraspOutcome) -> String {
+    let g = o.grasp.as_ref();
+    format!(
+        "success {} reason {:?} ({}) grasp {:?} gain {:.3} m, {} pads, wall {:.2} s (plan {:.3} s), sim {:.1} s",
+        o.success,
+        o.reason,
+        o.detail.clone().unwrap_or_default(),
+        g.map(|g| (&g.name, g.symmetry, g.flipped)),
+        o.height_gain_m,
+        o.pads_in_contact,
+        o.timings_s.total,
+        o.timings_s.planning,
+        o.sim_time_s
+    )
 }
 
 #[test]
-#[ignore = "an ad-hoc measurement: GRASP_SWEEP_N trials per object (default 20), GRASP_SWEEP_OBJECTS"]
-fn oracle_success_sweep() {
-    let n: u32 = std::env::var("GRASP_SWEEP_N").ok().and_then(|v| v.parse().ok()).unwrap_or(20);
-    let objects = std::env::var("GRASP_SWEEP_OBJECTS").unwrap_or("box,spoon,bottle,cup,plate".into());
-    let seed: u64 = std::env::var("GRASP_SWEEP_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(2026);
+fn oracle_grasp_of_each_paper_object_succeeds() {
+    let seed = paper_scenario().seed;
     let config = GraspConfig::default();
+    for name in PAPER_OBJECTS {
+        let o = trial(name, seed, 0, &config, None);
+        println!("{name}: {}", summary(&o));
+        assert!(o.success, "{name}: {}", summary(&o));
+        assert_eq!(o.reason, None);
+        assert!(o.height_gain_m >= config.success_height_m && o.pads_in_contact >= 2);
+        let g = o.grasp.as_ref().expect("a chosen grasp");
+        assert_eq!(g.fingers, FingerSet::Two);
+        assert!(o.grasp_pressure_pa.unwrap() > config.grasp_pressure_pa);
+        assert!(o.phase_s.hold >= config.hold_s - 0.01 && o.phase_s.lift > 0.0);
+    }
+}
+
+#[test]
+fn a_pose_5_cm_off_sideways_fails_before_lifting() {
+    let seed = paper_scenario().seed;
+    let config = GraspConfig::default();
+    for name in PAPER_OBJECTS {
+        let (mut sim, oracle) = placed(name, seed, 1);
+        // "Sideways": along the closing direction of the grasp the oracle pose would get, so
+        // one finger comes down on the object or both close beside it.
+        let mut planner = GraspPlanner::new(sim.scene().clone());
+        let annotations = annotations_for(&sim.scene().spec.objects[0].0);
+        let plan = planner.plan(&sim, 0, &oracle, &annotations, &config).expect("the oracle pose plans");
+        let closing = plan.candidate.world_from_grasp.rotation * Vector3::y();
+        let sideways = Vector3::new(closing.x, closing.y, 0.0).normalize() * 0.05;
+        let believed = Translation3::from(sideways) * oracle;
+        let o = execute_grasp(&mut sim, 0, &believed, &config);
+        println!("{name} 5 cm off: {}", summary(&o));
+        assert!(
+            matches!(o.reason, Some(FailureReason::CollisionBeforeClosing | FailureReason::ClosedOnNothing)),
+            "{name}: {}",
+            summary(&o)
+        );
+        assert!(!o.success && o.detail.is_some() && o.phase_s.lift == 0.0);
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_outcome() {
+    let config = GraspConfig { record: true, ..GraspConfig::default() };
+    for name in ["cup", "plate"] {
+        let run = || {
+            let mut o = trial(name, 7, 3, &config, None);
+            o.timings_s = Default::default();
+            serde_json::to_string(&o).unwrap()
+        };
+        let (a, b) = (run(), run());
+        assert!(a.len() > 100_000, "the trace is recorded");
+        assert!(a == b, "{name}: two runs differ");
+    }
+    // A reused executor gives the same outcome as a fresh one.
+    let (mut sim, oracle) = placed("box", 7, 4);
+    let mut exec = GraspExecutor::new(sim.scene().clone());
+    let mut first = exec.execute(&mut sim, 0, &oracle, &GraspConfig::default());
+    let (mut sim, oracle) = placed("box", 7, 4);
+    let mut second = exec.execute(&mut sim, 0, &oracle, &GraspConfig::default());
+    first.timings_s = Default::default();
+    second.timings_s = Default::default();
+    assert_eq!(serde_json::to_string(&first).unwrap(), serde_json::to_string(&second).unwrap());
+}
+
+#[test]
+fn bad_requests_are_outcomes_not_panics() {
+    let (mut sim, oracle) = placed("box", 3, 0);
+    let q0 = sim.arm_q();
+    let config = GraspConfig::default();
+    let nan = Pose::translation(f64::NAN, 0.0, 0.0);
+    let o = execute_grasp(&mut sim, 0, &nan, &config);
+    assert_eq!(o.reason, Some(FailureReason::InvalidInput), "{}", summary(&o));
+    let o = execute_grasp(&mut sim, 5, &oracle, &config);
+    assert_eq!(o.reason, Some(FailureReason::InvalidInput), "{}", summary(&o));
+    // Two metres beyond the robot: no candidate is reachable.
+    let far = Translation3::new(-2.0, 0.0, 0.0) * oracle;
+    let o = execute_grasp(&mut sim, 0, &far, &config);
+    println!("far: {}", summary(&o));
+    assert_eq!(o.reason, Some(FailureReason::Unreachable));
+    assert!(o.grasp.is_none() && o.detail.unwrap().contains("IK"));
+    // Upside down: no annotated grasp approaches from above.
+    let flipped =
+        Pose::from_parts(oracle.translation, oracle.rotation * UnitQuaternion::from_euler_angles(0.0, 2.0, 0.0));
+    let o = execute_grasp(&mut sim, 0, &flipped, &GraspConfig { max_tilt_rad: 0.3, ..config.clone() });
+    println!("tilted: {}", summary(&o));
+    assert!(!o.success && o.reason.is_some());
+    // Nothing was executed for any of these: the arm has not moved.
+    assert_eq!(sim.arm_q(), q0);
+    let json = serde_json::to_value(&o).unwrap();
+    assert!(json["reason"].is_string());
+    assert_eq!(serde_json::to_value(FailureReason::CollisionBeforeClosing).unwrap(), "collision_before_closing");
+    assert_eq!(serde_json::to_value(FailureReason::ClosedOnNothing).unwrap(), "closed_on_nothing");
+}
+
+#[test]
+fn fixed_orientation_keeps_the_hand_parallel_to_the_table() {
+    let config = GraspConfig { orientation: OrientationMode::Fixed, ..GraspConfig::default() };
+    let (mut sim, oracle) = placed("bottle", 11, 2);
+    let home = GraspPlanner::new(sim.scene().clone()).home_palm();
+    let o = execute_grasp(&mut sim, 0, &oracle, &config);
+    println!("bottle, fixed: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+    let q = o.grasp.unwrap().world_from_grasp.quaternion_wxyz;
+    let r = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    // The home orientation, or half a turn about the vertical.
+    let turned = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI) * home;
+    assert!(r.angle_to(&home).min(r.angle_to(&turned)) < 1e-6, "{r:?} vs {home:?}");
+    assert!((r * Vector3::z()).angle(&-Vector3::z()) < 0.01, "the fingers point down");
+}
+
+#[test]
+fn three_fingers_grasp_the_bottle() {
+    let config = GraspConfig { fingers: FingerSet::Three, ..GraspConfig::default() };
+    let o = trial("bottle", 5, 0, &config, None);
+    println!("bottle, three fingers: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+    let g = o.grasp.unwrap();
+    assert_eq!(g.fingers, FingerSet::Three);
+    assert!((g.preshape.knuckle_rad - std::f64::consts::FRAC_PI_3).abs() < 1e-9);
+}
+
+#[test]
+fn a_user_mesh_gets_a_default_grasp() {
+    // A 64 mm × 120 mm can, loaded from STL like any user mesh (so no annotations).
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("can.stl");
+    lathe(&[(0.0, 0.0), (0.032, 0.0), (0.032, 0.12), (0.0, 0.12)], 48).write_stl(&path).unwrap();
+    let model = ObjectModel::build(&mesh_object("can", &path, 1.0, 500.0)).unwrap();
+    let annotations = annotations_for(&model);
+    assert!(!annotations.is_empty() && annotations.iter().all(|a| a.name.starts_with("axis")));
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let (mut sim, oracle) = placed_in(&scene, 1, 0);
+    let o = execute_grasp(&mut sim, 0, &oracle, &GraspConfig::default());
+    println!("can: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+}
+
+#[test]
+fn the_trace_and_the_observer_see_every_step() {
+    let (mut sim, oracle) = placed("spoon", 2, 0);
+    let config = GraspConfig { record: true, hold_s: 0.5, ..GraspConfig::default() };
+    let mut exec = GraspExecutor::new(sim.scene().clone());
+    let annotations = annotations_for(&sim.scene().spec.objects[0].0);
+    let mut seen = 0usize;
+    let mut peak = 0.0f64;
+    let o = exec.execute_with(&mut sim, 0, &oracle, &annotations, &config, &mut |s| {
+        seen += 1;
+        peak = peak.max(s.total_pressure_pa);
+    });
+    assert!(o.success, "{}", summary(&o));
+    let trace = o.trace.as_ref().unwrap();
+    assert_eq!(trace.len(), seen);
+    let dt = sim.timestep();
+    assert!((trace.len() as f64 * dt - o.sim_time_s).abs() < 1.5 * dt);
+    assert!(peak > config.grasp_pressure_pa);
+    // Phases come in order.
+    let phases: Vec<_> = trace.windows(2).filter(|w| w[0].phase != w[1].phase).map(|w| w[1].phase).collect();
+    println!("phase changes: {phases:?}");
+    assert_eq!(phases.len(), 4);
+}
+
+/// Success of the oracle pose over random placements from the paper scenario's distribution.
+/// `GRASP_SWEEP_N` trials per object (default 20), `GRASP_SWEEP_OBJECTS` (comma-separated),
+/// `GRASP_SWEEP_SEED`, `GRASP_SWEEP_FIXED=1` for the fixed orientation mode,
+/// `GRASP_SWEEP_NOISE_M` / `GRASP_SWEEP_NOISE_DEG` to perturb the believed pose.
+#[test]
+#[ignore = "an ad-hoc measurement, not a test: cargo test --release --test it oracle_success_sweep -- --ignored --nocapture"]
+fn oracle_success_sweep() {
+    use rand::Rng;
+    let env = |k: &str| std::env::var(k).ok();
+    let n: u32 = env("GRASP_SWEEP_N").and_then(|v| v.parse().ok()).unwrap_or(20);
+    let objects = env("GRASP_SWEEP_OBJECTS").unwrap_or(PAPER_OBJECTS.join(","));
+    let seed: u64 = env("GRASP_SWEEP_SEED").and_then(|v| v.parse().ok()).unwrap_or(2026);
+    let noise_m: f64 = env("GRASP_SWEEP_NOISE_M").and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    let noise_rad: f64 = env("GRASP_SWEEP_NOISE_DEG").and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0).to_radians();
+    let mut config = GraspConfig::default();
+    if env("GRASP_SWEEP_FIXED").is_some() {
+        config.orientation = OrientationMode::Fixed;
+    }
     for name in objects.split(',') {
-        let mut ok = 0;
-        let mut reasons = std::collections::BTreeMap::<String, usize>::new();
-        let mut wall = vec![];
+        let scene = paper_scene(name);
+        let mut exec = GraspExecutor::new(scene.clone());
+        let (mut ok, mut reasons, mut wall) = (0, std::collections::BTreeMap::<String, usize>::new(), vec![]);
         for i in 0..n {
-            let o = trial(name, seed, i, &config, None);
+            let (mut sim, oracle) = placed_in(&scene, seed, i);
+            let mut rng = image_rng(seed ^ 0x9e37, i);
+            let dir = |rng: &mut rand_chacha::ChaCha8Rng| {
+                Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+                    .normalize()
+            };
+            let shift = dir(&mut rng) * noise_m;
+            let turn = UnitQuaternion::from_scaled_axis(dir(&mut rng) * noise_rad);
+            let believed = Pose::from_parts((oracle.translation.vector + shift).into(), turn * oracle.rotation);
+            let o = exec.execute(&mut sim, 0, &believed, &config);
             wall.push(o.timings_s.total);
             if o.success {
                 ok += 1;
             } else {
                 *reasons.entry(format!("{:?}", o.reason.unwrap())).or_default() += 1;
-                println!("  {name} #{i}: {:?} in {:?}: {}", o.reason.unwrap(), o.failed_in, o.detail.clone().unwrap_or_default());
-            }
-            if std::env::var("GRASP_SWEEP_VERBOSE").is_ok() {
-                let mut o = o.clone();
-                o.trace = None;
-                println!("  {name} #{i}: {}", serde_json::to_string(&o).unwrap());
+                println!("  {name} #{i}: {}", summary(&o));
             }
         }
         wall.sort_by(f64::total_cmp);
@@ -67,30 +271,3 @@ fn oracle_success_sweep() {
     }
 }
 
-#[test]
-#[ignore = "debug"]
-fn debug_trace() {
-    let name = std::env::var("GRASP_DEBUG_OBJECT").unwrap_or("box".into());
-    let i: u32 = std::env::var("GRASP_DEBUG_I").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
-    let every: usize = std::env::var("GRASP_DEBUG_EVERY").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
-    let config = GraspConfig { record: true, ..GraspConfig::default() };
-    let o = trial(&name, 2026, i, &config, None);
-    for (k, s) in o.trace.as_ref().unwrap().iter().enumerate() {
-        if k % every == 0 && !matches!(s.phase, grasp_testbed::grasp::trial::Phase::Reach) {
-            println!(
-                "{:.3} {:?} hand {:?} cmd {:?} P {:.0} F {:?} obj {:?} {:?}",
-                s.time_s,
-                s.phase,
-                s.hand_q.map(|v| (v * 1000.0).round() / 1000.0),
-                s.finger_command.map(|v| (v * 100.0).round() / 100.0),
-                s.total_pressure_pa,
-                s.pad_force_n.map(|v| (v * 100.0).round() / 100.0),
-                s.object_pose.position.map(|v| (v * 1000.0).round() / 1000.0),
-                s.object_pose.quaternion_wxyz.map(|v| (v * 1000.0).round() / 1000.0),
-            );
-        }
-    }
-    let mut o = o;
-    o.trace = None;
-    println!("{}", serde_json::to_string_pretty(&o).unwrap());
-}
