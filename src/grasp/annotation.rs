@@ -171,7 +171,9 @@ fn cup_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
 
 /// The spoon lies on its bowl and handle end. Best: across the bowl at its widest, whose rim
 /// stands 15–19 mm above the table; fallback: across the handle near the neck (its edges are
-/// only 4–9 mm above the table, so the fingertips must come within millimetres of it).
+/// only 4–9 mm above the table, so the fingertips must come within millimetres of it). Both
+/// approach along the model's −z, which the resting spoon tilts by ~10°; the planner raises
+/// the hand until the fingertips clear the table.
 fn spoon_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
     let half = 0.5 * SPOON_LENGTH;
     let bowl_x = half - SPOON_BOWL.0;
@@ -248,9 +250,8 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
     for (i, axis) in axes.iter().enumerate() {
         for sign in [1.0, -1.0] {
             let approach = axis * sign;
-            let (lo, _) = extent(&approach);
-            let (_, hi_ext) = extent(&approach);
-            let depth = 0.04f64.min(0.5 * (hi_ext - lo));
+            let (lo, hi) = extent(&approach);
+            let depth = 0.04f64.min(0.5 * (hi - lo));
             let point = Point3::from(centroid + approach * (lo + depth));
             let mut others: Vec<(f64, Vector3<f64>)> = (0..3)
                 .filter(|&j| j != i)

@@ -27,9 +27,9 @@ pub struct GraspConfig {
     /// The object counts as grasped once the total pressure over all pads (the sum of every
     /// taxel's pressure, Pa) exceeds this. A taxel reads force / cell area, i.e. 32 kPa per
     /// newton on a proximal cell and 41 kPa per newton on a distal one, so the default
-    /// 4·10⁵ Pa is about 10 N of grip over the distal pads: 2.3× what holds the heaviest paper
-    /// object (the 0.44 kg plate) against gravity with the pads' friction of 1.2. (The paper's
-    /// "3" was in its sensor's own units.)
+    /// 4·10⁵ Pa is about 10 N of normal force summed over the distal pads, whose friction
+    /// (μ = 1.2) then carries ~2.7× the weight of the heaviest paper object (the 0.44 kg
+    /// plate). (The paper's "3" was in its sensor's own units.)
     pub grasp_pressure_pa: f64,
     /// The pressure must stay above the threshold this long before the grasp counts, seconds:
     /// the impact of a closing finger spikes the pressure for a few milliseconds before any

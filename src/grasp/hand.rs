@@ -203,8 +203,6 @@ pub struct HandShape {
     /// Distance of each grasping distal pad face from the pinch centre, across the closing
     /// direction (half the opening), metres.
     pub half_opening_m: f64,
-    /// Palm z of the palm's finger-side face (where the fingers' region begins).
-    pub palm_face_z: f64,
     /// The grasping fingers.
     pub fingers: FingerSet,
     /// Width axis (pad y) of each finger's distal pad, palm frame.
@@ -367,12 +365,8 @@ impl HandModel {
         let closing = fingers.closing();
         let bodies = self.scene.model.geom_bodyid();
         let mut tip_z = f64::NEG_INFINITY;
-        let mut palm_face_z = f64::NEG_INFINITY;
         for g in &geoms {
             let b = bodies[g.geom] as usize;
-            if b == idx.palm_body {
-                palm_face_z = palm_face_z.max(g.support(&Vector3::z()).z);
-            }
             if (0..3).any(|f| closing[f] && self.distal_bodies[f] == b) {
                 tip_z = tip_z.max(g.support(&Vector3::z()).z);
             }
@@ -391,7 +385,6 @@ impl HandModel {
             tip_z,
             pinch_centre: Point3::from(centre),
             half_opening_m,
-            palm_face_z,
             fingers,
             pad_width_axis,
             distal_pad_half_length,

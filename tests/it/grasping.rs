@@ -270,4 +270,3 @@ fn oracle_success_sweep() {
         );
     }
 }
-
