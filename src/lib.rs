@@ -7,8 +7,8 @@
 #![warn(missing_docs)]
 
 pub mod bop;
-pub mod estimator;
 pub mod cli;
+pub mod estimator;
 pub mod experiment;
 pub mod geometry;
 pub mod grasp;

@@ -83,14 +83,23 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         },
         ..Default::default()
     };
-    let opts = RunOptions { trials_per_object: args.trials, perception: args.perception, seed: args.seed, grasp, cache_dir: Some(args.cache.clone()) };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
+    let opts = RunOptions {
+        trials_per_object: args.trials,
+        perception: args.perception,
+        seed: args.seed,
+        grasp,
+        cache_dir: Some(args.cache.clone()),
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
     let records = match args.threads {
         Some(n) => crate::cli::bench::on_threads(n.max(1), || run_trials(&scenario, models, &opts))?,
         None => run_trials(&scenario, models, &opts)?,
     };
     let path = args.out.join("trials.jsonl");
-    let mut file = std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("{}: cannot write", path.display()))?);
+    let mut file = std::io::BufWriter::new(
+        std::fs::File::create(&path).with_context(|| format!("{}: cannot write", path.display()))?,
+    );
     for r in &records {
         writeln!(file, "{}", serde_json::to_string(r)?)?;
     }
@@ -107,10 +116,20 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
 }
 
 fn print_table(s: &RunSummary, args: &RunArgs, scenario: &Scenario) {
-    println!("scenario {}, perception {:?}, orientation {:?}, fingers {:?}", scenario.name, args.perception, args.orientation, args.fingers);
-    println!("{:<8} {:>7} {:>9} {:>17} {:>7} {:>7} {:>10}  failures", "object", "trials", "success", "95 % CI", "paper", "DOPE", "ADD-S/D");
+    println!(
+        "scenario {}, perception {:?}, orientation {:?}, fingers {:?}",
+        scenario.name, args.perception, args.orientation, args.fingers
+    );
+    println!(
+        "{:<8} {:>7} {:>9} {:>17} {:>7} {:>7} {:>10}  failures",
+        "object", "trials", "success", "95 % CI", "paper", "DOPE", "ADD-S/D"
+    );
     for (name, o) in &s.objects {
-        let (paper, dope) = PAPER_RATES.iter().find(|(n, _, _)| n == name).map(|(_, p, d)| (format!("{:.0}%", p * 100.0), format!("{:.1}%", d * 100.0))).unwrap_or(("-".into(), "-".into()));
+        let (paper, dope) = PAPER_RATES
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, p, d)| (format!("{:.0}%", p * 100.0), format!("{:.1}%", d * 100.0)))
+            .unwrap_or(("-".into(), "-".into()));
         let reasons = o.reasons.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ");
         let adds = o.mean_adds_over_diameter.map(|a| format!("{:.1}%", a * 100.0)).unwrap_or_else(|| "-".into());
         println!(

@@ -17,8 +17,13 @@ use crate::metrics::summary::{Z_95, wilson_interval};
 use crate::sim::{Scene, Sim};
 
 /// The paper's robot success rates (10 grasps each) and DOPE's on comparable YCB objects.
-pub const PAPER_RATES: [(&str, f64, f64); 5] =
-    [("box", 0.60, 0.833), ("spoon", 0.40, 0.833), ("bottle", 0.90, 0.912), ("cup", 0.80, 0.912), ("plate", 1.00, 0.583)];
+pub const PAPER_RATES: [(&str, f64, f64); 5] = [
+    ("box", 0.60, 0.833),
+    ("spoon", 0.40, 0.833),
+    ("bottle", 0.90, 0.912),
+    ("cup", 0.80, 0.912),
+    ("plate", 1.00, 0.583),
+];
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -68,8 +73,10 @@ pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<
     let objects = setup::build_objects(scenario)?;
     let n_trials = opts.trials_per_object.unwrap_or(scenario.trials_per_object);
     let seed = opts.seed.unwrap_or(scenario.seed);
-    let scenes: Vec<Arc<Scene>> =
-        objects.into_iter().map(|o| setup::build_scene(scenario, vec![o], models).map(Arc::new)).collect::<Result<_, _>>()?;
+    let scenes: Vec<Arc<Scene>> = objects
+        .into_iter()
+        .map(|o| setup::build_scene(scenario, vec![o], models).map(Arc::new))
+        .collect::<Result<_, _>>()?;
     let estimators: Vec<Option<Estimator>> = scenes
         .iter()
         .map(|scene| {
@@ -80,7 +87,13 @@ pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<
                     ..Default::default()
                 };
                 let cam1 = Sim::new(scene.clone()).camera(0);
-                Estimator::new(EstimatorModel::from_object(&scene.spec.objects[0].0), &cam1, config, opts.cache_dir.as_deref()).ok()
+                Estimator::new(
+                    EstimatorModel::from_object(&scene.spec.objects[0].0),
+                    &cam1,
+                    config,
+                    opts.cache_dir.as_deref(),
+                )
+                .ok()
             })?
         })
         .collect();
@@ -88,16 +101,21 @@ pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<
     let records = jobs
         .par_iter()
         .enumerate()
-        .map_init(
-            Vec::<Option<TrialWorker>>::new,
-            |workers, (index, &(object, _))| {
-                if workers.len() < scenes.len() {
-                    workers.resize_with(scenes.len(), || None);
-                }
-                let worker = workers[object].get_or_insert_with(|| TrialWorker::new(scenes[object].clone()));
-                run_trial(scenario, worker, estimators[object].as_ref(), opts.perception, &opts.grasp, index, trial_seed(seed, index))
-            },
-        )
+        .map_init(Vec::<Option<TrialWorker>>::new, |workers, (index, &(object, _))| {
+            if workers.len() < scenes.len() {
+                workers.resize_with(scenes.len(), || None);
+            }
+            let worker = workers[object].get_or_insert_with(|| TrialWorker::new(scenes[object].clone()));
+            run_trial(
+                scenario,
+                worker,
+                estimators[object].as_ref(),
+                opts.perception,
+                &opts.grasp,
+                index,
+                trial_seed(seed, index),
+            )
+        })
         .collect();
     Ok(records)
 }
@@ -129,7 +147,8 @@ pub fn summarize(records: &[TrialRecord]) -> RunSummary {
         e.rate = e.successes as f64 / e.trials.max(1) as f64;
         let (lo, hi) = wilson_interval(e.successes, e.trials, Z_95);
         e.ci95 = [lo, hi];
-        let adds: Vec<f64> = records.iter().filter(|r| &r.object == name).filter_map(|r| r.adds_over_diameter).collect();
+        let adds: Vec<f64> =
+            records.iter().filter(|r| &r.object == name).filter_map(|r| r.adds_over_diameter).collect();
         e.mean_adds_over_diameter = (!adds.is_empty()).then(|| adds.iter().sum::<f64>() / adds.len() as f64);
     }
     let mean_rate = objects.values().map(|e| e.rate).sum::<f64>() / objects.len().max(1) as f64;

@@ -436,19 +436,27 @@ impl Scenario {
         // does that, a range must be a single value rather than be silently ignored.
         for (key, r) in [("physics.friction", ph.friction), ("physics.mass_scale", ph.mass_scale)] {
             if r[0] != r[1] {
-                return Err(err(key, format!("per-trial ranges are not supported yet: give equal bounds, e.g. [{0}, {0}]", r[0])));
+                return Err(err(
+                    key,
+                    format!("per-trial ranges are not supported yet: give equal bounds, e.g. [{0}, {0}]", r[0]),
+                ));
             }
         }
         let pc = &raw.perception;
         if !(1..=2).contains(&pc.cameras) || pc.cameras > cameras.len() {
-            return Err(err("perception.cameras", format!("{} is not allowed: 1 or 2, at most the rig's {} cameras", pc.cameras, cameras.len())));
+            return Err(err(
+                "perception.cameras",
+                format!("{} is not allowed: 1 or 2, at most the rig's {} cameras", pc.cameras, cameras.len()),
+            ));
         }
         if !(20..=5000).contains(&pc.views) {
             return Err(err("perception.views", format!("{} is outside 20..=5000", pc.views)));
         }
-        let noise = crate::segmentation::NoiseModel::from_name(&pc.noise)
-            .ok_or_else(|| err("perception.noise", format!("unknown noise preset '{}' (allowed: perfect, realistic)", pc.noise)))?;
-        let perception = Perception { method: pc.method, cameras: pc.cameras, views: pc.views, noise_name: pc.noise.clone(), noise };
+        let noise = crate::segmentation::NoiseModel::from_name(&pc.noise).ok_or_else(|| {
+            err("perception.noise", format!("unknown noise preset '{}' (allowed: perfect, realistic)", pc.noise))
+        })?;
+        let perception =
+            Perception { method: pc.method, cameras: pc.cameras, views: pc.views, noise_name: pc.noise.clone(), noise };
         Ok(Scenario {
             path: path.into(),
             name: raw.name,

@@ -96,7 +96,12 @@ impl TrialWorker {
     /// A worker for a one-object scene.
     pub fn new(scene: Arc<Scene>) -> Self {
         let nn = NearestNeighbours::new(&scene.spec.objects[0].0.points);
-        TrialWorker { renderer: SceneRenderer::new(&scene), executor: GraspExecutor::new(scene.clone()), sim: Sim::new(scene), nn }
+        TrialWorker {
+            renderer: SceneRenderer::new(&scene),
+            executor: GraspExecutor::new(scene.clone()),
+            sim: Sim::new(scene),
+            nn,
+        }
     }
 }
 
@@ -173,7 +178,8 @@ pub fn run_trial(
                 (Some(f), _) => Err(f),
                 (None, None) => Err("no estimator for this object".to_string()),
                 (None, Some(est)) => {
-                    let views: Vec<CameraView> = cams.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
+                    let views: Vec<CameraView> =
+                        cams.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
                     est.estimate(&views).map_err(|e| e.to_string())
                 }
             };
@@ -200,7 +206,9 @@ pub fn run_trial(
     timings.plan = outcome.timings_s.planning;
     timings.execute = outcome.timings_s.execution;
     record.success = outcome.success;
-    record.reason = outcome.reason.map(|r| serde_json::to_value(r).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default());
+    record.reason = outcome
+        .reason
+        .map(|r| serde_json::to_value(r).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default());
     record.detail = outcome.detail.clone();
     record.grasp = outcome.grasp.clone();
     record.height_gain_m = outcome.height_gain_m;
