@@ -88,7 +88,8 @@ pub fn iou(sil: &Silhouette, obs: &Observation) -> f64 {
     // The intersection lives where the two windows overlap.
     let (w, ow) = (sil.width as i32, obs.window.width as i32);
     let (xa, xb) = (sil.x0.max(obs.origin.0), (sil.x0 + w).min(obs.origin.0 + ow));
-    let (ya, yb) = (sil.y0.max(obs.origin.1), (sil.y0 + sil.height as i32).min(obs.origin.1 + obs.window.height as i32));
+    let (ya, yb) =
+        (sil.y0.max(obs.origin.1), (sil.y0 + sil.height as i32).min(obs.origin.1 + obs.window.height as i32));
     let mut inter = 0;
     if xa < xb {
         let observed = bytemuck_bools(&obs.window.data);

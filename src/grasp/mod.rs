@@ -43,11 +43,11 @@ pub use annotation::{ApproachPath, GraspAnnotation, annotations_for};
 pub use cartesian::{LineLimits, cartesian_line, cartesian_line_with};
 pub use config::{GraspConfig, OrientationMode};
 pub use hand::{FingerSet, Preshape};
-pub use planner::{GraspPlan, GraspPlanner, PlanError};
-pub use trial::{FailureReason, GraspExecutor, GraspOutcome, TraceStep, execute_grasp};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
+pub use planner::{GraspPlan, GraspPlanner, PlanError};
 pub use servo::ServoFeedforward;
 pub use trajectory::{
     DEFAULT_ACCELERATION, DEFAULT_JERK, JointLimits, JointTrajectory, TrajectoryError, point_to_point,
     point_to_point_from_velocity,
 };
+pub use trial::{FailureReason, GraspExecutor, GraspOutcome, TraceStep, execute_grasp};

@@ -110,7 +110,12 @@ pub fn silhouette_into(
 
 /// Projects `positions` into `verts`; returns the pixel bounding box (x_lo, y_lo, x_hi,
 /// y_hi), or `None` when a vertex is behind the near plane.
-fn project(verts: &mut Vec<Vertex>, positions: &[Point3<f64>], camera: &Camera, camera_from_model: &Pose) -> Option<[f64; 4]> {
+fn project(
+    verts: &mut Vec<Vertex>,
+    positions: &[Point3<f64>],
+    camera: &Camera,
+    camera_from_model: &Pose,
+) -> Option<[f64; 4]> {
     // A rotation matrix costs half a quaternion rotation per vertex.
     let r = camera_from_model.rotation.to_rotation_matrix().into_inner();
     let t = camera_from_model.translation.vector;
@@ -212,7 +217,8 @@ struct Window {
 /// ⌊x⌋ for |x| < 2³⁰ (larger values saturate; NaN gives 0).
 #[inline]
 fn floor_i(x: f64) -> i32 {
-    let x = x.clamp(-1e9, 1e9);
+    // Not `clamp`: it checks its bounds and NaN on every call.
+    let x = x.max(-1e9).min(1e9);
     let t = x as i32;
     t - ((t as f64) > x) as i32
 }
@@ -220,7 +226,7 @@ fn floor_i(x: f64) -> i32 {
 /// ⌈x⌉ for |x| < 2³⁰ (larger values saturate; NaN gives 0).
 #[inline]
 fn ceil_i(x: f64) -> i32 {
-    let x = x.clamp(-1e9, 1e9);
+    let x = x.max(-1e9).min(1e9);
     let t = x as i32;
     t + ((t as f64) < x) as i32
 }
@@ -355,8 +361,11 @@ impl OutlineMesh {
                 })
             })
             .collect();
-        let triangles: Vec<[u32; 3]> =
-            mesh.triangles.iter().map(|t| [welded[t[0] as usize], welded[t[1] as usize], welded[t[2] as usize]]).collect();
+        let triangles: Vec<[u32; 3]> = mesh
+            .triangles
+            .iter()
+            .map(|t| [welded[t[0] as usize], welded[t[1] as usize], welded[t[2] as usize]])
+            .collect();
         let mut planes: [Vec<f64>; 4] = Default::default();
         for t in &triangles {
             let [a, b, c] = t.map(|i| positions[i as usize]);
@@ -516,25 +525,9 @@ impl OutlineMesh {
         if pixels.is_empty() || !scratch.rendered {
             return;
         }
-        // below[r · (w + 1) + c]: how many listed pixels precede (c, r) of the window, so a
-        // triangle's row range [xs, xe] maps to a slice of `pixels` at once.
-        let stride = sil.width + 1;
-        let below = &mut scratch.below;
-        below.clear();
-        below.resize(stride * sil.height + 1, 0);
-        for p in pixels {
-            below[(p[1] - sil.y0) as usize * stride + (p[0] - sil.x0) as usize + 1] += 1;
-        }
-        let mut n = 0;
-        for b in below.iter_mut() {
-            n += *b;
-            *b = n;
-        }
         let (y0, y1) = (pixels[0][1], pixels[pixels.len() - 1][1]);
         let (x0, x1) = pixels.iter().fold((i32::MAX, i32::MIN), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
-        let lookup = Lookup { below, stride, x0: sil.x0, y0: sil.y0 };
-        // Faces whose bounding box holds a pixel centre near a listed pixel, compacted
-        // without branches (most tiny faces hold none).
+        let lookup = Lookup::build(&mut scratch.table, pixels, [x0, y0, x1, y1]);
         let OutlineScratch { verts, front, faces, boxes, .. } = scratch;
         // Sized once, never shrunk: every slot used is written first.
         if faces.len() < self.triangles.len() {
@@ -598,20 +591,54 @@ fn max3(a: f64, b: f64, c: f64) -> f64 {
     if m > c { m } else { c }
 }
 
-/// Listed pixels by window position: see [`OutlineMesh::depth_at`].
+/// Listed pixels by position: a summed-area table over their bounding box, so a face's box
+/// is tested at once and a row of it maps to a slice of the (row-sorted) pixels.
 struct Lookup<'a> {
-    below: &'a [u32],
+    /// sums[r · (w + 1) + c]: listed pixels above row r and left of column c of the box.
+    sums: &'a [u32],
     stride: usize,
     x0: i32,
     y0: i32,
 }
 
 impl Lookup<'_> {
-    /// Indices of the listed pixels of row `y` in columns `xs..=xe` (within the window).
+    /// The table of `pixels` (sorted by row, then column) within `[x0, y0, x1, y1]`.
+    fn build<'a>(table: &'a mut Vec<u32>, pixels: &[[i32; 2]], [x0, y0, x1, y1]: [i32; 4]) -> Lookup<'a> {
+        let stride = (x1 - x0 + 2) as usize;
+        let rows = (y1 - y0 + 2) as usize;
+        table.clear();
+        table.resize(stride * rows, 0);
+        for p in pixels {
+            table[(p[1] - y0 + 1) as usize * stride + (p[0] - x0 + 1) as usize] += 1;
+        }
+        for r in 1..rows {
+            let mut run = 0;
+            for c in 0..stride {
+                run += table[r * stride + c];
+                table[r * stride + c] = run + table[(r - 1) * stride + c];
+            }
+        }
+        Lookup { sums: table, stride, x0, y0 }
+    }
+
+    #[inline]
+    fn at(&self, y: i32, x: i32) -> u32 {
+        self.sums[(y - self.y0) as usize * self.stride + (x - self.x0) as usize]
+    }
+
+    /// Listed pixels in rows `ys..=ye`, columns `xs..=xe` (within the box).
+    #[inline]
+    fn count(&self, ys: i32, ye: i32, xs: i32, xe: i32) -> u32 {
+        self.at(ye + 1, xe + 1) + self.at(ys, xs) - self.at(ys, xe + 1) - self.at(ye + 1, xs)
+    }
+
+    /// Indices (into the pixels) of those of row `y` in columns `xs..=xe`.
     #[inline]
     fn range(&self, y: i32, xs: i32, xe: i32) -> std::ops::Range<usize> {
-        let row = (y - self.y0) as usize * self.stride;
-        self.below[row + (xs - self.x0) as usize] as usize..self.below[row + (xe - self.x0) as usize + 1] as usize
+        let above = self.sums[(y - self.y0) as usize * self.stride + self.stride - 1];
+        let first = above + self.at(y + 1, xs) - self.at(y, xs);
+        let end = above + self.at(y + 1, xe + 1) - self.at(y, xe + 1);
+        first as usize..end as usize
     }
 }
 
@@ -630,7 +657,7 @@ pub struct OutlineScratch {
     rows: Vec<u32>,
     cursor: Vec<u32>,
     sorted: Vec<(i32, i32)>,
-    below: Vec<u32>,
+    table: Vec<u32>,
     boxes: Vec<Candidate>,
 }
 
@@ -644,12 +671,15 @@ fn signed_area(v: &[Vertex; 3]) -> f64 {
 /// (edges included, with a rounding margin: the pixels come from a coverage computed
 /// another way).
 fn depth_in_triangle(v: [Vertex; 3], b: &Candidate, pixels: &[[i32; 2]], lookup: &Lookup, depth: &mut [f32]) {
-    let mut setup = None;
-    for y in b.ys..=b.ye {
+    // Most boxes hold no listed pixel: test the whole box, then set up edges and depth.
+    if lookup.count(b.ys, b.ye, b.xs, b.xe) == 0 {
+        return;
+    }
+    let Some((edges, slack, (zx, zy, z0))) = depth_setup(v) else { return };
+    for y in b.ys..b.ye + 1 {
+        let yf = y as f64;
         for i in lookup.range(y, b.xs, b.xe) {
-            // Most boxes hold no listed pixel: set up edges and depth only when one does.
-            let Some((edges, slack, (zx, zy, z0))) = *setup.get_or_insert_with(|| depth_setup(v)) else { return };
-            let (xf, yf) = (pixels[i][0] as f64, y as f64);
+            let xf = pixels[i][0] as f64;
             if (0..3).all(|k| edges[k].ex * xf + edges[k].ey * yf + edges[k].e0 >= slack[k]) {
                 let z = 1.0 / (zx * xf + zy * yf + z0) as f32;
                 if z < depth[i] {

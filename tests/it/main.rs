@@ -3,10 +3,10 @@
 mod cameras;
 mod common;
 mod estimation;
-mod motion;
 mod foundation;
 #[cfg(feature = "mujoco-gl")]
 mod gl;
 mod grasping;
+mod motion;
 mod scenario_errors;
 mod trials;

@@ -7,7 +7,13 @@ use grasp_testbed::grasp::config::GraspConfig;
 use crate::common::*;
 
 fn options(perception: PerceptionMode, trials: usize) -> RunOptions {
-    RunOptions { trials_per_object: Some(trials), perception, seed: Some(11), grasp: GraspConfig::default(), cache_dir: None }
+    RunOptions {
+        trials_per_object: Some(trials),
+        perception,
+        seed: Some(11),
+        grasp: GraspConfig::default(),
+        cache_dir: None,
+    }
 }
 
 /// A record as JSON without its wall-clock timings (the only field that varies run to run).
@@ -25,14 +31,35 @@ fn same_seed_same_records_whatever_the_thread_count() {
     let scenario = paper_scenario();
     let models = repo().join("models");
     let opts = options(PerceptionMode::Estimated, 1);
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| run(&scenario, &models, &opts).unwrap());
-    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| run(&scenario, &models, &opts).unwrap());
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(|| run(&scenario, &models, &opts).unwrap());
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap()
+        .install(|| run(&scenario, &models, &opts).unwrap());
     assert_eq!(one.len(), 5);
     let a: Vec<_> = one.iter().map(stable).collect();
     let b: Vec<_> = two.iter().map(stable).collect();
     assert_eq!(a, b);
     let v = serde_json::to_value(&one[0]).unwrap();
-    for key in ["trial", "seed", "object", "perception", "true_pose", "estimated_pose", "adds_m", "adds_over_diameter", "grasp", "success", "reason", "timings_s"] {
+    for key in [
+        "trial",
+        "seed",
+        "object",
+        "perception",
+        "true_pose",
+        "estimated_pose",
+        "adds_m",
+        "adds_over_diameter",
+        "grasp",
+        "success",
+        "reason",
+        "timings_s",
+    ] {
         assert!(v.get(key).is_some(), "record has `{key}`");
     }
     let s = summarize(&one);
