@@ -258,17 +258,7 @@ impl Drop for MujocoGlRenderer {
 /// [`super::SceneRenderer`]; `None` for geoms it does not draw.
 fn geom_seg_ids(scene: &Scene) -> Vec<Option<u16>> {
     let m = &scene.model;
-    let nbody = m.ffi().nbody as usize;
-    let parent = m.body_parentid();
-    let root = scene.index.arm_base_body;
-    let mut robot_rank = vec![None; nbody];
-    let mut rank = 0u16;
-    for b in 0..nbody {
-        if b == root || (b > 0 && robot_rank[parent[b] as usize].is_some()) {
-            robot_rank[b] = Some(rank);
-            rank += 1;
-        }
-    }
+    let robot_rank = super::seg::robot_ranks(scene);
     let (gtype, gbody, ggroup, grgba, gmat, gdata) =
         (m.geom_type(), m.geom_bodyid(), m.geom_group(), m.geom_rgba(), m.geom_matid(), m.geom_dataid());
     let mat_rgba = m.mat_rgba();

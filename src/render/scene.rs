@@ -57,17 +57,7 @@ impl SceneRenderer {
     pub fn new(scene: &Scene) -> Self {
         let m = &scene.model;
         let nbody = m.ffi().nbody as usize;
-        let parent = m.body_parentid();
-        let root = scene.index.arm_base_body;
-        let mut robot_rank = vec![None; nbody];
-        let mut rank = 0u16;
-        for b in 0..nbody {
-            let in_robot = b == root || (b > 0 && robot_rank[parent[b] as usize].is_some());
-            if in_robot {
-                robot_rank[b] = Some(rank);
-                rank += 1;
-            }
-        }
+        let robot_rank = seg::robot_ranks(scene);
         let object_of_body = |b: usize| scene.index.object_body.iter().position(|&ob| ob == b);
         let (gtype, gsize, gbody, ggroup, grgba, gmat, gdata) = (
             m.geom_type(),

@@ -519,7 +519,7 @@ impl OutlineMesh {
     /// pixels inside `sil`'s window, sorted by row, then column), for the pose of the last
     /// [`OutlineMesh::render`] into `scratch` (which rendered `sil`); `f32::INFINITY` where
     /// no face covers the pixel. Exact, and cheap when few pixels are asked for.
-    pub fn depth_at(&self, scratch: &mut OutlineScratch, sil: &Silhouette, pixels: &[[i32; 2]], depth: &mut Vec<f32>) {
+    pub fn depth_at(&self, scratch: &mut OutlineScratch, _sil: &Silhouette, pixels: &[[i32; 2]], depth: &mut Vec<f32>) {
         depth.clear();
         depth.resize(pixels.len(), f32::INFINITY);
         if pixels.is_empty() || !scratch.rendered {
