@@ -12,6 +12,7 @@ pub mod estimator;
 pub mod experiment;
 pub mod geometry;
 pub mod grasp;
+pub mod logging;
 pub mod metrics;
 pub mod models;
 pub mod render;

@@ -6,9 +6,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod compare;
 pub mod dataset;
 pub mod eval;
 pub mod render;
+pub mod report;
 pub mod run;
 pub mod scene;
 
@@ -35,6 +37,10 @@ pub enum Command {
     Dataset(dataset::DatasetArgs),
     /// Run a scenario's grasp trials (success per object, trials.jsonl).
     Run(run::RunArgs),
+    /// Pose accuracy vs grasp outcome for a results folder (JSON and PNG).
+    Report(report::ReportArgs),
+    /// Regression gate between two results folders (exit 1 on a significant regression).
+    Compare(compare::CompareArgs),
     /// Evaluate the pose estimator (BOP datasets or the paper's synthetic protocol).
     Eval(eval::EvalArgs),
     /// Benchmarks (simulation, rendering).
@@ -50,6 +56,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Dataset(a) => dataset::run(a, &models),
         Command::Run(a) => run::run(a, &models),
         Command::Eval(a) => eval::run(a, &models),
+        Command::Report(a) => report::run(a, &models),
+        Command::Compare(a) => compare::run(a, &models),
         Command::Bench(a) => bench::run(a, &models),
     }
 }

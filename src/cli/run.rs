@@ -1,27 +1,36 @@
 //! `grasp-testbed run`.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use anyhow::Context;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::experiment::Scenario;
-use crate::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run as run_trials, summarize};
-use crate::experiment::trial::PerceptionMode;
+use crate::experiment::results::{self, Existing, RunError};
+use crate::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run_observed, run_selected, summarize};
+use crate::experiment::scenario::Override;
+use crate::experiment::trial::{PerceptionMode, TrialRecord};
+use crate::logging::RerunLog;
 use crate::grasp::config::{GraspConfig, OrientationMode};
 use crate::grasp::hand::FingerSet;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
 ///
-/// Writes one JSON line per trial to `DIR/trials.jsonl` and the summary to `DIR/summary.json`.
+/// Trials run on all cores; each record is appended to `DIR/trials.jsonl` as its trial
+/// finishes, so an interrupted run loses no finished trial and `--resume DIR` continues it.
+/// With a `[sweep]` in the scenario, every grid point runs into its own sub-folder.
 ///
-/// Example: `grasp-testbed run scenarios/paper.toml --perception estimated --out out/paper`
+/// Example: `grasp-testbed run scenarios/paper.toml --set perception.noise=realistic --out out/noisy`
 #[derive(Args, Debug)]
 pub struct RunArgs {
     /// Scenario file.
     pub scenario: PathBuf,
+    /// Override a scenario key, e.g. `--set perception.cameras=1` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Trials per object (default: the scenario's).
     #[arg(long)]
     pub trials: Option<usize>,
@@ -38,8 +47,14 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value = "two")]
     pub fingers: FingersArg,
     /// Output folder.
-    #[arg(long, default_value = "out/run")]
+    #[arg(long, default_value = "out/run", conflicts_with = "resume")]
     pub out: PathBuf,
+    /// Continue the interrupted run in DIR (same scenario, overrides and options).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Replace results already in the output folder.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -49,6 +64,15 @@ pub struct RunArgs {
     /// Template cache folder.
     #[arg(long, default_value = ".cache/templates")]
     pub cache: PathBuf,
+    /// Save a rerun recording of every trial to FILE (open it with `rerun FILE`).
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
+    /// Stream to a running rerun viewer (optionally at URL, e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "")]
+    pub connect: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// Hand orientation mode.
@@ -71,7 +95,9 @@ pub enum FingersArg {
 
 /// Runs the subcommand.
 pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
-    let scenario = Scenario::load(&args.scenario)?;
+    let overrides: Vec<Override> =
+        args.set.iter().map(|s| Override::parse(s)).collect::<Result<_, _>>().map_err(|e| anyhow::anyhow!("--set {e}"))?;
+    let scenario = Scenario::load_with(&args.scenario, &overrides)?;
     let grasp = GraspConfig {
         orientation: match args.orientation {
             OrientationArg::Estimated => OrientationMode::Estimated,
@@ -83,36 +109,136 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         },
         ..Default::default()
     };
+    let stop = Arc::new(AtomicBool::new(false));
+    install_interrupt_handler(stop.clone());
     let opts = RunOptions {
         trials_per_object: args.trials,
         perception: args.perception,
         seed: args.seed,
         grasp,
         cache_dir: Some(args.cache.clone()),
+        threads: args.threads,
+        stop: Some(stop),
     };
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("{}: cannot create the output folder", args.out.display()))?;
-    let records = match args.threads {
-        Some(n) => crate::cli::bench::on_threads(n.max(1), || run_trials(&scenario, models, &opts))?,
-        None => run_trials(&scenario, models, &opts)?,
+    let (dir, existing) = match (&args.resume, args.overwrite) {
+        (Some(d), _) => (d.clone(), Existing::Resume),
+        (None, true) => (args.out.clone(), Existing::Overwrite),
+        (None, false) => (args.out.clone(), Existing::Refuse),
     };
-    let path = args.out.join("trials.jsonl");
-    let mut file = std::io::BufWriter::new(
-        std::fs::File::create(&path).with_context(|| format!("{}: cannot write", path.display()))?,
-    );
-    for r in &records {
-        writeln!(file, "{}", serde_json::to_string(r)?)?;
+    let objects: Vec<String> = scenario.objects.iter().map(|o| o.name.clone()).collect();
+    let log = match (&args.rrd, &args.connect) {
+        (Some(path), _) => Some(RerunLog::save(path, &objects)?),
+        (None, Some(url)) => Some(RerunLog::connect((!url.is_empty()).then_some(url.as_str()), &objects)?),
+        (None, None) => None,
+    };
+    let points = scenario.sweep_points();
+    let mut failed = false;
+    if scenario.sweep.is_empty() {
+        failed |= !run_point(&scenario, models, &opts, &dir, existing, log.as_ref(), &args)?;
+    } else {
+        let mut index = Vec::new();
+        for point in &points {
+            let label = point.iter().map(Override::label).collect::<Vec<_>>().join(",");
+            let sub = dir.join(folder_name(&label));
+            let all: Vec<Override> = overrides.iter().cloned().chain(point.iter().cloned()).collect();
+            let point_scenario = Scenario::load_with(&args.scenario, &all)?;
+            eprintln!("sweep point {label} -> {}", sub.display());
+            let mode = match existing {
+                Existing::Resume if !sub.join(results::MANIFEST).exists() => Existing::Refuse,
+                m => m,
+            };
+            index.push(serde_json::json!({"label": label, "dir": sub.file_name().map(|n| n.to_string_lossy().into_owned()), "overrides": point.iter().map(Override::label).collect::<Vec<_>>()}));
+            failed |= !run_point(&point_scenario, models, &opts, &sub, mode, log.as_ref(), &args)?;
+            if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+                break;
+            }
+        }
+        let sweep = serde_json::json!({"scenario": scenario.name, "scenario_file": scenario.path, "points": index});
+        results::write_atomic(&dir.join("sweep.json"), serde_json::to_string_pretty(&sweep)?.as_bytes())?;
     }
-    file.flush()?;
+    if let Some(log) = &log {
+        log.flush()?;
+        if let Some(path) = &args.rrd {
+            eprintln!("wrote {} (open it with `rerun {}`)", path.display(), path.display());
+        }
+    }
+    Ok(if failed { ExitCode::from(130) } else { ExitCode::SUCCESS })
+}
+
+/// A folder name for a sweep point label.
+fn folder_name(label: &str) -> String {
+    label.chars().map(|c| if c.is_ascii_alphanumeric() || "._=,-".contains(c) { c } else { '_' }).collect()
+}
+
+/// Runs one scenario into `dir`; false when it was interrupted.
+fn run_point(
+    scenario: &Scenario,
+    models: &Path,
+    opts: &RunOptions,
+    dir: &Path,
+    existing: Existing,
+    log: Option<&RerunLog>,
+    args: &RunArgs,
+) -> anyhow::Result<bool> {
+    let total = scenario.objects.len() * opts.trials_for(scenario);
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(total as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} trials  {msg}  {elapsed} elapsed, ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let done = AtomicUsize::new(0);
+    let successes = AtomicUsize::new(0);
+    let on_record = |r: &TrialRecord| {
+        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+        let s = successes.fetch_add(r.success as usize, Ordering::Relaxed) + r.success as usize;
+        bar.inc(1);
+        bar.set_message(format!("success {:.0}% ({s}/{d})", 100.0 * s as f64 / d as f64));
+        if let Some(log) = log {
+            log.finished(r);
+        }
+    };
+    let runner = |trials: &[usize], sink: &(dyn Fn(&TrialRecord) + Sync)| {
+        bar.set_position((total - trials.len()) as u64);
+        match log {
+            Some(log) => run_observed(scenario, models, opts, trials, &|t| log.observer(t), sink),
+            None => run_selected(scenario, models, opts, trials, sink),
+        }
+        .map_err(RunError::from)
+    };
+    let result = results::run_to_dir_with(scenario, models, opts, dir, existing, &on_record, &runner);
+    bar.finish_and_clear();
+    let records = match result {
+        Ok((records, dropped)) => {
+            if let Some(d) = dropped {
+                eprintln!("warning: {d}");
+            }
+            records
+        }
+        Err(e @ RunError::Interrupted { .. }) => {
+            eprintln!("{e}");
+            return Ok(false);
+        }
+        Err(e) => return Err(e.into()),
+    };
     let summary = summarize(&records);
-    std::fs::write(args.out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print_table(&summary, &args, &scenario);
-        eprintln!("wrote {}", path.display());
+        print_table(&summary, args, scenario);
+        eprintln!("wrote {}", dir.join(results::TRIALS).display());
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(true)
+}
+
+/// First Ctrl-C: finish running trials, start no new ones. Second: exit at once (finished
+/// trials are already on disk).
+fn install_interrupt_handler(stop: Arc<AtomicBool>) {
+    let _ = ctrlc::set_handler(move || {
+        if stop.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupted: finishing the running trials (Ctrl-C again to quit now)");
+    });
 }
 
 fn print_table(s: &RunSummary, args: &RunArgs, scenario: &Scenario) {

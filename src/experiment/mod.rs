@@ -3,6 +3,9 @@
 pub mod dataset;
 pub mod evaluate;
 pub mod placement;
+pub mod report;
+pub mod compare;
+pub mod results;
 pub mod run;
 pub mod scenario;
 pub mod setup;

@@ -4,13 +4,14 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::scenario::Scenario;
 use super::setup::{self, SetupError};
-use super::trial::{PerceptionMode, TrialRecord, TrialWorker, run_trial, trial_seed};
+use super::trial::{NoObserver, PerceptionMode, TrialObserver, TrialRecord, TrialWorker, run_trial_observed, trial_seed};
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
 use crate::grasp::config::GraspConfig;
 use crate::metrics::summary::{Z_95, wilson_interval};
@@ -38,10 +39,44 @@ pub struct RunOptions {
     pub grasp: GraspConfig,
     /// Template cache folder.
     pub cache_dir: Option<std::path::PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    pub threads: Option<usize>,
+    /// Set to stop early: running trials finish, no new ones start.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            trials_per_object: None,
+            perception: PerceptionMode::Estimated,
+            seed: None,
+            grasp: GraspConfig::default(),
+            cache_dir: None,
+            threads: None,
+            stop: None,
+        }
+    }
+}
+
+impl RunOptions {
+    /// Trials per object for `scenario`.
+    pub fn trials_for(&self, scenario: &Scenario) -> usize {
+        self.trials_per_object.unwrap_or(scenario.trials_per_object)
+    }
+
+    /// The run's seed for `scenario`.
+    pub fn seed_for(&self, scenario: &Scenario) -> u64 {
+        self.seed.unwrap_or(scenario.seed)
+    }
+
+    fn stopped(&self) -> bool {
+        self.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed))
+    }
 }
 
 /// Per-object summary.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct ObjectRate {
     /// Trials.
     pub trials: usize,
@@ -58,7 +93,7 @@ pub struct ObjectRate {
 }
 
 /// The run summary.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunSummary {
     /// Per object.
     pub objects: BTreeMap<String, ObjectRate>,
@@ -66,20 +101,97 @@ pub struct RunSummary {
     pub mean_rate: f64,
 }
 
-/// Runs every trial. One scene per object is compiled once; each worker thread keeps its own
-/// simulation per object; every trial draws from its own random stream, so the records (in
-/// trial order) do not depend on the number of threads.
+/// Runs every trial (see [`run_selected`]).
 pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<TrialRecord>, SetupError> {
+    let all: Vec<usize> = (0..scenario.objects.len() * opts.trials_for(scenario)).collect();
+    run_selected(scenario, models, opts, &all, &|_| {})
+}
+
+/// Runs the trials with the given global indices (object-major: trial `o · n + t` is trial `t`
+/// of object `o`, with `n` trials per object) and returns their records in that order.
+/// `on_record` sees each record as soon as its trial finishes (in completion order).
+///
+/// One scene per object is compiled once; each worker thread keeps its own simulation per
+/// object; every trial draws from its own random streams, so a record depends only on the
+/// seed and the trial index: not on the thread count, nor on which other trials run. When
+/// [`RunOptions::stop`] is set, trials not yet started are skipped and only finished ones
+/// are returned.
+pub fn run_selected(
+    scenario: &Scenario,
+    models: &Path,
+    opts: &RunOptions,
+    trials: &[usize],
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+) -> Result<Vec<TrialRecord>, SetupError> {
+    run_with_observers(scenario, models, opts, trials, None, on_record)
+}
+
+/// A factory of per-trial observers, called with the trial index.
+pub type ObserverFactory<'a> = &'a (dyn Fn(usize) -> Box<dyn TrialObserver> + Sync);
+
+/// [`run_selected`] with a per-trial observer made by `observer_for(trial)` (rerun logging).
+pub fn run_observed(
+    scenario: &Scenario,
+    models: &Path,
+    opts: &RunOptions,
+    trials: &[usize],
+    observer_for: ObserverFactory,
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+) -> Result<Vec<TrialRecord>, SetupError> {
+    run_with_observers(scenario, models, opts, trials, Some(observer_for), on_record)
+}
+
+fn run_with_observers(
+    scenario: &Scenario,
+    models: &Path,
+    opts: &RunOptions,
+    trials: &[usize],
+    observer_for: Option<ObserverFactory>,
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+) -> Result<Vec<TrialRecord>, SetupError> {
+    let go = || run_selected_inner(scenario, models, opts, trials, observer_for, on_record);
+    match opts.threads {
+        Some(n) => on_threads(n, go),
+        None => go(),
+    }
+}
+
+/// Runs `f` on a pool of `threads` workers (at least one).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    match rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build() {
+        Ok(pool) => pool.install(f),
+        Err(_) => f(),
+    }
+}
+
+fn run_selected_inner(
+    scenario: &Scenario,
+    models: &Path,
+    opts: &RunOptions,
+    trials: &[usize],
+    observer_for: Option<ObserverFactory>,
+    on_record: &(dyn Fn(&TrialRecord) + Sync),
+) -> Result<Vec<TrialRecord>, SetupError> {
+    let n_trials = opts.trials_for(scenario);
+    let seed = opts.seed_for(scenario);
+    let total = scenario.objects.len() * n_trials;
+    if let Some(&bad) = trials.iter().find(|&&t| t >= total) {
+        return Err(SetupError::Input(format!(
+            "trial {bad} does not exist: the run has {total} trials ({} objects × {n_trials})",
+            scenario.objects.len()
+        )));
+    }
+    let needed: Vec<bool> = (0..scenario.objects.len()).map(|o| trials.iter().any(|&t| t / n_trials == o)).collect();
     let objects = setup::build_objects(scenario)?;
-    let n_trials = opts.trials_per_object.unwrap_or(scenario.trials_per_object);
-    let seed = opts.seed.unwrap_or(scenario.seed);
-    let scenes: Vec<Arc<Scene>> = objects
+    let scenes: Vec<Option<Arc<Scene>>> = objects
         .into_iter()
-        .map(|o| setup::build_scene(scenario, vec![o], models).map(Arc::new))
+        .zip(&needed)
+        .map(|(o, &need)| need.then(|| setup::build_scene(scenario, vec![o], models).map(Arc::new)).transpose())
         .collect::<Result<_, _>>()?;
     let estimators: Vec<Option<Estimator>> = scenes
         .iter()
         .map(|scene| {
+            let scene = scene.as_ref()?;
             (opts.perception == PerceptionMode::Estimated).then(|| {
                 let config = EstimatorConfig {
                     method: scenario.perception.method,
@@ -97,16 +209,23 @@ pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<
             })?
         })
         .collect();
-    let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|o| (0..n_trials).map(move |t| (o, t))).collect();
-    let records = jobs
+    let records: Vec<Option<TrialRecord>> = trials
         .par_iter()
-        .enumerate()
-        .map_init(Vec::<Option<TrialWorker>>::new, |workers, (index, &(object, _))| {
+        .map_init(Vec::<Option<TrialWorker>>::new, |workers, &index| {
+            if opts.stopped() {
+                return None;
+            }
+            let object = index / n_trials;
+            let scene = scenes[object].as_ref().expect("scenes are built for every selected trial");
             if workers.len() < scenes.len() {
                 workers.resize_with(scenes.len(), || None);
             }
-            let worker = workers[object].get_or_insert_with(|| TrialWorker::new(scenes[object].clone()));
-            run_trial(
+            let worker = workers[object].get_or_insert_with(|| TrialWorker::new(scene.clone()));
+            let mut observer: Box<dyn TrialObserver> = match observer_for {
+                Some(f) => f(index),
+                None => Box::new(NoObserver),
+            };
+            let record = run_trial_observed(
                 scenario,
                 worker,
                 estimators[object].as_ref(),
@@ -114,10 +233,13 @@ pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<
                 &opts.grasp,
                 index,
                 trial_seed(seed, index),
-            )
+                observer.as_mut(),
+            );
+            on_record(&record);
+            Some(record)
         })
         .collect();
-    Ok(records)
+    Ok(records.into_iter().flatten().collect())
 }
 
 /// Success per object with Wilson intervals and failure reasons.

@@ -2,10 +2,11 @@
 //! errors), then checked into a [`Scenario`] whose errors name the file, the key, its line
 //! and what is allowed.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::pose::rotation_from_blender_euler_xyz;
 use crate::models::object::{CollisionMode, ObjectSource, ObjectSpec};
@@ -96,6 +97,86 @@ pub struct Scenario {
     pub physics: Physics,
     /// Perception.
     pub perception: Perception,
+    /// The `--set` overrides applied on top of the file, in order.
+    pub overrides: Vec<Override>,
+    /// Every effective setting (file, defaults and overrides; not the sweep) as JSON: what a
+    /// results folder records, and what `--resume` and `compare` check.
+    pub config: serde_json::Value,
+    /// The `[sweep]` grid: dotted keys and the values each takes, in key order.
+    pub sweep: Vec<(String, Vec<toml::Value>)>,
+}
+
+/// One `--set key=value`: a dotted scenario key and a TOML value.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Override {
+    /// Dotted key, e.g. `perception.noise`.
+    pub key: String,
+    /// The value (TOML literal; bare words are strings).
+    pub value: toml::Value,
+}
+
+impl Override {
+    /// An override of `key` with `value`.
+    pub fn new(key: impl Into<String>, value: toml::Value) -> Override {
+        Override { key: key.into(), value }
+    }
+
+    /// Parses `key=value`; the value is a TOML literal (`2`, `0.5`, `[0.6, 1.0]`, `"x"`) or,
+    /// failing that, a bare string (`realistic`).
+    pub fn parse(text: &str) -> Result<Override, String> {
+        let (key, value) =
+            text.split_once('=').ok_or_else(|| format!("`{text}`: expected key=value, e.g. perception.noise=realistic"))?;
+        let key = key.trim();
+        if key.is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
+            return Err(format!("`{text}`: the key must be a dotted name such as perception.views"));
+        }
+        let value = value.trim();
+        let parsed = toml::from_str::<toml::Table>(&format!("v = {value}")).ok().and_then(|mut t| t.remove("v"));
+        Ok(Override::new(key, parsed.unwrap_or_else(|| toml::Value::String(value.to_string()))))
+    }
+
+    /// `key=value` as typed on the command line.
+    pub fn label(&self) -> String {
+        match &self.value {
+            toml::Value::String(s) => format!("{}={s}", self.key),
+            v => format!("{}={v}", self.key),
+        }
+    }
+
+    fn apply(&self, table: &mut toml::Table) -> Result<(), String> {
+        let parts: Vec<&str> = self.key.split('.').map(str::trim).collect();
+        let (leaf, path) = parts.split_last().expect("keys are non-empty");
+        let mut t = table;
+        for (depth, part) in path.iter().enumerate() {
+            let entry = t.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            t = entry.as_table_mut().ok_or_else(|| {
+                format!("`{}` is not a table, so `{}` cannot be set", parts[..=depth].join("."), self.key)
+            })?;
+        }
+        t.insert(leaf.to_string(), self.value.clone());
+        Ok(())
+    }
+}
+
+/// Camera calibration error: the estimator sees cameras perturbed by zero-mean Gaussian noise
+/// with these standard deviations, drawn per trial and camera; rendering uses the true ones.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct CalibrationError {
+    /// Rotation error about a random axis, radians.
+    pub rotation_rad: f64,
+    /// Position error per axis, metres.
+    pub translation_m: f64,
+    /// Relative focal length error (fx and fy independently).
+    pub focal_rel: f64,
+    /// Principal point error per axis, pixels.
+    pub principal_px: f64,
+}
+
+impl CalibrationError {
+    /// Whether any error is set.
+    pub fn is_zero(&self) -> bool {
+        self.rotation_rad == 0.0 && self.translation_m == 0.0 && self.focal_rel == 0.0 && self.principal_px == 0.0
+    }
 }
 
 /// How the estimated perception mode sees the object.
@@ -109,26 +190,46 @@ pub struct Perception {
     pub views: usize,
     /// Segmentation noise preset name.
     pub noise_name: String,
-    /// The noise model.
+    /// The noise model (the preset scaled by `perception.noise_scale`).
     pub noise: crate::segmentation::NoiseModel,
+    /// Camera calibration error seen by the estimator.
+    pub calibration: CalibrationError,
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 struct RawPerception {
     method: crate::estimator::Method,
     cameras: usize,
     views: usize,
     noise: String,
+    noise_scale: f64,
+    calibration: RawCalibration,
 }
 
 impl Default for RawPerception {
     fn default() -> Self {
-        RawPerception { method: crate::estimator::Method::Refined, cameras: 2, views: 200, noise: "perfect".into() }
+        RawPerception {
+            method: crate::estimator::Method::Refined,
+            cameras: 2,
+            views: 200,
+            noise: "perfect".into(),
+            noise_scale: 1.0,
+            calibration: RawCalibration::default(),
+        }
     }
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize, Default)]
+#[serde(deny_unknown_fields, default)]
+struct RawCalibration {
+    rotation_deg: f64,
+    translation_m: f64,
+    focal_rel: f64,
+    principal_px: f64,
+}
+
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RawScenario {
     name: String,
@@ -148,9 +249,11 @@ struct RawScenario {
     physics: RawPhysics,
     #[serde(default)]
     perception: RawPerception,
+    #[serde(default, skip_serializing)]
+    sweep: BTreeMap<String, Vec<toml::Value>>,
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RawMeshObject {
     name: String,
@@ -176,7 +279,7 @@ fn default_rgba() -> [f32; 4] {
     [0.7, 0.7, 0.7, 1.0]
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 struct RawPlacement {
     x: [f64; 2],
@@ -198,7 +301,7 @@ impl Default for RawPlacement {
     }
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 struct RawCameras {
     rig: String,
@@ -211,7 +314,7 @@ impl Default for RawCameras {
     }
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct RawCamera {
     name: String,
@@ -240,7 +343,7 @@ fn default_sensor() -> f64 {
     36.0
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 struct RawPhysics {
     timestep: f64,
@@ -275,18 +378,65 @@ pub const TABLE_HALF: [f64; 2] = [0.45, 0.40];
 impl Scenario {
     /// Reads and checks a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        Self::load_with(path, &[])
+    }
+
+    /// Reads a scenario file, applies `overrides` (`--set`) and checks the result.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
             file: path.into(),
             key: String::new(),
             line: None,
             message: format!("cannot read scenario: {e}"),
         })?;
-        Self::parse(&text, path)
+        Self::parse_with(&text, path, overrides)
     }
 
     /// Parses scenario text; `path` names it in errors and anchors relative mesh paths.
     pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
-        let raw: RawScenario = toml::from_str(text).map_err(|e| {
+        Self::parse_with(text, path, &[])
+    }
+
+    /// Parses scenario text with `overrides` applied; errors in an overridden key name the
+    /// override instead of a line. Every sweep value is checked too.
+    pub fn parse_with(text: &str, path: &Path, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
+        let scenario = Self::parse_one(text, path, overrides)?;
+        for (key, values) in &scenario.sweep {
+            for v in values {
+                let mut point = overrides.to_vec();
+                point.push(Override::new(key.clone(), v.clone()));
+                Self::parse_one(text, path, &point).map_err(|e| ScenarioError {
+                    key: format!("sweep.{key}"),
+                    message: format!("value {v}: {}", e.message),
+                    line: find_key_line(text, &format!("sweep.{key}")).or(e.line),
+                    ..e
+                })?;
+            }
+        }
+        Ok(scenario)
+    }
+
+    /// The sweep's grid points (the cartesian product of its values, first key slowest), each
+    /// as the overrides that make it; one empty point when there is no sweep.
+    pub fn sweep_points(&self) -> Vec<Vec<Override>> {
+        let mut points = vec![Vec::new()];
+        for (key, values) in &self.sweep {
+            points = points
+                .into_iter()
+                .flat_map(|p| {
+                    values.iter().map(move |v| {
+                        let mut q = p.clone();
+                        q.push(Override::new(key.clone(), v.clone()));
+                        q
+                    })
+                })
+                .collect();
+        }
+        points
+    }
+
+    fn parse_one(text: &str, path: &Path, overrides: &[Override]) -> Result<Scenario, ScenarioError> {
+        let mut raw: RawScenario = toml::from_str(text).map_err(|e| {
             let line_at = |offset: usize| text[..offset.min(text.len())].matches('\n').count() + 1;
             // toml spans an unknown field's whole table; point at the field itself.
             let unknown = e.message().strip_prefix("unknown field `").and_then(|m| m.split('`').next());
@@ -300,12 +450,43 @@ impl Scenario {
             };
             ScenarioError { file: path.into(), key: String::new(), line, message: e.message().to_string() }
         })?;
-        let err = |key: &str, message: String| ScenarioError {
-            file: path.into(),
-            key: key.into(),
-            line: find_key_line(text, key),
-            message,
+        let overridden = |key: &str| overrides.iter().rev().find(|o| o.key == key || key.starts_with(&format!("{}.", o.key)));
+        if !overrides.is_empty() {
+            let labels = overrides.iter().map(Override::label).collect::<Vec<_>>().join(" ");
+            let set_err = |message: String| ScenarioError {
+                file: path.into(),
+                key: String::new(),
+                line: None,
+                message: format!("{message} (after --set {labels})"),
+            };
+            let mut table: toml::Table = toml::from_str(text).map_err(|e| set_err(e.message().to_string()))?;
+            for o in overrides {
+                o.apply(&mut table).map_err(set_err)?;
+            }
+            let sweep = std::mem::take(&mut raw.sweep);
+            raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| set_err(e.message().to_string()))?;
+            raw.sweep = sweep.into_iter().filter(|(k, _)| overridden(k).is_none()).collect();
+        }
+        let err = |key: &str, message: String| match overridden(key) {
+            Some(o) => ScenarioError {
+                file: path.into(),
+                key: key.into(),
+                line: None,
+                message: format!("{message} (set by --set {})", o.label()),
+            },
+            None => ScenarioError { file: path.into(), key: key.into(), line: find_key_line(text, key), message },
         };
+        for key in raw.sweep.keys() {
+            if key.trim().is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
+                return Err(err(&format!("sweep.{key}"), "sweep keys are dotted scenario keys, e.g. \"perception.noise\"".into()));
+            }
+            if key.starts_with("sweep") {
+                return Err(err(&format!("sweep.{key}"), "a sweep cannot sweep itself".into()));
+            }
+        }
+        if let Some((key, _)) = raw.sweep.iter().find(|(_, v)| v.is_empty()) {
+            return Err(err(&format!("sweep.{key}"), "give at least one value".into()));
+        }
         let base_dir = path.parent().unwrap_or(Path::new("."));
         if raw.name.trim().is_empty() {
             return Err(err("name", "must not be empty".into()));
@@ -432,16 +613,6 @@ impl Scenario {
         }
         check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
         check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
-        // Sampling these per trial needs a model copy per trial; until the experiment runner
-        // does that, a range must be a single value rather than be silently ignored.
-        for (key, r) in [("physics.friction", ph.friction), ("physics.mass_scale", ph.mass_scale)] {
-            if r[0] != r[1] {
-                return Err(err(
-                    key,
-                    format!("per-trial ranges are not supported yet: give equal bounds, e.g. [{0}, {0}]", r[0]),
-                ));
-            }
-        }
         let pc = &raw.perception;
         if !(1..=2).contains(&pc.cameras) || pc.cameras > cameras.len() {
             return Err(err(
@@ -455,8 +626,35 @@ impl Scenario {
         let noise = crate::segmentation::NoiseModel::from_name(&pc.noise).ok_or_else(|| {
             err("perception.noise", format!("unknown noise preset '{}' (allowed: perfect, realistic)", pc.noise))
         })?;
-        let perception =
-            Perception { method: pc.method, cameras: pc.cameras, views: pc.views, noise_name: pc.noise.clone(), noise };
+        if !(pc.noise_scale.is_finite() && (0.0..=10.0).contains(&pc.noise_scale)) {
+            return Err(err("perception.noise_scale", format!("{} is outside 0..=10", pc.noise_scale)));
+        }
+        let cal = &pc.calibration;
+        for (key, v, hi) in [
+            ("perception.calibration.rotation_deg", cal.rotation_deg, 10.0),
+            ("perception.calibration.translation_m", cal.translation_m, 0.1),
+            ("perception.calibration.focal_rel", cal.focal_rel, 0.2),
+            ("perception.calibration.principal_px", cal.principal_px, 100.0),
+        ] {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                return Err(err(key, format!("{v} is outside 0..={hi} (a standard deviation)")));
+            }
+        }
+        let perception = Perception {
+            method: pc.method,
+            cameras: pc.cameras,
+            views: pc.views,
+            noise_name: pc.noise.clone(),
+            noise: noise.scaled(pc.noise_scale),
+            calibration: CalibrationError {
+                rotation_rad: cal.rotation_deg.to_radians(),
+                translation_m: cal.translation_m,
+                focal_rel: cal.focal_rel,
+                principal_px: cal.principal_px,
+            },
+        };
+        let config = serde_json::to_value(&raw).expect("scenario settings serialize");
+        let sweep = raw.sweep.into_iter().collect();
         Ok(Scenario {
             path: path.into(),
             name: raw.name,
@@ -473,6 +671,9 @@ impl Scenario {
                 mass_scale: ph.mass_scale,
             },
             perception,
+            overrides: overrides.to_vec(),
+            config,
+            sweep,
         })
     }
 }

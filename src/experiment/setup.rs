@@ -13,6 +13,9 @@ use crate::sim::compose::{ComposeError, SceneSpec};
 /// Errors preparing a scenario's scene.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
+    /// The request itself is wrong (a trial index out of range, ...).
+    #[error("{0}")]
+    Input(String),
     /// An object could not be built.
     #[error("scenario {scenario}: object '{object}': {source}")]
     Object {

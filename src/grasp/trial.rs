@@ -70,7 +70,7 @@ pub enum Phase {
 }
 
 /// A pose as plain numbers.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct PoseRecord {
     /// Position, metres.
     pub position: [f64; 3],
@@ -87,7 +87,7 @@ impl From<&Pose> for PoseRecord {
 }
 
 /// The grasp a trial chose.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct ChosenGrasp {
     /// Index of the annotation.
     pub annotation: usize,
@@ -265,7 +265,7 @@ impl GraspExecutor {
             Some((model, _)) => annotations_for(model),
             None => vec![],
         };
-        self.execute_with(sim, object, believed, &annotations, config, &mut |_| {})
+        self.execute_with(sim, object, believed, &annotations, config, &mut |_, _| {})
     }
 
     /// A trial with explicit annotations; `observer` sees every control step as it happens
@@ -277,7 +277,7 @@ impl GraspExecutor {
         believed: &Pose,
         annotations: &[GraspAnnotation],
         config: &GraspConfig,
-        observer: &mut dyn FnMut(&TraceStep),
+        observer: &mut dyn FnMut(&Sim, &TraceStep),
     ) -> GraspOutcome {
         let t0 = Instant::now();
         if !Arc::ptr_eq(sim.scene(), &self.scene) {
@@ -346,7 +346,7 @@ struct Run<'a> {
     sim: &'a mut Sim,
     object: usize,
     config: &'a GraspConfig,
-    observer: &'a mut dyn FnMut(&TraceStep),
+    observer: &'a mut dyn FnMut(&Sim, &TraceStep),
     contacts: ContactClassifier,
     trace: Option<Vec<TraceStep>>,
     phase: Phase,
@@ -362,7 +362,7 @@ impl<'a> Run<'a> {
         sim: &'a mut Sim,
         object: usize,
         config: &'a GraspConfig,
-        observer: &'a mut dyn FnMut(&TraceStep),
+        observer: &'a mut dyn FnMut(&Sim, &TraceStep),
         scene: &Scene,
     ) -> Self {
         Run {
@@ -401,7 +401,7 @@ impl<'a> Run<'a> {
             pad_force_n: tactile.pad_force,
             object_pose: PoseRecord::from(&self.sim.object_pose(self.object)),
         };
-        (self.observer)(&step);
+        (self.observer)(self.sim, &step);
         if let Some(t) = &mut self.trace {
             t.push(step);
         }

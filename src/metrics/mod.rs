@@ -9,9 +9,12 @@
 //!   [`translation_error`] and [`rotation_error`].
 //! - [`summary`]: [`Stats`] (n, mean, population std, median), [`success_rate`] at a
 //!   threshold, and [`wilson_interval`] for that rate.
+//! - [`logistic`]: [`fit_logistic`], success against pose error (Firth's logistic regression).
 
+pub mod logistic;
 pub mod pose_error;
 pub mod summary;
 
+pub use logistic::{LogisticFit, fit_logistic};
 pub use pose_error::{NearestNeighbours, add, adds, adds_brute, mspd, mssd, rotation_error, translation_error};
 pub use summary::{Stats, Z_95, success_rate, wilson_interval};

@@ -92,6 +92,18 @@ impl NoiseModel {
         }
     }
 
+    /// This model with every displacement and radius multiplied by `k` (counts unchanged):
+    /// the scenario's `perception.noise_scale`.
+    pub fn scaled(&self, k: f64) -> Self {
+        Self {
+            erode_dilate_px: (self.erode_dilate_px as f64 * k).round() as i32,
+            boundary_jitter_px: self.boundary_jitter_px * k,
+            hole_radius_px: self.hole_radius_px * k,
+            blob_radius_px: self.blob_radius_px * k,
+            ..self.clone()
+        }
+    }
+
     /// A degraded copy of `mask` (see the module docs for what is done, in which order).
     pub fn apply(&self, mask: &Mask, rng: &mut impl Rng) -> Mask {
         let mut out = match self.erode_dilate_px {

@@ -104,6 +104,12 @@ impl Scene {
         Ok(Scene { model: Arc::new(model), spec, index })
     }
 
+    /// The same scene with its own copy of the model, so per-trial physics changes
+    /// ([`crate::sim::Sim::set_object_physics`]) stay private to one worker.
+    pub fn with_own_model(&self) -> Scene {
+        Scene { model: Arc::new((*self.model).clone()), spec: self.spec.clone(), index: self.index.clone() }
+    }
+
     fn resolve(m: &MjModel, spec: &SceneSpec) -> Result<SceneIndex, ComposeError> {
         use mujoco_rs::mujoco_c::_mjtObjBase::*;
         let jnt_qposadr = m.jnt_qposadr();

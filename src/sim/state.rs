@@ -96,6 +96,34 @@ impl Sim {
         self.data.forward();
     }
 
+    /// Sets object `i`'s sliding friction on all its geoms (they have contact priority, so this
+    /// is the coefficient of every contact the object makes) and its mass and inertia to
+    /// `mass_scale` times those of `base` (the scene as compiled). The scene's model must be
+    /// this simulation's own ([`Scene::with_own_model`]): other simulations sharing it would
+    /// see the change.
+    pub fn set_object_physics(&mut self, base: &Scene, i: usize, friction: f64, mass_scale: f64) {
+        let body = self.scene.index.object_body[i];
+        let m = self.scene.model.ffi();
+        let (ngeom, nbody) = (m.ngeom as usize, m.nbody as usize);
+        let geom_body = self.scene.model.geom_bodyid();
+        let base_mass = base.model.body_mass()[body];
+        let base_inertia = base.model.body_inertia()[body];
+        // SAFETY: the arrays are MuJoCo-owned buffers of the stated sizes; this worker owns
+        // the model (see above) and nothing reads it concurrently.
+        unsafe {
+            let friction_buf = std::slice::from_raw_parts_mut(m.geom_friction, 3 * ngeom);
+            for g in (0..ngeom).filter(|&g| geom_body[g] as usize == body) {
+                friction_buf[3 * g] = friction;
+            }
+            std::slice::from_raw_parts_mut(m.body_mass, nbody)[body] = base_mass * mass_scale;
+            let inertia = std::slice::from_raw_parts_mut(m.body_inertia, 3 * nbody);
+            for k in 0..3 {
+                inertia[3 * body + k] = base_inertia[k] * mass_scale;
+            }
+            mujoco_rs::mujoco_c::mj_setConst(m as *const _ as *mut _, self.data.ffi_mut());
+        }
+    }
+
     /// Simulation time, seconds.
     pub fn time(&self) -> f64 {
         self.data.time()

@@ -205,7 +205,7 @@ fn the_trace_and_the_observer_see_every_step() {
     let annotations = annotations_for(&sim.scene().spec.objects[0].0);
     let mut seen = 0usize;
     let mut peak = 0.0f64;
-    let o = exec.execute_with(&mut sim, 0, &oracle, &annotations, &config, &mut |s| {
+    let o = exec.execute_with(&mut sim, 0, &oracle, &annotations, &config, &mut |_, s| {
         seen += 1;
         peak = peak.max(s.total_pressure_pa);
     });

@@ -2,7 +2,7 @@
 //!
 //! `cargo xtask setup`  – make `.mujoco/3.17.0/lib/libmujoco.so` available (idempotent).
 //! `cargo xtask run`    – setup, then the main job on `scenarios/paper.toml`.
-//! `cargo xtask test`   – setup, then every test the project has.
+//! `cargo xtask test`   – setup, then every test the project has (Rust, then the Python package's).
 //! `cargo xtask bench`  – setup, then the benchmarks quoted in the README.
 
 use std::env;
@@ -164,7 +164,47 @@ fn run_tests(extra: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
     cmd.args(["test", "--release", "--workspace"]);
     cmd.args(extra);
-    check(cmd, "cargo test")
+    check(cmd, "cargo test")?;
+    run_python_tests()
+}
+
+/// The Python tools the Python tests need, pinned (all have CPython 3.9–3.13 wheels).
+const PYTHON_TEST_DEPS: [&str; 4] = ["maturin==1.16.0", "pytest==9.0.3", "numpy==2.3.5", "ray==2.61.0"];
+
+/// The Python package's tests: a venv at `.venv` (reused), the pinned tools, `pip install
+/// ./python` (maturin reuses the release artifacts `cargo test --release` just built, so only
+/// the extension itself is compiled), then pytest on `python/tests`.
+fn run_python_tests() -> Result<(), String> {
+    let root = workspace_root();
+    let venv = root.join(".venv");
+    let python = venv.join("bin").join("python");
+    if !python.exists() {
+        let system = find_python()?;
+        eprintln!("xtask: creating the Python test environment {}", venv.display());
+        let mut cmd = Command::new(&system);
+        cmd.args(["-m", "venv"]).arg(&venv);
+        check(cmd, "python3 -m venv (on Debian/Ubuntu: apt-get install python3-venv)")?;
+    }
+    // The venv's bin first on PATH: pip's build backend calls the venv's `maturin`.
+    let bin = venv.join("bin");
+    let path = env::var_os("PATH").unwrap_or_default();
+    let path = env::join_paths(std::iter::once(bin).chain(env::split_paths(&path))).map_err(|e| e.to_string())?;
+    let pip = |args: &[&str], what: &str| {
+        let mut cmd = Command::new(&python);
+        cmd.current_dir(&root).env("PATH", &path).args(["-m", "pip", "--disable-pip-version-check"]).args(args);
+        check(cmd, what)
+    };
+    pip(&["install", "--quiet"].iter().copied().chain(PYTHON_TEST_DEPS).collect::<Vec<_>>(), "pip install (test tools)")?;
+    eprintln!("xtask: pip install ./python");
+    pip(
+        &["install", "--quiet", "--no-build-isolation", "--no-deps", "--force-reinstall", "./python"],
+        "pip install ./python",
+    )?;
+    let mut cmd = Command::new(&python);
+    cmd.current_dir(&root).env("PATH", &path).args(["-m", "pytest", "python/tests", "-q"]);
+    // The CLI the tests compare with: the release binary `cargo test --release` built.
+    cmd.env("GRASP_TESTBED_CLI", root.join("target").join("release").join("grasp-testbed"));
+    check(cmd, "pytest python/tests")
 }
 
 fn run_bench(extra: &[String]) -> Result<(), String> {

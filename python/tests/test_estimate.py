@@ -1,0 +1,74 @@
+"""Sim render -> masks -> estimate recovers the pose within the estimator's tolerance."""
+
+import numpy as np
+import pytest
+
+import grasp_testbed as gt
+
+
+@pytest.mark.parametrize("obj,seed", [("box", 11), ("bottle", 12)])
+def test_render_to_estimate_round_trip(small_scenario, obj, seed):
+    sim = gt.Sim(small_scenario, seed=seed, object=obj)
+    sim.reset()
+    frames = [sim.render(c) for c in range(len(sim.cameras))]
+    for f in frames:
+        assert f["rgb"].shape == f["depth"].shape + (3,) and f["rgb"].dtype == np.uint8
+        assert f["depth"].dtype == np.float32 and f["seg"].dtype == np.uint16
+        # Built on the Rust buffer, not copied.
+        assert not f["seg"].flags["OWNDATA"]
+    masks = [f["seg"] == sim.object_id for f in frames]
+    assert all(m.any() for m in masks)
+    model = sim.model
+    truth = sim.object_pose()
+    est = gt.estimate(masks, sim.cameras, model, method="refined")
+    assert est.pose.shape == (4, 4)
+    assert 0.8 < est.score <= 1.0
+    assert est.timings["total_s"] > 0
+    # The README's tolerance: ADD-S below 10 % of the diameter (it is ~1 % in practice).
+    assert gt.adds(model, est.pose, truth) < 0.10 * model.diameter
+    assert gt.mssd(model, est.pose, truth) < 0.10 * model.diameter
+    # One camera, and masks of another dtype, work too.
+    one = gt.estimate(masks[0].astype(np.uint8), sim.camera(0), model)
+    assert gt.adds(model, one.pose, truth) < 0.10 * model.diameter
+    # A bound estimator gives the same answer as the function.
+    again = gt.Estimator(model, sim.camera(0)).estimate(masks, sim.cameras)
+    np.testing.assert_allclose(again.pose, est.pose)
+
+
+def test_sim_state_and_tactile(small_scenario):
+    sim = gt.Sim(small_scenario, seed=1, object=0)
+    sim.reset(settle=False)
+    t0 = sim.time
+    sim.step(5)
+    assert sim.time == pytest.approx(t0 + 5 * sim.timestep)
+    assert sim.tactile().shape == (6, 6, 14)
+    assert sim.pad_forces().shape == (6,)
+    q = sim.qpos
+    sim.qpos = q
+    ctrl = sim.ctrl
+    sim.ctrl = ctrl
+    with pytest.raises(ValueError):
+        sim.ctrl = np.zeros(ctrl.size + 1)
+    pose = sim.object_pose()
+    pose[2, 3] += 0.01
+    sim.set_object_pose(pose)
+    np.testing.assert_allclose(sim.object_pose()[:3, 3], pose[:3, 3], atol=1e-9)
+    mask = sim.object_mask("cam1")
+    assert mask.dtype == np.bool_ and mask.shape == sim.camera("cam1").shape
+    with pytest.raises(gt.RenderError, match="unknown camera 'nope'"):
+        sim.render("nope")
+
+
+def test_estimate_errors_are_exceptions(small_scenario):
+    sim = gt.Sim(small_scenario, seed=2, object="box")
+    cam = sim.camera(0)
+    h, w = cam.shape
+    with pytest.raises(gt.EstimateError, match="empty mask"):
+        gt.estimate(np.zeros((h, w), bool), cam, sim.model)
+    with pytest.raises(gt.EstimateError, match="mask is"):
+        gt.estimate(np.ones((10, 10), bool), cam, sim.model)
+    with pytest.raises(gt.EstimateError, match="2 masks for 1 cameras"):
+        gt.estimate([np.zeros((h, w), bool)] * 2, [cam], sim.model)
+    with pytest.raises(ValueError, match="method"):
+        gt.estimate(np.zeros((h, w), bool), cam, sim.model, method="magic")
+    assert issubclass(gt.EstimateError, gt.GraspTestbedError)

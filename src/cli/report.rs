@@ -1,0 +1,60 @@
+//! `grasp-testbed report`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Args;
+
+use crate::experiment::report::{format_report, plot_report, report_dir};
+use crate::experiment::results;
+
+/// Pose accuracy against grasp outcome for a results folder: success per object and by
+/// ADD-S / diameter, a logistic fit with the error at which success drops to 50 %, and the
+/// failure reasons. Writes `DIR/report.json` and `DIR/report.png`; for a sweep folder, one
+/// report per grid point.
+///
+/// Example: `grasp-testbed report out/paper`
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// Results folder (from `run`), or a sweep folder.
+    pub dir: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the subcommand.
+pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
+    let dirs = result_dirs(&args.dir)?;
+    for dir in &dirs {
+        let (report, records, dropped) = report_dir(dir)?;
+        if let Some(d) = dropped {
+            eprintln!("warning: {d}");
+        }
+        let json = serde_json::to_string_pretty(&report)?;
+        results::write_atomic(&dir.join("report.json"), json.as_bytes())?;
+        plot_report(&report, &records, &dir.join("report.png")).map_err(anyhow::Error::msg)?;
+        if args.json {
+            println!("{json}");
+        } else {
+            if dirs.len() > 1 {
+                println!("== {}", dir.display());
+            }
+            print!("{}", format_report(&report));
+            eprintln!("wrote {} and {}", dir.join("report.json").display(), dir.join("report.png").display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `dir` itself, or the grid points of a sweep folder.
+pub fn result_dirs(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let sweep = dir.join("sweep.json");
+    if dir.join(results::MANIFEST).exists() || !sweep.exists() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let text = std::fs::read_to_string(&sweep).map_err(|e| anyhow::anyhow!("{}: {e}", sweep.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", sweep.display()))?;
+    let points = v["points"].as_array().ok_or_else(|| anyhow::anyhow!("{}: no `points` list", sweep.display()))?;
+    Ok(points.iter().filter_map(|p| p["dir"].as_str()).map(|d| dir.join(d)).collect())
+}

@@ -1,0 +1,382 @@
+//! The rerun sink: a [`RerunLog`] per run, a [`TrialObserver`] per trial.
+//!
+//! Entity tree (`NNNN` = trial index, zero-padded):
+//! - `trials/NNNN/cam1`, `cam2`: the true camera (Transform3D + Pinhole, OpenCV axes), with
+//!   `rgb` (JPEG), `seg` (segmentation ids, see the root AnnotationContext) and `depth` (mm);
+//! - `trials/NNNN/object/truth` (green points, moving with the object), `object/estimate` (red
+//!   points at the pose the grasp used);
+//! - `trials/NNNN/robot/<body>`: each arm and hand link's visual primitives, moving over time;
+//! - `trials/NNNN/tactile/pad_K` (6 × 14 pressure images, Pa), `tactile/total_pressure`,
+//!   `fingers/command` (7 velocity commands, rad/s);
+//! - `trials/NNNN/outcome`: the record as text;
+//! - `summary/success_rate` (BarChart, objects in `summary/objects`), `summary/adds_vs_outcome`.
+//!
+//! Rerun's time is per thread, and each trial runs on one thread, so parallel trials log
+//! without mixing their clocks.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+use mujoco_rs::prelude::*;
+use nalgebra::Point3;
+
+use crate::experiment::trial::{TrialObserver, TrialRecord};
+use crate::geometry::{Camera, Pose};
+use crate::grasp::trial::TraceStep;
+use crate::render::{Frame, seg};
+use crate::segmentation::Mask;
+use crate::sim::{Scene, Sim};
+
+/// A rerun sink could not be opened or written.
+#[derive(Debug, thiserror::Error)]
+#[error("rerun: {0}")]
+pub struct LogError(pub String);
+
+/// Control steps between logged robot and tactile samples (2 ms steps: 50 Hz).
+const STEP_STRIDE: usize = 10;
+
+/// Totals across trials, for the summary views.
+#[derive(Default)]
+struct Totals {
+    /// Per object: (trials, successes).
+    per_object: BTreeMap<String, (usize, usize)>,
+    /// (ADD-S / diameter, success) per finished trial with a pose.
+    adds: Vec<(f64, bool)>,
+}
+
+/// One run's rerun recording: to a file (`--rrd`) or a viewer (`--connect`).
+#[derive(Clone)]
+pub struct RerunLog {
+    rec: rerun::RecordingStream,
+    totals: Arc<Mutex<Totals>>,
+    objects: Vec<String>,
+}
+
+impl RerunLog {
+    /// Records to `path` (an `.rrd` file; open it with `rerun FILE.rrd`).
+    pub fn save(path: &Path, objects: &[String]) -> Result<RerunLog, LogError> {
+        let rec = rerun::RecordingStreamBuilder::new("grasp-testbed")
+            .save(path)
+            .map_err(|e| LogError(format!("{}: cannot write the recording: {e}", path.display())))?;
+        Ok(Self::with(rec, objects))
+    }
+
+    /// Streams to a running viewer at `url` (default: rerun's local gRPC address).
+    pub fn connect(url: Option<&str>, objects: &[String]) -> Result<RerunLog, LogError> {
+        let builder = rerun::RecordingStreamBuilder::new("grasp-testbed");
+        let rec = match url {
+            Some(u) => builder.connect_grpc_opts(u.to_string()),
+            None => builder.connect_grpc(),
+        }
+        .map_err(|e| LogError(format!("cannot connect to a rerun viewer: {e}")))?;
+        Ok(Self::with(rec, objects))
+    }
+
+    fn with(rec: rerun::RecordingStream, objects: &[String]) -> RerunLog {
+        let log = RerunLog { rec, totals: Default::default(), objects: objects.to_vec() };
+        log.log_context();
+        log
+    }
+
+    /// Segmentation classes, axes and the object order of the bar chart (static).
+    fn log_context(&self) {
+        let rgba = |r, g, b| rerun::Rgba32::from_rgb(r, g, b);
+        let mut classes: Vec<rerun::datatypes::ClassDescription> = vec![
+            (seg::BACKGROUND, "background", rgba(0, 0, 0)).into(),
+            (seg::TABLE, "table", rgba(160, 128, 96)).into(),
+            (seg::FLOOR, "floor", rgba(90, 90, 90)).into(),
+            (seg::FIXTURE, "fixture", rgba(120, 120, 140)).into(),
+        ];
+        for k in 0..(seg::OBJECT_FIRST - seg::ROBOT_FIRST) {
+            let shade = 150u8.saturating_add((k as u8).wrapping_mul(7) % 100);
+            classes.push((seg::ROBOT_FIRST + k, format!("robot link {k}").as_str(), rgba(shade, 90, 20)).into());
+        }
+        // One object per trial scene: always object instance 0.
+        classes.push((seg::object_id(0), "object", rgba(40, 200, 90)).into());
+        self.rec.log_static("/", &rerun::AnnotationContext::new(classes)).ok();
+        self.rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).ok();
+        self.rec
+            .log_static("summary/objects", &rerun::TextDocument::new(format!("bars, in order: {}", self.objects.join(", "))))
+            .ok();
+    }
+
+    /// An observer logging trial `trial`.
+    pub fn observer(&self, trial: usize) -> Box<dyn TrialObserver> {
+        Box::new(TrialLogger { rec: self.rec.clone(), prefix: format!("trials/{trial:04}"), steps: 0, logged_geometry: false })
+    }
+
+    /// Adds a finished trial to the summary views.
+    pub fn finished(&self, record: &TrialRecord) {
+        let mut t = self.totals.lock().unwrap_or_else(|p| p.into_inner());
+        let e = t.per_object.entry(record.object.clone()).or_default();
+        e.0 += 1;
+        e.1 += record.success as usize;
+        if let Some(a) = record.adds_over_diameter {
+            t.adds.push((a, record.success));
+        }
+        let done: usize = t.per_object.values().map(|v| v.0).sum();
+        let rates: Vec<f64> = self
+            .objects
+            .iter()
+            .map(|o| t.per_object.get(o).map_or(0.0, |&(n, s)| s as f64 / n.max(1) as f64))
+            .collect();
+        self.rec.set_time_sequence("trials_done", done as i64);
+        self.rec.log("summary/success_rate", &rerun::BarChart::new(rates)).ok();
+        let points: Vec<[f32; 2]> = t.adds.iter().map(|&(a, s)| [a as f32, s as u8 as f32]).collect();
+        let colors: Vec<rerun::Color> =
+            t.adds.iter().map(|&(_, s)| if s { rerun::Color::from_rgb(40, 200, 90) } else { rerun::Color::from_rgb(220, 50, 40) }).collect();
+        self.rec.log("summary/adds_vs_outcome", &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004])).ok();
+        self.rec.reset_time();
+    }
+
+    /// Waits until everything logged is written.
+    pub fn flush(&self) -> Result<(), LogError> {
+        self.rec.flush_blocking().map_err(|e| LogError(format!("cannot flush the recording: {e}")))
+    }
+}
+
+struct TrialLogger {
+    rec: rerun::RecordingStream,
+    prefix: String,
+    steps: usize,
+    logged_geometry: bool,
+}
+
+fn transform(p: &Pose) -> rerun::Transform3D {
+    let t = p.translation.vector;
+    let q = p.rotation;
+    rerun::Transform3D::from_translation_rotation(
+        [t.x as f32, t.y as f32, t.z as f32],
+        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+    )
+}
+
+fn points(ps: &[Point3<f64>]) -> Vec<[f32; 3]> {
+    ps.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect()
+}
+
+impl TrialLogger {
+    fn at(&self, sim: &Sim) {
+        self.rec.set_time_sequence("trial", self.prefix[7..].parse::<i64>().unwrap_or(0));
+        self.rec.set_duration_secs("sim_time", sim.time());
+    }
+
+    fn path(&self, rest: &str) -> String {
+        format!("{}/{rest}", self.prefix)
+    }
+
+    /// Each robot body's visual primitives in its own frame (static).
+    fn log_robot_geometry(&mut self, scene: &Scene) {
+        let m = &scene.model;
+        let ranks = seg::robot_ranks(scene);
+        let (types, sizes, bodies, groups) = (m.geom_type(), m.geom_size(), m.geom_bodyid(), m.geom_group());
+        let (gpos, gquat, rgba) = (m.geom_pos(), m.geom_quat(), m.geom_rgba());
+        for g in 0..m.ffi().ngeom as usize {
+            let b = bodies[g] as usize;
+            if ranks[b].is_none() || groups[g] != 2 {
+                continue;
+            }
+            let name = m.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_");
+            let s = sizes[g].map(|v| v as f32);
+            let q = gquat[g];
+            let local = Pose::from_parts(
+                nalgebra::Translation3::new(gpos[g][0], gpos[g][1], gpos[g][2]),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])),
+            );
+            let c = rgba[g];
+            let color = rerun::Color::from_unmultiplied_rgba(
+                (c[0] * 255.0) as u8,
+                (c[1] * 255.0) as u8,
+                (c[2] * 255.0) as u8,
+                (c[3] * 255.0) as u8,
+            );
+            let path = self.path(&format!("robot/{name}/geom_{g}"));
+            let placed = |shift: f32| transform(&(local * nalgebra::Translation3::new(0.0, 0.0, shift as f64)));
+            let logged = match types[g] {
+                MjtGeomBase::mjGEOM_BOX => self.rec.log_static(
+                    path.as_str(),
+                    &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]]).with_colors([color]).with_fill_mode(rerun::FillMode::Solid),
+                ),
+                // rerun's capsule starts at its origin and runs along +z; MuJoCo's is centred.
+                MjtGeomBase::mjGEOM_CAPSULE => self.rec.log_static(
+                    path.as_str(),
+                    &rerun::Capsules3D::from_lengths_and_radii([2.0 * s[1]], [s[0]]).with_colors([color]),
+                ),
+                MjtGeomBase::mjGEOM_CYLINDER => self.rec.log_static(
+                    path.as_str(),
+                    &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s[1]], [s[0]]).with_colors([color]),
+                ),
+                MjtGeomBase::mjGEOM_SPHERE => self.rec.log_static(
+                    path.as_str(),
+                    &rerun::Ellipsoids3D::from_radii([s[0]]).with_colors([color]).with_fill_mode(rerun::FillMode::Solid),
+                ),
+                _ => continue,
+            };
+            let shift = if types[g] == MjtGeomBase::mjGEOM_CAPSULE { -s[1] } else { 0.0 };
+            logged.and_then(|_| self.rec.log_static(path.as_str(), &placed(shift))).ok();
+        }
+    }
+
+    fn log_robot_pose(&self, sim: &Sim) {
+        let scene = sim.scene();
+        let ranks = seg::robot_ranks(scene);
+        for (b, rank) in ranks.iter().enumerate() {
+            if rank.is_none() {
+                continue;
+            }
+            let name = scene.model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_");
+            self.rec.log(self.path(&format!("robot/{name}")), &transform(&sim.body_pose(b))).ok();
+        }
+        self.rec.log(self.path("object/truth"), &transform(&sim.object_pose(0))).ok();
+    }
+}
+
+impl TrialObserver for TrialLogger {
+    fn wants_rgb(&self) -> bool {
+        true
+    }
+
+    fn begin(&mut self, _trial: usize, object: &str, sim: &Sim) {
+        self.at(sim);
+        if !self.logged_geometry {
+            self.log_robot_geometry(sim.scene());
+            self.logged_geometry = true;
+        }
+        let model = &sim.scene().spec.objects[0].0;
+        self.rec
+            .log_static(
+                self.path("object/truth/points"),
+                &rerun::Points3D::new(points(&model.points))
+                    .with_colors([rerun::Color::from_rgb(40, 200, 90)])
+                    .with_radii([0.0015]),
+            )
+            .ok();
+        self.rec.log_static(self.path("object/name"), &rerun::TextDocument::new(object.to_string())).ok();
+    }
+
+    fn camera(&mut self, sim: &Sim, index: usize, camera: &Camera, frame: &Frame, _mask: Option<&Mask>) {
+        self.at(sim);
+        let cam = self.path(&format!("cam{}", index + 1));
+        let (w, h) = (frame.width as u32, frame.height as u32);
+        self.rec.log(cam.as_str(), &transform(&camera.world_from_camera())).ok();
+        // rerun puts pixel centres at +0.5; OpenCV (ours) at integers.
+        let pinhole = rerun::Pinhole::from_focal_length_and_resolution(
+            [camera.fx() as f32, camera.fy() as f32],
+            [w as f32, h as f32],
+        )
+        .with_principal_point([camera.cx() as f32 + 0.5, camera.cy() as f32 + 0.5])
+        .with_image_plane_distance(0.1);
+        self.rec.log(cam.as_str(), &pinhole).ok();
+        if let Some(rgb) = &frame.rgb {
+            let mut jpeg = Vec::new();
+            let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85).encode(
+                rgb,
+                w,
+                h,
+                image::ExtendedColorType::Rgb8,
+            );
+            if encoded.is_ok() {
+                self.rec
+                    .log(format!("{cam}/rgb"), &rerun::EncodedImage::from_file_contents(jpeg).with_media_type("image/jpeg"))
+                    .ok();
+            }
+        }
+        self.rec
+            .log(
+                format!("{cam}/seg"),
+                &rerun::SegmentationImage::new(
+                    bytemuck_u16(&frame.seg),
+                    rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U16),
+                ),
+            )
+            .ok();
+        let depth_mm: Vec<u16> = frame.depth.iter().map(|&d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
+        self.rec
+            .log(
+                format!("{cam}/depth"),
+                &rerun::DepthImage::new(bytemuck_u16(&depth_mm), rerun::ImageFormat::depth([w, h], rerun::ChannelDatatype::U16))
+                    .with_meter(1000.0),
+            )
+            .ok();
+    }
+
+    fn poses(&mut self, sim: &Sim, _truth: &Pose, believed: Option<&Pose>) {
+        self.at(sim);
+        self.log_robot_pose(sim);
+        if let Some(b) = believed {
+            let model = &sim.scene().spec.objects[0].0;
+            self.rec.log(self.path("object/estimate"), &transform(b)).ok();
+            self.rec
+                .log_static(
+                    self.path("object/estimate/points"),
+                    &rerun::Points3D::new(points(&model.points))
+                        .with_colors([rerun::Color::from_rgb(220, 50, 40)])
+                        .with_radii([0.0015]),
+                )
+                .ok();
+        }
+    }
+
+    fn step(&mut self, sim: &Sim, step: &TraceStep) {
+        self.steps += 1;
+        if self.steps % STEP_STRIDE != 1 {
+            return;
+        }
+        self.at(sim);
+        self.log_robot_pose(sim);
+        let tactile = sim.tactile();
+        for (k, pad) in tactile.pressure.iter().enumerate() {
+            let values: Vec<f32> = pad.iter().flatten().map(|&p| p as f32).collect();
+            let (rows, cols) = (pad.len() as u32, pad[0].len() as u32);
+            self.rec
+                .log(
+                    self.path(&format!("tactile/pad_{k}")),
+                    &rerun::Image::from_elements(&values, [cols, rows], rerun::ColorModel::L),
+                )
+                .ok();
+        }
+        self.rec.log(self.path("tactile/total_pressure"), &rerun::Scalars::single(step.total_pressure_pa)).ok();
+        self.rec.log(self.path("fingers/command"), &rerun::Scalars::new(step.finger_command)).ok();
+    }
+
+    fn end(&mut self, record: &TrialRecord) {
+        let text = format!(
+            "# Trial {} — {}: {}\n\n- reason: {}\n- detail: {}\n- ADD-S / diameter: {}\n- height gained: {:.3} m\n- pads in contact: {}\n- friction {:.2}, mass scale {:.2}\n",
+            record.trial,
+            record.object,
+            if record.success { "success" } else { "failure" },
+            record.reason.as_deref().unwrap_or("-"),
+            record.detail.as_deref().unwrap_or("-"),
+            record.adds_over_diameter.map_or("-".into(), |a| format!("{:.2} %", a * 100.0)),
+            record.height_gain_m,
+            record.pads_in_contact,
+            record.friction,
+            record.mass_scale,
+        );
+        self.rec.log(self.path("outcome"), &rerun::TextDocument::from_markdown(text)).ok();
+        self.rec.reset_time();
+    }
+}
+
+fn bytemuck_u16(v: &[u16]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Every entity path in an `.rrd` file (read back with rerun's own decoder).
+pub fn entity_paths(path: &Path) -> Result<std::collections::BTreeSet<String>, LogError> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    let file = std::fs::File::open(path).map_err(|e| LogError(format!("{}: {e}", path.display())))?;
+    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file))
+        .map_err(|e| LogError(format!("{}: not a rerun recording: {e}", path.display())))?;
+    let mut paths = std::collections::BTreeSet::new();
+    for msg in decoder {
+        let msg = msg.map_err(|e| LogError(format!("{}: {e}", path.display())))?;
+        if let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg {
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow)
+                .map_err(|e| LogError(format!("{}: bad chunk: {e}", path.display())))?;
+            paths.insert(chunk.entity_path().to_string());
+        }
+    }
+    Ok(paths)
+}
