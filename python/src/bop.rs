@@ -46,9 +46,7 @@ pub fn save_results_csv(py: Python<'_>, path: PathBuf, rows: &Bound<'_, PyAny>) 
     let mut out = Vec::new();
     for (i, row) in rows.try_iter()?.enumerate() {
         let row = row?;
-        let get = |k: &str| {
-            row.get_item(k).map_err(|_| PyTypeError::new_err(format!("rows[{i}]: missing `{k}`")))
-        };
+        let get = |k: &str| row.get_item(k).map_err(|_| PyTypeError::new_err(format!("rows[{i}]: missing `{k}`")));
         out.push(bop::ResultRow {
             scene_id: get("scene_id")?.extract()?,
             im_id: get("im_id")?.extract()?,
@@ -140,10 +138,7 @@ pub fn load_model(py: Python<'_>, dataset: PathBuf, obj_id: u32, name: Option<St
         let infos: bop::ModelsInfoFile =
             bop::load_json(&models_dir.join("models_info.json")).map_err(|e| err::<BopError>(&e))?;
         let info = infos.get(&obj_id).ok_or_else(|| {
-            crate::errors::msg::<BopError>(format!(
-                "{}: no object {obj_id} in models_info.json",
-                models_dir.display()
-            ))
+            crate::errors::msg::<BopError>(format!("{}: no object {obj_id} in models_info.json", models_dir.display()))
         })?;
         let path = models_dir.join(bop::model_file_name(obj_id));
         let (mesh, _) = TriMesh::load(&path, 0.001).map_err(|e| err::<BopError>(&e))?;

@@ -44,7 +44,8 @@ pub fn floats(obj: &Bound<'_, PyAny>, what: &str, shape: &[Option<usize>]) -> Py
     let arr = np
         .call_method1("asarray", (obj, "float64"))
         .map_err(|e| PyTypeError::new_err(format!("{what}: expected an array of numbers ({e})")))?;
-    let arr: PyReadonlyArrayDyn<f64> = arr.extract().map_err(|e: PyErr| PyTypeError::new_err(format!("{what}: {e}")))?;
+    let arr: PyReadonlyArrayDyn<f64> =
+        arr.extract().map_err(|e: PyErr| PyTypeError::new_err(format!("{what}: {e}")))?;
     let dims = arr.shape().to_vec();
     let ok = dims.len() == shape.len() && dims.iter().zip(shape).all(|(d, s)| s.is_none_or(|s| s == *d));
     if !ok {
@@ -115,7 +116,6 @@ pub fn poses_from_py(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<Pose>> 
 pub fn json_loads<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyAny>> {
     py.import("json")?.call_method1("loads", (text,))
 }
-
 
 /// A Python value (dict, list, str, int, float, bool, None; numpy scalars and arrays via
 /// `tolist()`) as JSON, exactly: floats are taken as f64 values, never re-parsed from text

@@ -67,11 +67,8 @@ impl PyModel {
         if let Some((_, e)) = self.estimators.lock().expect("estimator cache").iter().find(|(k, _)| *k == key) {
             return Ok(e.clone());
         }
-        let config = EstimatorConfig {
-            method,
-            templates: TemplateParams { views, ..Default::default() },
-            ..Default::default()
-        };
+        let config =
+            EstimatorConfig { method, templates: TemplateParams { views, ..Default::default() }, ..Default::default() };
         let est = Arc::new(
             Estimator::new((*self.model).clone(), camera1, config, cache.as_deref())
                 .map_err(|e| err::<EstimateError>(&e))?,
@@ -161,7 +158,8 @@ impl PyModel {
         points: usize,
     ) -> PyResult<Self> {
         let (mesh, _) = py.detach(|| TriMesh::load(&path, scale)).map_err(|e| err::<SetupError>(&e))?;
-        let name = name.unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
+        let name =
+            name.unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
         let cloud = mesh.sample_surface(points.max(1), 0x5eed);
         let mut model = EstimatorModel::from_mesh(&name, &mesh, cloud, Symmetries::none());
         model.symmetries = parse_symmetry(symmetry, model.center)?;
@@ -316,9 +314,9 @@ fn masks_from_py(obj: &Bound<'_, PyAny>) -> PyResult<Vec<Mask>> {
                 Ok(a) => a,
                 Err(_) => {
                     let np = m.py().import("numpy")?;
-                    np.call_method1("asarray", (m, "bool"))?.extract().map_err(|_| {
-                        PyTypeError::new_err(format!("masks[{i}]: expected a 2-D bool array (H, W)"))
-                    })?
+                    np.call_method1("asarray", (m, "bool"))?
+                        .extract()
+                        .map_err(|_| PyTypeError::new_err(format!("masks[{i}]: expected a 2-D bool array (H, W)")))?
                 }
             };
             let (h, w) = (arr.shape()[0], arr.shape()[1]);

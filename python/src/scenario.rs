@@ -78,9 +78,9 @@ pub fn overrides_from_py(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<Overrid
     // A list of "key=value" strings, exactly as typed after --set.
     let mut out = Vec::new();
     for item in obj.try_iter()? {
-        let text: String = item?.extract().map_err(|_| {
-            PyTypeError::new_err("overrides: a dict {key: value} or a list of \"key=value\" strings")
-        })?;
+        let text: String = item?
+            .extract()
+            .map_err(|_| PyTypeError::new_err("overrides: a dict {key: value} or a list of \"key=value\" strings"))?;
         out.push(Override::parse(&text).map_err(msg::<ScenarioError>)?);
     }
     Ok(out)

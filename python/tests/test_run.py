@@ -74,8 +74,8 @@ def test_write_records_and_tqdm_like_progress(small_scenario, tmp_path):
     summary = gt.write_records(tmp_path / "w", small_scenario, records[::-1], perception="oracle", seed=4)
     assert strip_timings(gt.load_records(tmp_path / "w")) == strip_timings(records)
     assert summary == json.loads((tmp_path / "w" / "summary.json").read_text())
-    with pytest.raises(gt.RunError):
-        gt.write_records(tmp_path / "w2", small_scenario, records, perception="oracle", seed=5)
+    with pytest.raises(gt.RunError, match="trial 1 is of 'box'"):
+        gt.write_records(tmp_path / "w2", small_scenario, records, trials=1, perception="oracle", seed=4)
 
 
 def test_run_errors(small_scenario):

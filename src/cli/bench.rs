@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 
+use crate::experiment::run::on_threads;
 use crate::experiment::{Scenario, setup};
 use crate::geometry::Pose;
 use crate::sim::{Scene, Sim};
@@ -25,6 +26,9 @@ pub struct BenchArgs {
     /// Simulated seconds per object for `sim`.
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
+    /// Trials per object for `run` (the paper scenario's 5 objects: 50 trials by default).
+    #[arg(long, default_value_t = 10)]
+    pub trials: usize,
 }
 
 /// A benchmark.
@@ -36,6 +40,8 @@ pub enum BenchKind {
     Render,
     /// Pose estimation per object: paper method (1 camera) and refined (2 cameras), template build.
     Estimate,
+    /// Run throughput (trials per minute) on 1 and 2 threads, without and with a rerun recording.
+    Run,
 }
 
 /// Runs the subcommand.
@@ -51,9 +57,59 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
             BenchKind::Sim => bench_sim(&scenario, models, args.seconds)?,
             BenchKind::Render => bench_render(&scenario, models)?,
             BenchKind::Estimate => bench_estimate(&scenario, models)?,
+            BenchKind::Run => bench_run(&scenario, models, args.trials)?,
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Whole runs (estimated perception): trials per minute on 1 and 2 threads, without and with
+/// `--rrd`. Templates are built (and cached) before timing.
+fn bench_run(scenario: &Scenario, models: &Path, trials: usize) -> anyhow::Result<()> {
+    use crate::experiment::run::{RunOptions, run_observed, run_selected};
+    use crate::logging::RerunLog;
+    let cache = std::env::temp_dir().join("grasp-testbed-bench-templates");
+    let opts = |threads| RunOptions {
+        trials_per_object: Some(trials),
+        threads: Some(threads),
+        cache_dir: Some(cache.clone()),
+        ..Default::default()
+    };
+    let all: Vec<usize> = (0..scenario.objects.len() * trials).collect();
+    // Warm-up: builds the template cache.
+    run_selected(scenario, models, &opts(1), &all[..scenario.objects.len().min(all.len())], &|_| {})?;
+    println!("bench run: {} trials ({} per object), estimated perception", all.len(), trials);
+    println!("{:<8} {:>8} {:>14} {:>10}", "threads", "rrd", "trials/min", "wall s");
+    let mut rates = std::collections::BTreeMap::new();
+    let rrd = std::env::temp_dir().join(format!("grasp-testbed-bench-{}.rrd", std::process::id()));
+    for threads in [1usize, 2] {
+        for with_rrd in [false, true] {
+            let t0 = Instant::now();
+            if with_rrd {
+                let objects: Vec<String> = scenario.objects.iter().map(|o| o.name.clone()).collect();
+                let log = RerunLog::save(&rrd, &objects)?;
+                run_observed(scenario, models, &opts(threads), &all, &|t| log.observer(t), &|r| log.finished(r))?;
+                log.flush()?;
+            } else {
+                run_selected(scenario, models, &opts(threads), &all, &|_| {})?;
+            }
+            let wall = t0.elapsed().as_secs_f64();
+            let rate = all.len() as f64 / wall * 60.0;
+            rates.insert((threads, with_rrd), rate);
+            println!("{:<8} {:>8} {:>14.1} {:>10.1}", threads, if with_rrd { "yes" } else { "no" }, rate, wall);
+        }
+    }
+    let size = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
+    let _ = std::fs::remove_file(&rrd);
+    println!(
+        "scaling 1 → 2 threads: {:.2}× (no rrd), {:.2}× (rrd); rrd cost: {:.0} % (1 thread), {:.0} % (2 threads); recording {:.1} MB",
+        rates[&(2, false)] / rates[&(1, false)],
+        rates[&(2, true)] / rates[&(1, true)],
+        100.0 * (1.0 - rates[&(1, true)] / rates[&(1, false)]),
+        100.0 * (1.0 - rates[&(2, true)] / rates[&(2, false)]),
+        size as f64 / 1e6
+    );
+    Ok(())
 }
 
 /// One scene per object: the arm holds home, the hand closes slowly, the object rests on
@@ -106,11 +162,6 @@ fn resting_pose(scene: &Scene) -> Pose {
     let obj = &scene.spec.objects[0].0;
     let (lo, _) = obj.bounds();
     Pose::translation(0.0, 0.0, -lo.z + 0.002)
-}
-
-/// Runs `f` on a pool of `threads` threads.
-pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("thread pool").install(f)
 }
 
 /// Median wall time of `reps` calls, milliseconds.

@@ -13,9 +13,9 @@ use crate::experiment::results::{self, Existing, RunError};
 use crate::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run_observed, run_selected, summarize};
 use crate::experiment::scenario::Override;
 use crate::experiment::trial::{PerceptionMode, TrialRecord};
-use crate::logging::RerunLog;
 use crate::grasp::config::{GraspConfig, OrientationMode};
 use crate::grasp::hand::FingerSet;
+use crate::logging::RerunLog;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
 ///
@@ -95,8 +95,12 @@ pub enum FingersArg {
 
 /// Runs the subcommand.
 pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
-    let overrides: Vec<Override> =
-        args.set.iter().map(|s| Override::parse(s)).collect::<Result<_, _>>().map_err(|e| anyhow::anyhow!("--set {e}"))?;
+    let overrides: Vec<Override> = args
+        .set
+        .iter()
+        .map(|s| Override::parse(s))
+        .collect::<Result<_, _>>()
+        .map_err(|e| anyhow::anyhow!("--set {e}"))?;
     let scenario = Scenario::load_with(&args.scenario, &overrides)?;
     let grasp = GraspConfig {
         orientation: match args.orientation {

@@ -122,7 +122,15 @@ fn change(object: &str, baseline: Side, new: Side, opts: &CompareOptions) -> Cha
     if baseline.mean_adds_over_diameter.is_some() && new.mean_adds_over_diameter.is_none() && new.trials > 0 {
         regressions.push("no trial produced a pose".into());
     }
-    Change { object: object.into(), rate_change: new.rate - baseline.rate, rate_change_ci95: ci, adds_change, baseline, new, regressions }
+    Change {
+        object: object.into(),
+        rate_change: new.rate - baseline.rate,
+        rate_change_ci95: ci,
+        adds_change,
+        baseline,
+        new,
+        regressions,
+    }
 }
 
 /// Compares the results folders `baseline` and `new`. They must hold trials of the same
@@ -160,7 +168,12 @@ pub fn compare_dirs(baseline: &Path, new: &Path, opts: &CompareOptions) -> Resul
         .objects
         .iter()
         .map(|o| {
-            change(o, Side::of(r1.iter().filter(|r| &r.object == o)), Side::of(r2.iter().filter(|r| &r.object == o)), opts)
+            change(
+                o,
+                Side::of(r1.iter().filter(|r| &r.object == o)),
+                Side::of(r2.iter().filter(|r| &r.object == o)),
+                opts,
+            )
         })
         .collect();
     changes.push(change("all", Side::of(r1.iter()), Side::of(r2.iter()), opts));
@@ -189,7 +202,11 @@ pub fn format_comparison(c: &Comparison) -> String {
             ch.rate_change_ci95[0] * 100.0,
             ch.rate_change_ci95[1] * 100.0,
             ch.adds_change.map_or("-".into(), |d| format!("{:+.2}", d * 100.0)),
-            if ch.regressions.is_empty() { "ok".to_string() } else { format!("REGRESSION: {}", ch.regressions.join("; ")) }
+            if ch.regressions.is_empty() {
+                "ok".to_string()
+            } else {
+                format!("REGRESSION: {}", ch.regressions.join("; "))
+            }
         );
     }
     for n in &c.notes {

@@ -1,10 +1,10 @@
 //! Experiments: scenarios and the scenes they describe.
 
+pub mod compare;
 pub mod dataset;
 pub mod evaluate;
 pub mod placement;
 pub mod report;
-pub mod compare;
 pub mod results;
 pub mod run;
 pub mod scenario;

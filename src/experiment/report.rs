@@ -146,7 +146,8 @@ pub fn format_report(r: &Report) -> String {
         pct(r.ci95[0]),
         pct(r.ci95[1])
     );
-    let _ = writeln!(s, "\n{:<10} {:>6} {:>8} {:>15} {:>9}  failures", "object", "trials", "success", "95 % CI", "ADD-S/D");
+    let _ =
+        writeln!(s, "\n{:<10} {:>6} {:>8} {:>15} {:>9}  failures", "object", "trials", "success", "95 % CI", "ADD-S/D");
     for (name, o) in &r.objects {
         let reasons = o.reasons.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ");
         let _ = writeln!(
@@ -251,10 +252,12 @@ pub fn plot_report(report: &Report, records: &[TrialRecord], path: &Path) -> Res
         .label("trials (success = 1)")
         .legend(|(x, y)| Circle::new((x, y), 3, GREEN.filled()));
     if let Some(fit) = &report.logistic {
-        let curve: Vec<(f64, f64)> = (0..=200).map(|k| {
-            let x = x_max * k as f64 / 200.0;
-            (x, fit.probability(x / 100.0))
-        }).collect();
+        let curve: Vec<(f64, f64)> = (0..=200)
+            .map(|k| {
+                let x = x_max * k as f64 / 200.0;
+                (x, fit.probability(x / 100.0))
+            })
+            .collect();
         chart
             .draw_series(LineSeries::new(curve, BLUE.stroke_width(2)))
             .map_err(|x| e(&x))?

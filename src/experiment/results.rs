@@ -251,8 +251,11 @@ pub fn read_manifest(dir: &Path) -> Result<Manifest, RunError> {
 pub fn load_dir(dir: &Path) -> Result<(Manifest, Vec<TrialRecord>, Option<String>), RunError> {
     let manifest = read_manifest(dir)?;
     let path = dir.join(TRIALS);
-    let loaded =
-        if path.exists() { read_records(&path)? } else { LoadedRecords { records: vec![], valid_len: 0, dropped: None } };
+    let loaded = if path.exists() {
+        read_records(&path)?
+    } else {
+        LoadedRecords { records: vec![], valid_len: 0, dropped: None }
+    };
     let mut records = loaded.records;
     check_records(&path, &manifest, &records)?;
     records.sort_by_key(|r| r.trial);
@@ -373,8 +376,7 @@ pub fn run_to_dir(
 }
 
 /// The runner [`run_to_dir_with`] calls with the trials still to do and the per-record sink.
-pub type TrialRunner<'a> =
-    &'a dyn Fn(&[usize], &(dyn Fn(&TrialRecord) + Sync)) -> Result<Vec<TrialRecord>, RunError>;
+pub type TrialRunner<'a> = &'a dyn Fn(&[usize], &(dyn Fn(&TrialRecord) + Sync)) -> Result<Vec<TrialRecord>, RunError>;
 
 /// [`run_to_dir`] with the trials run by `runner` (e.g. with rerun observers).
 pub fn run_to_dir_with(

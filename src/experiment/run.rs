@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 
 use super::scenario::Scenario;
 use super::setup::{self, SetupError};
-use super::trial::{NoObserver, PerceptionMode, TrialObserver, TrialRecord, TrialWorker, run_trial_observed, trial_seed};
+use super::trial::{
+    NoObserver, PerceptionMode, TrialObserver, TrialRecord, TrialWorker, run_trial_observed, trial_seed,
+};
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
 use crate::grasp::config::GraspConfig;
 use crate::metrics::summary::{Z_95, wilson_interval};

@@ -124,8 +124,9 @@ impl Override {
     /// Parses `key=value`; the value is a TOML literal (`2`, `0.5`, `[0.6, 1.0]`, `"x"`) or,
     /// failing that, a bare string (`realistic`).
     pub fn parse(text: &str) -> Result<Override, String> {
-        let (key, value) =
-            text.split_once('=').ok_or_else(|| format!("`{text}`: expected key=value, e.g. perception.noise=realistic"))?;
+        let (key, value) = text
+            .split_once('=')
+            .ok_or_else(|| format!("`{text}`: expected key=value, e.g. perception.noise=realistic"))?;
         let key = key.trim();
         if key.is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
             return Err(format!("`{text}`: the key must be a dotted name such as perception.views"));
@@ -450,7 +451,8 @@ impl Scenario {
             };
             ScenarioError { file: path.into(), key: String::new(), line, message: e.message().to_string() }
         })?;
-        let overridden = |key: &str| overrides.iter().rev().find(|o| o.key == key || key.starts_with(&format!("{}.", o.key)));
+        let overridden =
+            |key: &str| overrides.iter().rev().find(|o| o.key == key || key.starts_with(&format!("{}.", o.key)));
         if !overrides.is_empty() {
             let labels = overrides.iter().map(Override::label).collect::<Vec<_>>().join(" ");
             let set_err = |message: String| ScenarioError {
@@ -478,7 +480,10 @@ impl Scenario {
         };
         for key in raw.sweep.keys() {
             if key.trim().is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
-                return Err(err(&format!("sweep.{key}"), "sweep keys are dotted scenario keys, e.g. \"perception.noise\"".into()));
+                return Err(err(
+                    &format!("sweep.{key}"),
+                    "sweep keys are dotted scenario keys, e.g. \"perception.noise\"".into(),
+                ));
             }
             if key.starts_with("sweep") {
                 return Err(err(&format!("sweep.{key}"), "a sweep cannot sweep itself".into()));

@@ -12,10 +12,10 @@ use super::dataset::image_rng;
 use super::placement::table_pose;
 use super::scenario::{CalibrationError, Scenario};
 use crate::estimator::{CameraView, Estimator};
-use crate::geometry::{Camera, Pose};
 use crate::geometry::pose::pose_to_rows;
-use crate::grasp::config::GraspConfig;
+use crate::geometry::{Camera, Pose};
 use crate::grasp::annotation::annotations_for;
+use crate::grasp::config::GraspConfig;
 use crate::grasp::trial::{ChosenGrasp, GraspExecutor, GraspOutcome, TraceStep};
 use crate::metrics::pose_error::{NearestNeighbours, adds};
 use crate::render::{Frame, Outputs, SceneRenderer, seg};
@@ -148,7 +148,8 @@ pub fn trial_seed(seed: u64, trial: usize) -> u64 {
 /// A copy of `camera` with calibration error drawn from `error`: the intrinsics and
 /// extrinsics a miscalibrated estimator believes in.
 pub fn miscalibrated(camera: &Camera, error: &CalibrationError, rng: &mut impl Rng) -> Camera {
-    let mut normal = |sigma: f64| if sigma > 0.0 { Normal::new(0.0, sigma).map_or(0.0, |n| n.sample(rng)) } else { 0.0 };
+    let mut normal =
+        |sigma: f64| if sigma > 0.0 { Normal::new(0.0, sigma).map_or(0.0, |n| n.sample(rng)) } else { 0.0 };
     let mut cam = camera.clone();
     let (dfx, dfy) = (normal(error.focal_rel), normal(error.focal_rel));
     let (dcx, dcy) = (normal(error.principal_px), normal(error.principal_px));
@@ -158,10 +159,12 @@ pub fn miscalibrated(camera: &Camera, error: &CalibrationError, rng: &mut impl R
     cam.k[(1, 2)] += dcy;
     let angle = normal(error.rotation_rad);
     let axis = nalgebra::Vector3::new(normal(1.0), normal(1.0), normal(1.0));
-    let shift = nalgebra::Vector3::new(normal(error.translation_m), normal(error.translation_m), normal(error.translation_m));
+    let shift =
+        nalgebra::Vector3::new(normal(error.translation_m), normal(error.translation_m), normal(error.translation_m));
     let mut world_from_camera = camera.world_from_camera();
     if let Some(axis) = nalgebra::Unit::try_new(axis, 1e-12) {
-        world_from_camera.rotation = nalgebra::UnitQuaternion::from_axis_angle(&axis, angle) * world_from_camera.rotation;
+        world_from_camera.rotation =
+            nalgebra::UnitQuaternion::from_axis_angle(&axis, angle) * world_from_camera.rotation;
     }
     world_from_camera.translation.vector += shift;
     cam.camera_from_world = world_from_camera.inverse();
@@ -264,7 +267,11 @@ pub fn run_trial_observed(
                     Err(e) => failure = Some(format!("camera {}: {e}", c + 1)),
                 }
                 let calibration = &scenario.perception.calibration;
-                cams.push(if calibration.is_zero() { cam } else { miscalibrated(&cam, calibration, &mut calibration_rng) });
+                cams.push(if calibration.is_zero() {
+                    cam
+                } else {
+                    miscalibrated(&cam, calibration, &mut calibration_rng)
+                });
             }
             timings.render = t.elapsed().as_secs_f64();
             let t = Instant::now();
@@ -313,7 +320,12 @@ pub fn run_trial_observed(
     finish(record, timings, t0, observer)
 }
 
-fn finish(mut record: TrialRecord, mut timings: TrialTimings, t0: Instant, observer: &mut dyn TrialObserver) -> TrialRecord {
+fn finish(
+    mut record: TrialRecord,
+    mut timings: TrialTimings,
+    t0: Instant,
+    observer: &mut dyn TrialObserver,
+) -> TrialRecord {
     timings.total = t0.elapsed().as_secs_f64();
     record.timings_s = timings;
     observer.end(&record);

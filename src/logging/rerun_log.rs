@@ -97,13 +97,21 @@ impl RerunLog {
         self.rec.log_static("/", &rerun::AnnotationContext::new(classes)).ok();
         self.rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).ok();
         self.rec
-            .log_static("summary/objects", &rerun::TextDocument::new(format!("bars, in order: {}", self.objects.join(", "))))
+            .log_static(
+                "summary/objects",
+                &rerun::TextDocument::new(format!("bars, in order: {}", self.objects.join(", "))),
+            )
             .ok();
     }
 
     /// An observer logging trial `trial`.
     pub fn observer(&self, trial: usize) -> Box<dyn TrialObserver> {
-        Box::new(TrialLogger { rec: self.rec.clone(), prefix: format!("trials/{trial:04}"), steps: 0, logged_geometry: false })
+        Box::new(TrialLogger {
+            rec: self.rec.clone(),
+            prefix: format!("trials/{trial:04}"),
+            steps: 0,
+            logged_geometry: false,
+        })
     }
 
     /// Adds a finished trial to the summary views.
@@ -124,9 +132,14 @@ impl RerunLog {
         self.rec.set_time_sequence("trials_done", done as i64);
         self.rec.log("summary/success_rate", &rerun::BarChart::new(rates)).ok();
         let points: Vec<[f32; 2]> = t.adds.iter().map(|&(a, s)| [a as f32, s as u8 as f32]).collect();
-        let colors: Vec<rerun::Color> =
-            t.adds.iter().map(|&(_, s)| if s { rerun::Color::from_rgb(40, 200, 90) } else { rerun::Color::from_rgb(220, 50, 40) }).collect();
-        self.rec.log("summary/adds_vs_outcome", &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004])).ok();
+        let colors: Vec<rerun::Color> = t
+            .adds
+            .iter()
+            .map(|&(_, s)| if s { rerun::Color::from_rgb(40, 200, 90) } else { rerun::Color::from_rgb(220, 50, 40) })
+            .collect();
+        self.rec
+            .log("summary/adds_vs_outcome", &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004]))
+            .ok();
         self.rec.reset_time();
     }
 
@@ -196,7 +209,9 @@ impl TrialLogger {
             let logged = match types[g] {
                 MjtGeomBase::mjGEOM_BOX => self.rec.log_static(
                     path.as_str(),
-                    &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]]).with_colors([color]).with_fill_mode(rerun::FillMode::Solid),
+                    &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]])
+                        .with_colors([color])
+                        .with_fill_mode(rerun::FillMode::Solid),
                 ),
                 // rerun's capsule starts at its origin and runs along +z; MuJoCo's is centred.
                 MjtGeomBase::mjGEOM_CAPSULE => self.rec.log_static(
@@ -209,7 +224,9 @@ impl TrialLogger {
                 ),
                 MjtGeomBase::mjGEOM_SPHERE => self.rec.log_static(
                     path.as_str(),
-                    &rerun::Ellipsoids3D::from_radii([s[0]]).with_colors([color]).with_fill_mode(rerun::FillMode::Solid),
+                    &rerun::Ellipsoids3D::from_radii([s[0]])
+                        .with_colors([color])
+                        .with_fill_mode(rerun::FillMode::Solid),
                 ),
                 _ => continue,
             };
@@ -278,7 +295,10 @@ impl TrialObserver for TrialLogger {
             );
             if encoded.is_ok() {
                 self.rec
-                    .log(format!("{cam}/rgb"), &rerun::EncodedImage::from_file_contents(jpeg).with_media_type("image/jpeg"))
+                    .log(
+                        format!("{cam}/rgb"),
+                        &rerun::EncodedImage::from_file_contents(jpeg).with_media_type("image/jpeg"),
+                    )
                     .ok();
             }
         }
@@ -295,8 +315,11 @@ impl TrialObserver for TrialLogger {
         self.rec
             .log(
                 format!("{cam}/depth"),
-                &rerun::DepthImage::new(bytemuck_u16(&depth_mm), rerun::ImageFormat::depth([w, h], rerun::ChannelDatatype::U16))
-                    .with_meter(1000.0),
+                &rerun::DepthImage::new(
+                    bytemuck_u16(&depth_mm),
+                    rerun::ImageFormat::depth([w, h], rerun::ChannelDatatype::U16),
+                )
+                .with_meter(1000.0),
             )
             .ok();
     }

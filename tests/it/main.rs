@@ -3,6 +3,7 @@
 mod cameras;
 mod common;
 mod estimation;
+mod experiments;
 mod foundation;
 #[cfg(feature = "mujoco-gl")]
 mod gl;

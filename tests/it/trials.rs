@@ -12,7 +12,7 @@ fn options(perception: PerceptionMode, trials: usize) -> RunOptions {
         perception,
         seed: Some(11),
         grasp: GraspConfig::default(),
-        cache_dir: None,
+        ..Default::default()
     }
 }
 

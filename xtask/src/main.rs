@@ -194,7 +194,10 @@ fn run_python_tests() -> Result<(), String> {
         cmd.current_dir(&root).env("PATH", &path).args(["-m", "pip", "--disable-pip-version-check"]).args(args);
         check(cmd, what)
     };
-    pip(&["install", "--quiet"].iter().copied().chain(PYTHON_TEST_DEPS).collect::<Vec<_>>(), "pip install (test tools)")?;
+    pip(
+        &["install", "--quiet"].iter().copied().chain(PYTHON_TEST_DEPS).collect::<Vec<_>>(),
+        "pip install (test tools)",
+    )?;
     eprintln!("xtask: pip install ./python");
     pip(
         &["install", "--quiet", "--no-build-isolation", "--no-deps", "--force-reinstall", "./python"],
