@@ -202,7 +202,7 @@ fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
             let mut row = Vec::new();
             for rgb in [false, true] {
                 for threads in [1, cpus] {
-                    row.push(on_threads(threads, || {
+                    row.push(on_threads(Some(threads), || {
                         median_ms(30, || {
                             std::hint::black_box(renderer.render(&sim, cam, Outputs { rgb }).expect("camera"));
                         })
@@ -245,7 +245,7 @@ fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
     for (i, obj) in scene.objects().enumerate() {
         let model = EstimatorModel::from_object(obj);
         let cam1 = &samples[i * 10].cameras[0];
-        let build = on_threads(1, || {
+        let build = on_threads(Some(1), || {
             median_ms(3, || {
                 std::hint::black_box(
                     Estimator::new(model.clone(), cam1, EstimatorConfig::default(), None).expect("templates"),
@@ -257,7 +257,7 @@ fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
             let est = Estimator::new(model.clone(), cam1, EstimatorConfig { method, ..Default::default() }, None)?;
             for threads in [1, cpus] {
                 let mut k = 0;
-                row.push(on_threads(threads, || {
+                row.push(on_threads(Some(threads), || {
                     median_ms(10, || {
                         let s = &samples[i * 10 + k % 10];
                         k += 1;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use crate::experiment::report::{format_report, plot_report, report_dir};
+use crate::experiment::report::{REPORT_JSON, REPORT_PNG, format_report, report_dir};
 use crate::experiment::results;
 
 /// Pose accuracy against grasp outcome for a results folder: success per object and by
@@ -27,21 +27,18 @@ pub struct ReportArgs {
 pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
     let dirs = result_dirs(&args.dir)?;
     for dir in &dirs {
-        let (report, records, dropped) = report_dir(dir)?;
+        let (report, dropped) = report_dir(dir)?;
         if let Some(d) = dropped {
             eprintln!("warning: {d}");
         }
-        let json = serde_json::to_string_pretty(&report)?;
-        results::write_atomic(&dir.join("report.json"), json.as_bytes())?;
-        plot_report(&report, &records, &dir.join("report.png")).map_err(anyhow::Error::msg)?;
         if args.json {
-            println!("{json}");
+            println!("{}", serde_json::to_string_pretty(&report)?);
         } else {
             if dirs.len() > 1 {
                 println!("== {}", dir.display());
             }
             print!("{}", format_report(&report));
-            eprintln!("wrote {} and {}", dir.join("report.json").display(), dir.join("report.png").display());
+            eprintln!("wrote {} and {}", dir.join(REPORT_JSON).display(), dir.join(REPORT_PNG).display());
         }
     }
     Ok(ExitCode::SUCCESS)

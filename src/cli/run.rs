@@ -229,7 +229,7 @@ fn run_point(
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_table(&summary, args, scenario);
-        eprintln!("wrote {}", dir.join(results::TRIALS).display());
+        eprintln!("wrote {} (trials.jsonl, summary.json, report.json, report.png)", dir.display());
     }
     Ok(true)
 }

@@ -57,7 +57,16 @@ pub struct EstimatorConfig {
     pub refine_iterations: usize,
     /// Below this silhouette agreement (mean IoU) an estimate is flagged low-confidence.
     pub min_confidence: f64,
+    /// World direction the model's +z is known to point (an object standing as modelled on a
+    /// table), or `None`. Refined only: among the refined hypotheses whose silhouettes agree
+    /// within [`UPRIGHT_TIE_IOU`] of the best, the one nearest upright wins. It settles what
+    /// silhouettes cannot (a plate and its upside-down twin), never overrides what they show.
+    pub up_prior: Option<nalgebra::Vector3<f64>>,
 }
+
+/// Silhouette agreement (IoU) within which refined hypotheses count as equally good for the
+/// upright prior.
+pub const UPRIGHT_TIE_IOU: f64 = 0.01;
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
@@ -68,6 +77,7 @@ impl Default for EstimatorConfig {
             refine_hypotheses: 4,
             refine_iterations: 15,
             min_confidence: 0.8,
+            up_prior: None,
         }
     }
 }
@@ -208,6 +218,21 @@ pub struct Estimator {
 }
 
 impl Estimator {
+    /// The refined hypothesis to return: the lowest contour cost, or with [`EstimatorConfig::up_prior`]
+    /// the most upright of those whose silhouettes agree as well as the best's.
+    fn choose(&self, cams: &[&Camera], obs: &[observe::Observation], refined: Vec<Candidate>) -> Option<Candidate> {
+        let by_cost = |a: &Candidate, b: &Candidate| a.cost.total_cmp(&b.cost).then(a.template.cmp(&b.template));
+        let best = refined.iter().min_by(|a, b| by_cost(a, b))?.clone();
+        let Some(up) = self.config.up_prior.and_then(|u| nalgebra::Unit::try_new(u, 1e-12)) else { return Some(best) };
+        let iou = |c: &Candidate| 1.0 - refine::silhouette_cost(self, cams, obs, &c.world_from_model);
+        let best_iou = iou(&best);
+        let uprightness = |c: &Candidate| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&up);
+        refined
+            .into_iter()
+            .filter(|c| iou(c) >= best_iou - UPRIGHT_TIE_IOU)
+            .max_by(|a, b| uprightness(a).total_cmp(&uprightness(b)).then_with(|| by_cost(b, a)))
+    }
+
     /// Builds the templates (or loads them from `cache_dir`) for `camera1`'s intrinsics.
     pub fn new(
         model: EstimatorModel,
@@ -266,11 +291,7 @@ impl Estimator {
                         .map(|h| refine::refine(self, &cams, &obs, h))
                         .collect()
                 };
-                let best = refined
-                    .into_iter()
-                    .min_by(|a, b| a.cost.total_cmp(&b.cost).then(a.template.cmp(&b.template)))
-                    .ok_or(EstimateError::NoTemplates)?;
-                (best, t_match)
+                (self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?, t_match)
             }
         };
         let confidence = 1.0 - refine::silhouette_cost(self, &cams, &obs, &best.world_from_model);

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::results::{Manifest, RunError, load_dir};
+use super::results::{Manifest, RunError, load_dir, write_atomic};
 use super::run::{ObjectRate, summarize};
 use super::trial::TrialRecord;
 use crate::metrics::logistic::{LogisticFit, fit_logistic};
@@ -124,10 +124,27 @@ pub fn build_report(manifest: &Manifest, records: &[TrialRecord]) -> Report {
     }
 }
 
-/// Reads a results folder and reports on it; the notice of a dropped partial line comes back too.
-pub fn report_dir(dir: &Path) -> Result<(Report, Vec<TrialRecord>, Option<String>), RunError> {
+/// File name of the report.
+pub const REPORT_JSON: &str = "report.json";
+/// File name of the report's plot.
+pub const REPORT_PNG: &str = "report.png";
+
+/// Reads a results folder, reports on it and writes `report.json` and `report.png` there; the
+/// notice of a dropped partial line comes back too.
+pub fn report_dir(dir: &Path) -> Result<(Report, Option<String>), RunError> {
     let (manifest, records, dropped) = load_dir(dir)?;
-    Ok((build_report(&manifest, &records), records, dropped))
+    Ok((write_report(dir, &manifest, &records)?, dropped))
+}
+
+/// Builds the report of `records` and writes it into `dir` as JSON and PNG.
+pub fn write_report(dir: &Path, manifest: &Manifest, records: &[TrialRecord]) -> Result<Report, RunError> {
+    let report = build_report(manifest, records);
+    let json = serde_json::to_string_pretty(&report)
+        .map_err(|e| RunError::Io { path: dir.join(REPORT_JSON), message: e.to_string() })?;
+    write_atomic(&dir.join(REPORT_JSON), json.as_bytes())?;
+    plot_report(&report, records, &dir.join(REPORT_PNG))
+        .map_err(|message| RunError::Io { path: dir.join(REPORT_PNG), message })?;
+    Ok(report)
 }
 
 /// The report as text.

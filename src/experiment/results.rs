@@ -3,7 +3,8 @@
 //! - `run.json`: what was run (scenario settings, overrides, perception, seed, trial count);
 //! - `trials.jsonl`: one [`TrialRecord`] per line, appended and synced as each trial finishes
 //!   (so a crash or kill loses no finished trial), sorted by trial once the run completes;
-//! - `summary.json`: success per object, written when the run completes.
+//! - `summary.json`: success per object, and `report.json` / `report.png` (see
+//!   [`super::report`]), written when the run completes.
 //!
 //! A half-written last line (the process died mid-write) is dropped and reported, never
 //! trusted; any other unreadable line is an error.
@@ -326,7 +327,7 @@ pub fn write_records(
     check_records(&dir.join(TRIALS), &manifest, &records)?;
     records.sort_by_key(|r| r.trial);
     write_manifest(dir, &manifest)?;
-    finish(dir, &records)
+    finish(dir, &manifest, &records)
 }
 
 fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), RunError> {
@@ -334,8 +335,8 @@ fn write_manifest(dir: &Path, manifest: &Manifest) -> Result<(), RunError> {
     write_atomic(&dir.join(MANIFEST), text.as_bytes())
 }
 
-/// Sorted records and the summary, written atomically.
-fn finish(dir: &Path, records: &[TrialRecord]) -> Result<RunSummary, RunError> {
+/// Sorted records, the summary and the report (`report.json`, `report.png`), written atomically.
+fn finish(dir: &Path, manifest: &Manifest, records: &[TrialRecord]) -> Result<RunSummary, RunError> {
     let mut text = String::new();
     for r in records {
         text.push_str(&serde_json::to_string(r).map_err(|e| io(dir, "cannot encode a record", e))?);
@@ -345,6 +346,7 @@ fn finish(dir: &Path, records: &[TrialRecord]) -> Result<RunSummary, RunError> {
     let summary = summarize(records);
     let json = serde_json::to_string_pretty(&summary).map_err(|e| io(dir, "cannot encode the summary", e))?;
     write_atomic(&dir.join(SUMMARY), json.as_bytes())?;
+    super::report::write_report(dir, manifest, records)?;
     Ok(summary)
 }
 
@@ -435,6 +437,6 @@ pub fn run_to_dir_with(
         return Err(RunError::Interrupted { dir: dir.into(), done: done.len(), total: manifest.total_trials() });
     }
     drop(appender);
-    finish(dir, &done)?;
+    finish(dir, &manifest, &done)?;
     Ok((done, dropped))
 }

@@ -11,9 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::scenario::Scenario;
 use super::setup::{self, SetupError};
-use super::trial::{
-    NoObserver, PerceptionMode, TrialObserver, TrialRecord, TrialWorker, run_trial_observed, trial_seed,
-};
+use super::trial::{NoObserver, PerceptionMode, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed};
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
 use crate::grasp::config::GraspConfig;
 use crate::metrics::summary::{Z_95, wilson_interval};
@@ -125,7 +123,7 @@ pub fn run_selected(
     trials: &[usize],
     on_record: &(dyn Fn(&TrialRecord) + Sync),
 ) -> Result<Vec<TrialRecord>, SetupError> {
-    run_with_observers(scenario, models, opts, trials, None, on_record)
+    on_threads(opts.threads, || run_on_current_pool(scenario, models, opts, trials, None, on_record))
 }
 
 /// A factory of per-trial observers, called with the trial index.
@@ -140,33 +138,18 @@ pub fn run_observed(
     observer_for: ObserverFactory,
     on_record: &(dyn Fn(&TrialRecord) + Sync),
 ) -> Result<Vec<TrialRecord>, SetupError> {
-    run_with_observers(scenario, models, opts, trials, Some(observer_for), on_record)
+    on_threads(opts.threads, || run_on_current_pool(scenario, models, opts, trials, Some(observer_for), on_record))
 }
 
-fn run_with_observers(
-    scenario: &Scenario,
-    models: &Path,
-    opts: &RunOptions,
-    trials: &[usize],
-    observer_for: Option<ObserverFactory>,
-    on_record: &(dyn Fn(&TrialRecord) + Sync),
-) -> Result<Vec<TrialRecord>, SetupError> {
-    let go = || run_selected_inner(scenario, models, opts, trials, observer_for, on_record);
-    match opts.threads {
-        Some(n) => on_threads(n, go),
-        None => go(),
+/// Runs `f` on a pool of `threads` workers (at least one), or on the current pool for `None`.
+pub fn on_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> T {
+    match threads.map(|n| rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build()) {
+        Some(Ok(pool)) => pool.install(f),
+        _ => f(),
     }
 }
 
-/// Runs `f` on a pool of `threads` workers (at least one).
-pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    match rayon::ThreadPoolBuilder::new().num_threads(threads.max(1)).build() {
-        Ok(pool) => pool.install(f),
-        Err(_) => f(),
-    }
-}
-
-fn run_selected_inner(
+fn run_on_current_pool(
     scenario: &Scenario,
     models: &Path,
     opts: &RunOptions,
@@ -198,6 +181,7 @@ fn run_selected_inner(
                 let config = EstimatorConfig {
                     method: scenario.perception.method,
                     templates: TemplateParams { views: scenario.perception.views, ..Default::default() },
+                    up_prior: scenario.perception.upright_prior.then(nalgebra::Vector3::z),
                     ..Default::default()
                 };
                 let cam1 = Sim::new(scene.clone()).camera(0);
@@ -227,7 +211,7 @@ fn run_selected_inner(
                 Some(f) => f(index),
                 None => Box::new(NoObserver),
             };
-            let record = run_trial_observed(
+            let record = run_trial(
                 scenario,
                 worker,
                 estimators[object].as_ref(),

@@ -195,6 +195,9 @@ pub struct Perception {
     pub noise: crate::segmentation::NoiseModel,
     /// Camera calibration error seen by the estimator.
     pub calibration: CalibrationError,
+    /// Let the estimator prefer the upright pose among silhouette-equivalent ones (only
+    /// when `placement.rest` is `upright`, where that is what the scenario promises).
+    pub upright_prior: bool,
 }
 
 #[derive(Deserialize, Serialize)]
@@ -206,6 +209,7 @@ struct RawPerception {
     noise: String,
     noise_scale: f64,
     calibration: RawCalibration,
+    upright_prior: bool,
 }
 
 impl Default for RawPerception {
@@ -217,6 +221,7 @@ impl Default for RawPerception {
             noise: "perfect".into(),
             noise_scale: 1.0,
             calibration: RawCalibration::default(),
+            upright_prior: true,
         }
     }
 }
@@ -657,6 +662,7 @@ impl Scenario {
                 focal_rel: cal.focal_rel,
                 principal_px: cal.principal_px,
             },
+            upright_prior: pc.upright_prior && placement.rest == RestMode::Upright,
         };
         let config = serde_json::to_value(&raw).expect("scenario settings serialize");
         let sweep = raw.sweep.into_iter().collect();

@@ -180,22 +180,10 @@ fn sample_range(r: [f64; 2], rng: &mut impl Rng) -> f64 {
     if r[0] < r[1] { rng.random_range(r[0]..=r[1]) } else { r[0] }
 }
 
-/// Runs one trial of object 0 of the worker's scene.
-pub fn run_trial(
-    scenario: &Scenario,
-    worker: &mut TrialWorker,
-    estimator: Option<&Estimator>,
-    perception: PerceptionMode,
-    grasp: &GraspConfig,
-    trial: usize,
-    seed: u64,
-) -> TrialRecord {
-    run_trial_observed(scenario, worker, estimator, perception, grasp, trial, seed, &mut NoObserver)
-}
-
-/// [`run_trial`], with `observer` watching.
+/// Runs one trial of object 0 of the worker's scene, with `observer` watching
+/// ([`NoObserver`] for none).
 #[allow(clippy::too_many_arguments)]
-pub fn run_trial_observed(
+pub fn run_trial(
     scenario: &Scenario,
     worker: &mut TrialWorker,
     estimator: Option<&Estimator>,

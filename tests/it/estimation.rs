@@ -12,6 +12,7 @@ use grasp_testbed::estimator::{
 use grasp_testbed::experiment::evaluate::{EstimatorPool, evaluate, scene_objects, summarize, synthetic_samples};
 use grasp_testbed::experiment::scenario::paper_rig;
 use grasp_testbed::geometry::{Camera, Pose, TriMesh};
+use grasp_testbed::metrics::mssd;
 use grasp_testbed::models::{ObjectModel, PaperObject, Symmetries};
 use grasp_testbed::render::silhouette::silhouette;
 use grasp_testbed::segmentation::{Mask, NoiseModel};
@@ -313,4 +314,41 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     let out = std::process::Command::new(bin).args(["eval", "--dataset"]).arg(dir.path()).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("models_info.json"));
+}
+
+/// Without the prior, 5 of these 8 plates come out upside down with the same silhouettes.
+#[test]
+fn upright_prior_settles_the_plates_upside_down_twin() {
+    use grasp_testbed::estimator::UPRIGHT_TIE_IOU;
+    let object = ObjectModel::build(&grasp_testbed::models::object::ObjectSpec::paper(PaperObject::Plate)).unwrap();
+    let m = EstimatorModel::from_object(&object);
+    let rig: Vec<Camera> = paper_rig().iter().map(|c| c.camera()).collect();
+    let symmetries = object.symmetries.transforms(72);
+    let (lo, _) = object.bounds();
+    let estimator = |up_prior| {
+        let config = EstimatorConfig { up_prior, ..Default::default() };
+        Estimator::new(m.clone(), &rig[0], config, None).unwrap()
+    };
+    let (plain, upright) = (estimator(None), estimator(Some(Vector3::z())));
+    for k in 0..8 {
+        let yaw = 0.7 * k as f64;
+        let truth = Pose::from_parts(
+            Translation3::new(-0.08 + 0.03 * k as f64, 0.1 - 0.025 * k as f64, -lo.z),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        let masks: Vec<Mask> = rig.iter().map(|c| render_mask(c, &m, &(c.camera_from_world * truth))).collect();
+        let views: Vec<CameraView> = rig.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
+        let with = upright.estimate(&views).unwrap();
+        let without = plain.estimate(&views).unwrap();
+        let up = (with.world_from_model.rotation * Vector3::z()).z;
+        assert!(up > 0.9, "pose {k}: the prior picks the upright plate (model z · up = {up:.2})");
+        let err = mssd(&object.points, &with.world_from_model, &truth, &symmetries) / object.diameter;
+        assert!(err < 0.1, "pose {k}: MSSD {:.1} % of the diameter", err * 100.0);
+        assert!(
+            with.confidence >= without.confidence - UPRIGHT_TIE_IOU - 1e-9,
+            "pose {k}: the prior only breaks ties ({} vs {})",
+            with.confidence,
+            without.confidence
+        );
+    }
 }

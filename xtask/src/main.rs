@@ -154,7 +154,18 @@ fn check(mut cmd: Command, what: &str) -> Result<(), String> {
 
 fn run_main_job(extra: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
-    cmd.args(["run", "--release", "--bin", "grasp-testbed", "--", "run", "scenarios/paper.toml", "--out", "out/paper"]);
+    cmd.args([
+        "run",
+        "--release",
+        "--bin",
+        "grasp-testbed",
+        "--",
+        "run",
+        "scenarios/paper.toml",
+        "--out",
+        "out/paper",
+        "--overwrite",
+    ]);
     cmd.args(extra);
     check(cmd, "the main job")
 }
