@@ -281,7 +281,7 @@ pub fn plot_report(report: &Report, records: &[TrialRecord], path: &Path) -> Res
             .label("logistic fit (Firth)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
     }
-    for b in report.bins.iter().filter(|b| b.trials > 0) {
+    for (k, b) in report.bins.iter().filter(|b| b.trials > 0).enumerate() {
         let hi = b.hi.unwrap_or(x_max / 100.0).min(x_max / 100.0);
         let centre = (b.lo + hi) / 2.0 * 100.0;
         chart
@@ -290,12 +290,16 @@ pub fn plot_report(report: &Report, records: &[TrialRecord], path: &Path) -> Res
                 BLACK.stroke_width(2),
             )))
             .map_err(|x| e(&x))?;
-        chart
+        let bar = chart
             .draw_series(std::iter::once(Rectangle::new(
                 [(b.lo * 100.0, b.rate.unwrap_or(0.0) - 0.004), (hi * 100.0, b.rate.unwrap_or(0.0) + 0.004)],
                 BLACK.filled(),
             )))
             .map_err(|x| e(&x))?;
+        if k == 0 {
+            bar.label("success per ADD-S bin, 95 % CI")
+                .legend(|(x, y)| Rectangle::new([(x, y - 1), (x + 20, y + 1)], BLACK.filled()));
+        }
     }
     chart
         .configure_series_labels()

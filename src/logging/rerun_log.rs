@@ -26,6 +26,7 @@ use crate::geometry::{Camera, Pose};
 use crate::grasp::trial::TraceStep;
 use crate::render::{Frame, seg};
 use crate::segmentation::Mask;
+use crate::sim::tactile::{COLS, ROWS};
 use crate::sim::{Scene, Sim};
 
 /// A rerun sink could not be opened or written.
@@ -108,9 +109,10 @@ impl RerunLog {
     pub fn observer(&self, trial: usize) -> Box<dyn TrialObserver> {
         Box::new(TrialLogger {
             rec: self.rec.clone(),
+            trial,
             prefix: format!("trials/{trial:04}"),
             steps: 0,
-            logged_geometry: false,
+            series: Series::default(),
         })
     }
 
@@ -151,18 +153,39 @@ impl RerunLog {
 
 struct TrialLogger {
     rec: rerun::RecordingStream,
+    trial: usize,
     prefix: String,
     steps: usize,
-    logged_geometry: bool,
+    series: Series,
+}
+
+/// Time series gathered during a trial and sent as columns when it ends: one chunk per entity
+/// instead of one log call per sample (thousands per trial).
+#[derive(Default)]
+struct Series {
+    /// Sample times of the poses, seconds.
+    pose_times: Vec<f64>,
+    /// Per robot body (entity name): translation and quaternion (xyzw) per pose sample.
+    bodies: BTreeMap<String, (Vec<[f32; 3]>, Vec<[f32; 4]>)>,
+    /// The object's true pose per pose sample.
+    object: (Vec<[f32; 3]>, Vec<[f32; 4]>),
+    /// Sample times of the control steps, seconds.
+    step_times: Vec<f64>,
+    /// Per pad: 6 × 14 pressures per step sample.
+    pads: Vec<Vec<Vec<f32>>>,
+    total_pressure: Vec<f64>,
+    finger_command: Vec<f64>,
+}
+
+fn parts(p: &Pose) -> ([f32; 3], [f32; 4]) {
+    let t = p.translation.vector;
+    let q = p.rotation;
+    ([t.x as f32, t.y as f32, t.z as f32], [q.i as f32, q.j as f32, q.k as f32, q.w as f32])
 }
 
 fn transform(p: &Pose) -> rerun::Transform3D {
-    let t = p.translation.vector;
-    let q = p.rotation;
-    rerun::Transform3D::from_translation_rotation(
-        [t.x as f32, t.y as f32, t.z as f32],
-        rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
-    )
+    let (t, q) = parts(p);
+    rerun::Transform3D::from_translation_rotation(t, rerun::Quaternion::from_xyzw(q))
 }
 
 fn points(ps: &[Point3<f64>]) -> Vec<[f32; 3]> {
@@ -171,7 +194,7 @@ fn points(ps: &[Point3<f64>]) -> Vec<[f32; 3]> {
 
 impl TrialLogger {
     fn at(&self, sim: &Sim) {
-        self.rec.set_time_sequence("trial", self.prefix[7..].parse::<i64>().unwrap_or(0));
+        self.rec.set_time_sequence("trial", self.trial as i64);
         self.rec.set_duration_secs("sim_time", sim.time());
     }
 
@@ -235,17 +258,68 @@ impl TrialLogger {
         }
     }
 
-    fn log_robot_pose(&self, sim: &Sim) {
+    fn sample_poses(&mut self, sim: &Sim) {
         let scene = sim.scene();
         let ranks = seg::robot_ranks(scene);
+        self.series.pose_times.push(sim.time());
         for (b, rank) in ranks.iter().enumerate() {
             if rank.is_none() {
                 continue;
             }
             let name = scene.model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_");
-            self.rec.log(self.path(&format!("robot/{name}")), &transform(&sim.body_pose(b))).ok();
+            let (t, q) = parts(&sim.body_pose(b));
+            let e = self.series.bodies.entry(name).or_default();
+            e.0.push(t);
+            e.1.push(q);
         }
-        self.rec.log(self.path("object/truth"), &transform(&sim.object_pose(0))).ok();
+        let (t, q) = parts(&sim.object_pose(0));
+        self.series.object.0.push(t);
+        self.series.object.1.push(q);
+    }
+
+    /// Sends the gathered series, one chunk per entity.
+    fn send_series(&mut self) -> Result<(), rerun::RecordingStreamError> {
+        let s = std::mem::take(&mut self.series);
+        let trial_col = |n: usize| rerun::TimeColumn::new_sequence("trial", std::iter::repeat_n(self.trial as i64, n));
+        let poses = |times: &[f64]| {
+            [rerun::TimeColumn::new_duration_secs("sim_time", times.iter().copied()), trial_col(times.len())]
+        };
+        let transforms = |(t, q): (Vec<[f32; 3]>, Vec<[f32; 4]>)| {
+            rerun::Transform3D::update_fields()
+                .with_many_translation(t)
+                .with_many_quaternion(q.into_iter().map(rerun::Quaternion::from_xyzw))
+                .columns_of_unit_batches()
+        };
+        for (name, series) in s.bodies {
+            self.rec.send_columns(self.path(&format!("robot/{name}")), poses(&s.pose_times), transforms(series)?)?;
+        }
+        self.rec.send_columns(self.path("object/truth"), poses(&s.pose_times), transforms(s.object)?)?;
+        let n = s.step_times.len();
+        if n == 0 {
+            return Ok(());
+        }
+        let steps = || poses(&s.step_times);
+        for (k, pad) in s.pads.into_iter().enumerate() {
+            let format = rerun::ImageFormat::from_color_model(
+                [COLS as u32, ROWS as u32],
+                rerun::ColorModel::L,
+                rerun::ChannelDatatype::F32,
+            );
+            let buffers: Vec<rerun::components::ImageBuffer> =
+                pad.iter().map(|v| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>().into()).collect();
+            let image = rerun::Image::update_fields()
+                .with_many_buffer(buffers)
+                .with_many_format(std::iter::repeat_n(format, n))
+                .columns_of_unit_batches()?;
+            self.rec.send_columns(self.path(&format!("tactile/pad_{k}")), steps(), image)?;
+        }
+        let total = rerun::Scalars::update_fields().with_scalars(s.total_pressure).columns_of_unit_batches()?;
+        self.rec.send_columns(self.path("tactile/total_pressure"), steps(), total)?;
+        let per_row = s.finger_command.len() / n;
+        let command =
+            rerun::Scalars::update_fields().with_scalars(s.finger_command).columns(std::iter::repeat_n(per_row, n))?;
+        self.rec.send_columns(self.path("fingers/command"), steps(), command)?;
+        Ok(())
     }
 }
 
@@ -256,10 +330,7 @@ impl TrialObserver for TrialLogger {
 
     fn begin(&mut self, _trial: usize, object: &str, sim: &Sim) {
         self.at(sim);
-        if !self.logged_geometry {
-            self.log_robot_geometry(sim.scene());
-            self.logged_geometry = true;
-        }
+        self.log_robot_geometry(sim.scene());
         let model = &sim.scene().spec.objects[0].0;
         self.rec
             .log_static(
@@ -287,12 +358,8 @@ impl TrialObserver for TrialLogger {
         self.rec.log(cam.as_str(), &pinhole).ok();
         if let Some(rgb) = &frame.rgb {
             let mut jpeg = Vec::new();
-            let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85).encode(
-                rgb,
-                w,
-                h,
-                image::ExtendedColorType::Rgb8,
-            );
+            let encoded =
+                jpeg_encoder::Encoder::new(&mut jpeg, 85).encode(rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb);
             if encoded.is_ok() {
                 self.rec
                     .log(
@@ -326,7 +393,7 @@ impl TrialObserver for TrialLogger {
 
     fn poses(&mut self, sim: &Sim, _truth: &Pose, believed: Option<&Pose>) {
         self.at(sim);
-        self.log_robot_pose(sim);
+        self.sample_poses(sim);
         if let Some(b) = believed {
             let model = &sim.scene().spec.objects[0].0;
             self.rec.log(self.path("object/estimate"), &transform(b)).ok();
@@ -346,24 +413,22 @@ impl TrialObserver for TrialLogger {
         if self.steps % STEP_STRIDE != 1 {
             return;
         }
-        self.at(sim);
-        self.log_robot_pose(sim);
+        self.sample_poses(sim);
+        let s = &mut self.series;
+        s.step_times.push(sim.time());
         let tactile = sim.tactile();
+        s.pads.resize_with(tactile.pressure.len(), Vec::new);
         for (k, pad) in tactile.pressure.iter().enumerate() {
-            let values: Vec<f32> = pad.iter().flatten().map(|&p| p as f32).collect();
-            let (rows, cols) = (pad.len() as u32, pad[0].len() as u32);
-            self.rec
-                .log(
-                    self.path(&format!("tactile/pad_{k}")),
-                    &rerun::Image::from_elements(&values, [cols, rows], rerun::ColorModel::L),
-                )
-                .ok();
+            s.pads[k].push(pad.iter().flatten().map(|&p| p as f32).collect());
         }
-        self.rec.log(self.path("tactile/total_pressure"), &rerun::Scalars::single(step.total_pressure_pa)).ok();
-        self.rec.log(self.path("fingers/command"), &rerun::Scalars::new(step.finger_command)).ok();
+        s.total_pressure.push(step.total_pressure_pa);
+        s.finger_command.extend(step.finger_command);
     }
 
     fn end(&mut self, record: &TrialRecord) {
+        if let Err(e) = self.send_series() {
+            eprintln!("warning: rerun: trial {}: {e}", record.trial);
+        }
         let text = format!(
             "# Trial {} — {}: {}\n\n- reason: {}\n- detail: {}\n- ADD-S / diameter: {}\n- height gained: {:.3} m\n- pads in contact: {}\n- friction {:.2}, mass scale {:.2}\n",
             record.trial,
