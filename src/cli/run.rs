@@ -209,7 +209,7 @@ fn run_point(
         }
         .map_err(RunError::from)
     };
-    let result = results::run_to_dir_with(scenario, models, opts, dir, existing, &on_record, &runner);
+    let result = results::run_to_dir_with(scenario, opts, dir, existing, &on_record, &runner);
     bar.finish_and_clear();
     let records = match result {
         Ok((records, dropped)) => {

@@ -372,7 +372,7 @@ pub fn run_to_dir(
     existing: Existing,
     on_record: &(dyn Fn(&TrialRecord) + Sync),
 ) -> Result<(Vec<TrialRecord>, Option<String>), RunError> {
-    run_to_dir_with(scenario, models, opts, dir, existing, on_record, &|trials, append| {
+    run_to_dir_with(scenario, opts, dir, existing, on_record, &|trials, append| {
         run_selected(scenario, models, opts, trials, append).map_err(RunError::from)
     })
 }
@@ -383,7 +383,6 @@ pub type TrialRunner<'a> = &'a dyn Fn(&[usize], &(dyn Fn(&TrialRecord) + Sync)) 
 /// [`run_to_dir`] with the trials run by `runner` (e.g. with rerun observers).
 pub fn run_to_dir_with(
     scenario: &Scenario,
-    _models: &Path,
     opts: &RunOptions,
     dir: &Path,
     existing: Existing,

@@ -173,8 +173,9 @@ fn run_on_current_pool(
         .zip(&needed)
         .map(|(o, &need)| need.then(|| setup::build_scene(scenario, vec![o], models).map(Arc::new)).transpose())
         .collect::<Result<_, _>>()?;
+    // Template sets load (or render) independently: in parallel, off the serial start-up.
     let estimators: Vec<Option<Estimator>> = scenes
-        .iter()
+        .par_iter()
         .map(|scene| {
             let scene = scene.as_ref()?;
             (opts.perception == PerceptionMode::Estimated).then(|| {

@@ -2,7 +2,8 @@
 //!
 //! Entity tree (`NNNN` = trial index, zero-padded):
 //! - `trials/NNNN/cam1`, `cam2`: the true camera (Transform3D + Pinhole, OpenCV axes), with
-//!   `rgb` (JPEG), `seg` (segmentation ids, see the root AnnotationContext) and `depth` (mm);
+//!   `rgb` (JPEG), `seg` (segmentation ids, see the root AnnotationContext), `mask` (the
+//!   segmenter's output the estimator saw, noise included) and `depth` (mm);
 //! - `trials/NNNN/object/truth` (green points, moving with the object), `object/estimate` (red
 //!   points at the pose the grasp used);
 //! - `trials/NNNN/robot/<body>`: each arm and hand link's visual primitives, moving over time;
@@ -343,7 +344,7 @@ impl TrialObserver for TrialLogger {
         self.rec.log_static(self.path("object/name"), &rerun::TextDocument::new(object.to_string())).ok();
     }
 
-    fn camera(&mut self, sim: &Sim, index: usize, camera: &Camera, frame: &Frame, _mask: Option<&Mask>) {
+    fn camera(&mut self, sim: &Sim, index: usize, camera: &Camera, frame: &Frame, mask: Option<&Mask>) {
         self.at(sim);
         let cam = self.path(&format!("cam{}", index + 1));
         let (w, h) = (frame.width as u32, frame.height as u32);
@@ -378,6 +379,19 @@ impl TrialObserver for TrialLogger {
                 ),
             )
             .ok();
+        // What the estimator was given: the segmenter's mask (with its noise), as object ids.
+        if let Some(m) = mask {
+            let ids: Vec<u8> = m.data.iter().map(|&on| if on { seg::object_id(0) as u8 } else { 0 }).collect();
+            self.rec
+                .log(
+                    format!("{cam}/mask"),
+                    &rerun::SegmentationImage::new(
+                        ids,
+                        rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U8),
+                    ),
+                )
+                .ok();
+        }
         let depth_mm: Vec<u16> = frame.depth.iter().map(|&d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
         self.rec
             .log(

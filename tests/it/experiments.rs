@@ -395,6 +395,7 @@ fn rrd_recording_holds_the_expected_entities() {
         "/trials/0000/cam1/rgb",
         "/trials/0000/cam1/seg",
         "/trials/0000/cam1/depth",
+        "/trials/0000/cam1/mask",
         "/trials/0000/cam2/depth",
         "/trials/0000/object/truth",
         "/trials/0000/object/truth/points",
