@@ -265,6 +265,7 @@ class Estimator:
         method: str = "refined",
         views: Optional[int] = None,
         cache: Union[None, bool, _PathLike] = None,
+        up: Optional[Tuple[float, float, float]] = None,
     ) -> None: ...
     def estimate(self, masks: Union[npt.ArrayLike, Sequence[npt.ArrayLike]], cameras: Union[Camera, Sequence[Camera]]) -> Estimate:
         """As `estimate()`, with this estimator."""
@@ -285,8 +286,10 @@ def estimate(
     method: str = "refined",
     views: Optional[int] = None,
     cache: Union[None, bool, _PathLike] = None,
+    up: Optional[Tuple[float, float, float]] = None,
 ) -> Estimate:
-    """6D pose from binary masks in one or two cameras (camera 1 first)."""
+    """6D pose from binary masks in one or two cameras (camera 1 first); `up`: the world
+    direction the model's +z is known to point, to settle silhouette-equivalent flips."""
 
 def run(
     scenario: Scenario,

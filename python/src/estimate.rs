@@ -23,7 +23,7 @@ use crate::errors::{EstimateError, SetupError, err, msg};
 use crate::scenario::PyScenario;
 use crate::sim::PyCamera;
 
-type EstimatorKey = (Method, usize, [u64; 9], u32, u32, Option<PathBuf>);
+type EstimatorKey = (Method, usize, [u64; 9], u32, u32, Option<PathBuf>, Option<[u64; 3]>);
 
 /// An object model for the estimator and the metrics: surface mesh, point cloud, diameter,
 /// symmetries. Build it with `Model.paper(name)`, `Model.from_scenario(scenario, name)`,
@@ -60,15 +60,21 @@ impl PyModel {
         method: Method,
         views: usize,
         cache: Option<PathBuf>,
+        up: Option<[f64; 3]>,
     ) -> PyResult<Arc<Estimator>> {
         let k: Vec<u64> = camera1.k.iter().map(|v| v.to_bits()).collect();
+        let up_bits = up.map(|u| u.map(f64::to_bits));
         let key: EstimatorKey =
-            (method, views, k.try_into().expect("3x3"), camera1.width, camera1.height, cache.clone());
+            (method, views, k.try_into().expect("3x3"), camera1.width, camera1.height, cache.clone(), up_bits);
         if let Some((_, e)) = self.estimators.lock().expect("estimator cache").iter().find(|(k, _)| *k == key) {
             return Ok(e.clone());
         }
-        let config =
-            EstimatorConfig { method, templates: TemplateParams { views, ..Default::default() }, ..Default::default() };
+        let config = EstimatorConfig {
+            method,
+            templates: TemplateParams { views, ..Default::default() },
+            up_prior: up.map(nalgebra::Vector3::from),
+            ..Default::default()
+        };
         let est = Arc::new(
             Estimator::new((*self.model).clone(), camera1, config, cache.as_deref())
                 .map_err(|e| err::<EstimateError>(&e))?,
@@ -366,9 +372,13 @@ fn run_estimate(est: &Estimator, masks: &[Mask], cameras: &[Camera]) -> PyResult
 /// `method` is "refined" (hypotheses, flips, 6-DoF contour refinement) or "paper" (the paper's
 /// method). Templates (`views` view-sphere samples) are built for camera 1's intrinsics on the
 /// first call and kept by the Model; `cache` is the template cache folder (None: the default,
-/// False: none). The GIL is released while estimating. Raises EstimateError on unusable input.
+/// False: none). `up`: the world direction the model's +z is known to point (an object standing
+/// as modelled on a table, e.g. (0, 0, 1)); with it, the refined method prefers the upright pose
+/// among poses whose silhouettes agree equally well (a plate and its upside-down twin). The GIL
+/// is released while estimating. Raises EstimateError on unusable input.
 #[pyfunction]
-#[pyo3(signature = (masks, cameras, model, method = "refined", views = None, cache = None))]
+#[pyo3(signature = (masks, cameras, model, method = "refined", views = None, cache = None, up = None))]
+#[allow(clippy::too_many_arguments)]
 pub fn estimate(
     py: Python<'_>,
     masks: &Bound<'_, PyAny>,
@@ -377,6 +387,7 @@ pub fn estimate(
     method: &str,
     views: Option<usize>,
     cache: Option<&Bound<'_, PyAny>>,
+    up: Option<[f64; 3]>,
 ) -> PyResult<PyEstimate> {
     let method = parse_method(method)?;
     let views = views.unwrap_or(TemplateParams::default().views);
@@ -385,7 +396,7 @@ pub fn estimate(
     let cameras = cameras_from_py(cameras)?;
     let cam1 = cameras.first().ok_or_else(|| msg::<EstimateError>("no camera given"))?;
     py.detach(|| {
-        let est = model.estimator(cam1, method, views, cache)?;
+        let est = model.estimator(cam1, method, views, cache, up)?;
         let inner = run_estimate(&est, &masks, &cameras)?;
         Ok(PyEstimate { inner, templates_cached: est.templates_cached })
     })
@@ -393,7 +404,7 @@ pub fn estimate(
 
 /// An estimator bound to one model, camera-1 intrinsics and method (its templates built once).
 ///
-/// `Estimator(model, camera, method="refined", views=200, cache=None)`; then
+/// `Estimator(model, camera, method="refined", views=200, cache=None, up=None)`; then
 /// `est.estimate(masks, cameras)`. `estimate()` does the same with an estimator kept by the Model.
 #[pyclass(name = "Estimator", module = "grasp_testbed", frozen)]
 pub struct PyEstimator {
@@ -403,7 +414,7 @@ pub struct PyEstimator {
 #[pymethods]
 impl PyEstimator {
     #[new]
-    #[pyo3(signature = (model, camera, method = "refined", views = None, cache = None))]
+    #[pyo3(signature = (model, camera, method = "refined", views = None, cache = None, up = None))]
     fn new(
         py: Python<'_>,
         model: &PyModel,
@@ -411,12 +422,13 @@ impl PyEstimator {
         method: &str,
         views: Option<usize>,
         cache: Option<&Bound<'_, PyAny>>,
+        up: Option<[f64; 3]>,
     ) -> PyResult<Self> {
         let method = parse_method(method)?;
         let views = views.unwrap_or(TemplateParams::default().views);
         let cache = cache_dir(cache)?;
         let cam = camera.inner.clone();
-        let inner = py.detach(|| model.estimator(&cam, method, views, cache))?;
+        let inner = py.detach(|| model.estimator(&cam, method, views, cache, up))?;
         Ok(PyEstimator { inner })
     }
 

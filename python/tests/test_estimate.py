@@ -72,3 +72,16 @@ def test_estimate_errors_are_exceptions(small_scenario):
     with pytest.raises(ValueError, match="method"):
         gt.estimate(np.zeros((h, w), bool), cam, sim.model, method="magic")
     assert issubclass(gt.EstimateError, gt.GraspTestbedError)
+
+
+def test_up_prior_settles_the_plates_flip():
+    from conftest import PAPER
+
+    sc = gt.Scenario.load(PAPER, {"objects": ["plate"], "trials_per_object": 1})
+    for seed in range(4):
+        sim = gt.Sim(sc, seed=seed, object="plate")
+        sim.reset()
+        masks = [sim.object_mask(c) for c in range(len(sim.cameras))]
+        est = gt.estimate(masks, sim.cameras, sim.model, up=(0.0, 0.0, 1.0))
+        assert est.pose[2, 2] > 0.9, f"seed {seed}: model z points {est.pose[:3, 2]}"
+        assert gt.mssd(sim.model, est.pose, sim.object_pose()) < 0.10 * sim.model.diameter

@@ -219,14 +219,19 @@ pub struct Estimator {
 
 impl Estimator {
     /// The refined hypothesis to return: the lowest contour cost, or with [`EstimatorConfig::up_prior`]
-    /// the most upright of those whose silhouettes agree as well as the best's.
-    fn choose(&self, cams: &[&Camera], obs: &[observe::Observation], refined: Vec<Candidate>) -> Option<Candidate> {
+    /// the most upright of those whose silhouettes agree as well as the best's. A best that is
+    /// not upright also has its half-turned twins refined, so its upright twin is weighed even
+    /// when no template hypothesis led there.
+    fn choose(&self, cams: &[&Camera], obs: &[observe::Observation], mut refined: Vec<Candidate>) -> Option<Candidate> {
         let by_cost = |a: &Candidate, b: &Candidate| a.cost.total_cmp(&b.cost).then(a.template.cmp(&b.template));
         let best = refined.iter().min_by(|a, b| by_cost(a, b))?.clone();
         let Some(up) = self.config.up_prior.and_then(|u| nalgebra::Unit::try_new(u, 1e-12)) else { return Some(best) };
+        let uprightness = |c: &Candidate| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&up);
+        if uprightness(&best) < 0.5 {
+            refined.extend(refine::refined_twins(self, cams, obs, &best));
+        }
         let iou = |c: &Candidate| 1.0 - refine::silhouette_cost(self, cams, obs, &c.world_from_model);
         let best_iou = iou(&best);
-        let uprightness = |c: &Candidate| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&up);
         refined
             .into_iter()
             .filter(|c| iou(c) >= best_iou - UPRIGHT_TIE_IOU)

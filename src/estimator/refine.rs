@@ -174,6 +174,20 @@ fn flips(est: &Estimator) -> Vec<UnitQuaternion<f64>> {
     out
 }
 
+/// `c` turned half a turn about each principal axis the symmetries do not cover, each refined:
+/// the twins an upright prior weighs against `c`.
+pub fn refined_twins(est: &Estimator, cams: &[&Camera], obs: &[Observation], c: &Candidate) -> Vec<Candidate> {
+    flips(est)
+        .iter()
+        .skip(1)
+        .map(|q| {
+            // Unscored: refinement keeps only what beats the start's cost.
+            let twin = Candidate { world_from_model: turned(est, &c.world_from_model, q), cost: f64::INFINITY, ..*c };
+            refine(est, cams, obs, &twin)
+        })
+        .collect()
+}
+
 /// Turns a pose by `q` about the model centre (in the model frame).
 fn turned(est: &Estimator, world_from_model: &Pose, q: &UnitQuaternion<f64>) -> Pose {
     let c = est.model.center.coords;
