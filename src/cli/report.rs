@@ -27,6 +27,10 @@ pub struct ReportArgs {
 pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
     let dirs = result_dirs(&args.dir)?;
     for dir in &dirs {
+        if dirs.len() > 1 && !dir.join(results::MANIFEST).exists() {
+            eprintln!("{}: not run yet, skipped", dir.display());
+            continue;
+        }
         let (report, dropped) = report_dir(dir)?;
         if let Some(d) = dropped {
             eprintln!("warning: {d}");

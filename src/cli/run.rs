@@ -140,10 +140,22 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
     if scenario.sweep.is_empty() {
         failed |= !run_point(&scenario, models, &opts, &dir, existing, log.as_ref(), &args)?;
     } else {
-        let mut index = Vec::new();
-        for point in &points {
-            let label = point.iter().map(Override::label).collect::<Vec<_>>().join(",");
-            let sub = dir.join(folder_name(&label));
+        // The index comes first, so `report DIR` finds the points of an interrupted sweep.
+        let labels: Vec<String> =
+            points.iter().map(|p| p.iter().map(Override::label).collect::<Vec<_>>().join(",")).collect();
+        let index: Vec<serde_json::Value> = points
+            .iter()
+            .zip(&labels)
+            .map(|(p, label)| {
+                serde_json::json!({"label": label, "dir": folder_name(label), "overrides": p.iter().map(Override::label).collect::<Vec<_>>()})
+            })
+            .collect();
+        let sweep = serde_json::json!({"scenario": scenario.name, "scenario_file": scenario.path, "points": index});
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", dir.display()))?;
+        results::write_atomic(&dir.join("sweep.json"), serde_json::to_string_pretty(&sweep)?.as_bytes())?;
+        for (k, (point, label)) in points.iter().zip(&labels).enumerate() {
+            let sub = dir.join(folder_name(label));
             let all: Vec<Override> = overrides.iter().cloned().chain(point.iter().cloned()).collect();
             let point_scenario = Scenario::load_with(&args.scenario, &all)?;
             eprintln!("sweep point {label} -> {}", sub.display());
@@ -151,14 +163,12 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
                 Existing::Resume if !sub.join(results::MANIFEST).exists() => Existing::Refuse,
                 m => m,
             };
-            index.push(serde_json::json!({"label": label, "dir": sub.file_name().map(|n| n.to_string_lossy().into_owned()), "overrides": point.iter().map(Override::label).collect::<Vec<_>>()}));
-            failed |= !run_point(&point_scenario, models, &opts, &sub, mode, log.as_ref(), &args)?;
+            let point_log = log.as_ref().map(|l| l.for_sweep_point(k, label));
+            failed |= !run_point(&point_scenario, models, &opts, &sub, mode, point_log.as_ref(), &args)?;
             if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
                 break;
             }
         }
-        let sweep = serde_json::json!({"scenario": scenario.name, "scenario_file": scenario.path, "points": index});
-        results::write_atomic(&dir.join("sweep.json"), serde_json::to_string_pretty(&sweep)?.as_bytes())?;
     }
     if let Some(log) = &log {
         log.flush()?;

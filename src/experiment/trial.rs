@@ -236,7 +236,17 @@ pub fn run_trial(
     let truth = sim.object_pose(0);
     record.true_pose = pose_to_rows(&truth);
     let believed = match perception {
-        PerceptionMode::Oracle => Some(truth),
+        PerceptionMode::Oracle => {
+            // Only for the observer: nothing here draws from the trial's random streams.
+            if observer.wants_rgb() {
+                for c in 0..sim.scene().cameras().len() {
+                    let cam = sim.camera(c);
+                    let frame = worker.renderer.render_with(sim, &cam, Outputs { rgb: true });
+                    observer.camera(sim, c, &cam, &frame, None);
+                }
+            }
+            Some(truth)
+        }
         PerceptionMode::Estimated => {
             let t = Instant::now();
             let n = scenario.perception.cameras.min(sim.scene().cameras().len());

@@ -53,6 +53,8 @@ pub struct RerunLog {
     rec: rerun::RecordingStream,
     totals: Arc<Mutex<Totals>>,
     objects: Vec<String>,
+    /// Entity path prefix: empty, or `sweep/NN/` for a sweep's grid point.
+    prefix: String,
 }
 
 impl RerunLog {
@@ -76,7 +78,7 @@ impl RerunLog {
     }
 
     fn with(rec: rerun::RecordingStream, objects: &[String]) -> RerunLog {
-        let log = RerunLog { rec, totals: Default::default(), objects: objects.to_vec() };
+        let log = RerunLog { rec, totals: Default::default(), objects: objects.to_vec(), prefix: String::new() };
         log.log_context();
         log
     }
@@ -106,12 +108,21 @@ impl RerunLog {
             .ok();
     }
 
+    /// The same recording for grid point `index` of a sweep: its trials and totals under
+    /// `sweep/NN/` (its `key=value` label in `sweep/NN/point`), so points with the same trial
+    /// indices do not overwrite each other.
+    pub fn for_sweep_point(&self, index: usize, label: &str) -> RerunLog {
+        let prefix = format!("sweep/{index:02}/");
+        self.rec.log_static(format!("{prefix}point"), &rerun::TextDocument::new(label.to_string())).ok();
+        RerunLog { prefix, totals: Default::default(), ..self.clone() }
+    }
+
     /// An observer logging trial `trial`.
     pub fn observer(&self, trial: usize) -> Box<dyn TrialObserver> {
         Box::new(TrialLogger {
             rec: self.rec.clone(),
             trial,
-            prefix: format!("trials/{trial:04}"),
+            prefix: format!("{}trials/{trial:04}", self.prefix),
             steps: 0,
             series: Series::default(),
         })
@@ -133,7 +144,7 @@ impl RerunLog {
             .map(|o| t.per_object.get(o).map_or(0.0, |&(n, s)| s as f64 / n.max(1) as f64))
             .collect();
         self.rec.set_time_sequence("trials_done", done as i64);
-        self.rec.log("summary/success_rate", &rerun::BarChart::new(rates)).ok();
+        self.rec.log(format!("{}summary/success_rate", self.prefix), &rerun::BarChart::new(rates)).ok();
         let points: Vec<[f32; 2]> = t.adds.iter().map(|&(a, s)| [a as f32, s as u8 as f32]).collect();
         let colors: Vec<rerun::Color> = t
             .adds
@@ -141,7 +152,10 @@ impl RerunLog {
             .map(|&(_, s)| if s { rerun::Color::from_rgb(40, 200, 90) } else { rerun::Color::from_rgb(220, 50, 40) })
             .collect();
         self.rec
-            .log("summary/adds_vs_outcome", &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004]))
+            .log(
+                format!("{}summary/adds_vs_outcome", self.prefix),
+                &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004]),
+            )
             .ok();
         self.rec.reset_time();
     }

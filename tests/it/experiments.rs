@@ -246,8 +246,16 @@ fn sweep_runs_each_point_and_report_reads_them() {
     )
     .unwrap();
     let out_dir = tmp.path().join("out");
-    let out = run_cmd(&path, &["--out", out_dir.to_str().unwrap()]).output().unwrap();
+    let rrd = tmp.path().join("sweep.rrd");
+    let out = run_cmd(&path, &["--out", out_dir.to_str().unwrap(), "--rrd", rrd.to_str().unwrap()]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let entities = grasp_testbed::logging::entity_paths(&rrd).unwrap();
+    for point in ["00", "01"] {
+        for leaf in ["point", "trials/0000/outcome", "trials/0000/cam1/rgb", "summary/success_rate"] {
+            let p = format!("/sweep/{point}/{leaf}");
+            assert!(entities.contains(&p), "{p} missing from {entities:?}");
+        }
+    }
     let index: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("sweep.json")).unwrap()).unwrap();
     let points = index["points"].as_array().unwrap();
@@ -389,6 +397,10 @@ fn rrd_recording_holds_the_expected_entities() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Watching changes nothing: the same records without a recording.
+    let plain = cli().arg("run").arg(&path).args(["--quiet", "--out"]).arg(tmp.path().join("plain")).output().unwrap();
+    assert!(plain.status.success());
+    assert_same_records(&stable_lines(&tmp.path().join("out")), &stable_lines(&tmp.path().join("plain")));
     let paths = grasp_testbed::logging::entity_paths(&rrd).unwrap();
     for p in [
         "/trials/0000/cam1",
