@@ -232,7 +232,9 @@ impl TemplateSet {
             }
             let signature: Vec<f64> =
                 (0..samples).map(|_| r.f64()).collect::<Option<_>>().ok_or_else(|| bad("truncated"))?;
-            let rotation = UnitQuaternion::from_quaternion(Quaternion::new(f[2], f[3], f[4], f[5]));
+            // Stored as built (unit); renormalising would move the last bits, and a cached run
+            // must equal a fresh one bit for bit.
+            let rotation = UnitQuaternion::new_unchecked(Quaternion::new(f[2], f[3], f[4], f[5]));
             templates.push(Template {
                 view: ViewSample { theta1: f[0], theta2: f[1], rotation },
                 area: f[6],

@@ -225,7 +225,9 @@ fn templates_are_cached_and_a_corrupt_cache_is_rebuilt() {
     for (a, b) in first.templates.templates.iter().zip(&second.templates.templates) {
         assert_eq!(a.signature, b.signature);
         assert_eq!(a.area, b.area);
-        assert!(a.view.rotation.angle_to(&b.view.rotation) < 1e-12);
+        assert_eq!((a.centroid_offset, a.spread), (b.centroid_offset, b.spread));
+        // Bit for bit: a cached run must give the same poses as a fresh one.
+        assert_eq!(a.view.rotation.coords, b.view.rotation.coords);
     }
     let file = std::fs::read_dir(dir.path()).unwrap().next().unwrap().unwrap().path();
     let len = std::fs::metadata(&file).unwrap().len();
