@@ -136,9 +136,9 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         (None, None) => None,
     };
     let points = scenario.sweep_points();
-    let mut failed = false;
+    let mut interrupted = false;
     if scenario.sweep.is_empty() {
-        failed |= !run_point(&scenario, models, &opts, &dir, existing, log.as_ref(), &args)?;
+        interrupted |= !run_point(&scenario, models, &opts, &dir, existing, log.as_ref(), &args)?;
     } else {
         // The index comes first, so `report DIR` finds the points of an interrupted sweep.
         let labels: Vec<String> =
@@ -164,7 +164,7 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
                 m => m,
             };
             let point_log = log.as_ref().map(|l| l.for_sweep_point(k, label));
-            failed |= !run_point(&point_scenario, models, &opts, &sub, mode, point_log.as_ref(), &args)?;
+            interrupted |= !run_point(&point_scenario, models, &opts, &sub, mode, point_log.as_ref(), &args)?;
             if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
                 break;
             }
@@ -176,7 +176,7 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
             eprintln!("wrote {} (open it with `rerun {}`)", path.display(), path.display());
         }
     }
-    Ok(if failed { ExitCode::from(130) } else { ExitCode::SUCCESS })
+    Ok(if interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS })
 }
 
 /// A folder name for a sweep point label.

@@ -124,6 +124,7 @@ impl RerunLog {
             trial,
             prefix: format!("{}trials/{trial:04}", self.prefix),
             steps: 0,
+            bodies: Vec::new(),
             series: Series::default(),
         })
     }
@@ -171,7 +172,19 @@ struct TrialLogger {
     trial: usize,
     prefix: String,
     steps: usize,
+    /// The robot's bodies (id, entity name), resolved once per trial, not per sample.
+    bodies: Vec<(usize, String)>,
     series: Series,
+}
+
+/// Every body of the robot's tree, with its entity name.
+fn robot_bodies(scene: &Scene) -> Vec<(usize, String)> {
+    seg::robot_ranks(scene)
+        .iter()
+        .enumerate()
+        .filter(|(_, rank)| rank.is_some())
+        .map(|(b, _)| (b, scene.model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_")))
+        .collect()
 }
 
 /// Time series gathered during a trial and sent as columns when it ends: one chunk per entity
@@ -180,8 +193,9 @@ struct TrialLogger {
 struct Series {
     /// Sample times of the poses, seconds.
     pose_times: Vec<f64>,
-    /// Per robot body (entity name): translation and quaternion (xyzw) per pose sample.
-    bodies: BTreeMap<String, (Vec<[f32; 3]>, Vec<[f32; 4]>)>,
+    /// Per robot body (in `TrialLogger::bodies` order): translation and quaternion (xyzw) per
+    /// pose sample.
+    bodies: Vec<(Vec<[f32; 3]>, Vec<[f32; 4]>)>,
     /// The object's true pose per pose sample.
     object: (Vec<[f32; 3]>, Vec<[f32; 4]>),
     /// Sample times of the control steps, seconds.
@@ -220,15 +234,13 @@ impl TrialLogger {
     /// Each robot body's visual primitives in its own frame (static).
     fn log_robot_geometry(&mut self, scene: &Scene) {
         let m = &scene.model;
-        let ranks = seg::robot_ranks(scene);
         let (types, sizes, bodies, groups) = (m.geom_type(), m.geom_size(), m.geom_bodyid(), m.geom_group());
         let (gpos, gquat, rgba) = (m.geom_pos(), m.geom_quat(), m.geom_rgba());
         for g in 0..m.ffi().ngeom as usize {
             let b = bodies[g] as usize;
-            if ranks[b].is_none() || groups[g] != 2 {
+            let Some((_, name)) = self.bodies.iter().find(|(id, _)| *id == b).filter(|_| groups[g] == 2) else {
                 continue;
-            }
-            let name = m.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_");
+            };
             let s = sizes[g].map(|v| v as f32);
             let q = gquat[g];
             let local = Pose::from_parts(
@@ -274,18 +286,12 @@ impl TrialLogger {
     }
 
     fn sample_poses(&mut self, sim: &Sim) {
-        let scene = sim.scene();
-        let ranks = seg::robot_ranks(scene);
         self.series.pose_times.push(sim.time());
-        for (b, rank) in ranks.iter().enumerate() {
-            if rank.is_none() {
-                continue;
-            }
-            let name = scene.model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_");
-            let (t, q) = parts(&sim.body_pose(b));
-            let e = self.series.bodies.entry(name).or_default();
-            e.0.push(t);
-            e.1.push(q);
+        self.series.bodies.resize_with(self.bodies.len(), Default::default);
+        for ((b, _), series) in self.bodies.iter().zip(&mut self.series.bodies) {
+            let (t, q) = parts(&sim.body_pose(*b));
+            series.0.push(t);
+            series.1.push(q);
         }
         let (t, q) = parts(&sim.object_pose(0));
         self.series.object.0.push(t);
@@ -305,7 +311,7 @@ impl TrialLogger {
                 .with_many_quaternion(q.into_iter().map(rerun::Quaternion::from_xyzw))
                 .columns_of_unit_batches()
         };
-        for (name, series) in s.bodies {
+        for ((_, name), series) in self.bodies.iter().zip(s.bodies) {
             self.rec.send_columns(self.path(&format!("robot/{name}")), poses(&s.pose_times), transforms(series)?)?;
         }
         self.rec.send_columns(self.path("object/truth"), poses(&s.pose_times), transforms(s.object)?)?;
@@ -345,6 +351,7 @@ impl TrialObserver for TrialLogger {
 
     fn begin(&mut self, _trial: usize, object: &str, sim: &Sim) {
         self.at(sim);
+        self.bodies = robot_bodies(sim.scene());
         self.log_robot_geometry(sim.scene());
         let model = &sim.scene().spec.objects[0].0;
         self.rec
