@@ -7,14 +7,15 @@
 #![warn(missing_docs)]
 
 pub mod bop;
-pub mod cli;
 pub mod estimator;
 pub mod experiment;
 pub mod geometry;
 pub mod grasp;
+#[cfg(feature = "rerun")]
 pub mod logging;
 pub mod metrics;
 pub mod models;
+pub mod names;
 pub mod render;
 pub mod segmentation;
 pub mod sim;

@@ -201,7 +201,7 @@ impl PySim {
             let scene = Arc::new(setup::build_scene(&one, objects, &models).map_err(|e| err::<SetupError>(&e))?);
             // The scene's copy (mass scaled), exactly what a trial places.
             let model = scene.spec.objects[0].0.clone();
-            let renderer = SceneRenderer::new(&scene);
+            let renderer = scene.renderer();
             let sim = Sim::new(scene.clone());
             Ok((scene, SimInner { sim, renderer, model, scenario, seed }))
         })?;

@@ -7,10 +7,10 @@ use std::time::Instant;
 
 use clap::{Args, ValueEnum};
 
-use crate::experiment::run::on_threads;
-use crate::experiment::{Scenario, setup};
-use crate::geometry::Pose;
-use crate::sim::{Scene, Sim};
+use grasp_testbed::experiment::run::on_threads;
+use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::geometry::Pose;
+use grasp_testbed::sim::{Physics, Scene, Sim};
 
 /// Benchmarks. Figures depend on the machine; compare ratios within one run.
 ///
@@ -66,8 +66,8 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
 /// Whole runs (estimated perception): trials per minute on 1 and 2 threads, without and with
 /// `--rrd`. Templates are built (and cached) before timing.
 fn bench_run(scenario: &Scenario, models: &Path, trials: usize) -> anyhow::Result<()> {
-    use crate::experiment::run::{RunOptions, run_observed, run_selected};
-    use crate::logging::RerunLog;
+    use grasp_testbed::experiment::run::{RunOptions, run_observed, run_selected};
+    use grasp_testbed::logging::RerunLog;
     let cache = std::env::temp_dir().join("grasp-testbed-bench-templates");
     let opts = |threads| RunOptions {
         trials_per_object: Some(trials),
@@ -89,7 +89,9 @@ fn bench_run(scenario: &Scenario, models: &Path, trials: usize) -> anyhow::Resul
                 let objects: Vec<String> = scenario.objects.iter().map(|o| o.name.clone()).collect();
                 let log = RerunLog::save(&rrd, &objects)?;
                 run_observed(scenario, models, &opts(threads), &all, &|t| log.observer(t), &|r| log.finished(r))?;
-                log.flush()?;
+                for warning in log.flush()? {
+                    eprintln!("warning: {warning}");
+                }
             } else {
                 run_selected(scenario, models, &opts(threads), &all, &|_| {})?;
             }
@@ -178,7 +180,7 @@ pub fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
-    use crate::render::{Outputs, SceneRenderer};
+    use grasp_testbed::render::Outputs;
     let objects = setup::build_objects(scenario)?;
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!("bench render: full scene (table, arm, hand, one object), median of 30 frames, {cpus} cores available");
@@ -197,7 +199,7 @@ fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
         let mut sim = Sim::new(scene.clone());
         sim.set_object_pose(0, &resting_pose(&scene));
         sim.forward();
-        let renderer = SceneRenderer::new(&scene);
+        let renderer = scene.renderer();
         for cam in 0..scene.cameras().len() {
             let mut row = Vec::new();
             for rgb in [false, true] {
@@ -224,9 +226,9 @@ fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
 }
 
 fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
-    use crate::estimator::{CameraView, Estimator, EstimatorConfig, EstimatorModel, Method};
-    use crate::experiment::evaluate::synthetic_samples;
-    use crate::segmentation::NoiseModel;
+    use grasp_testbed::estimator::{CameraView, Estimator, EstimatorConfig, EstimatorModel, Method};
+    use grasp_testbed::experiment::evaluate::synthetic_samples;
+    use grasp_testbed::segmentation::NoiseModel;
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let scene = Arc::new(setup::build_scene(scenario, setup::build_objects(scenario)?, models)?);
     let samples = synthetic_samples(&scene, 10, 7, &NoiseModel::perfect()).map_err(anyhow::Error::msg)?;

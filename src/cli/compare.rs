@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use crate::experiment::compare::{CompareOptions, compare_dirs, format_comparison};
+use grasp_testbed::experiment::compare::{CompareOptions, compare_dirs, format_comparison};
 
 /// The regression gate: per-object success and ADD-S changes between two results folders,
 /// with 95 % intervals. Exits 0 when nothing is significantly worse, 1 on a regression (a

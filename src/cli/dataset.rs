@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use clap::Args;
 
-use crate::experiment::dataset::{PoseMode, write_dataset};
-use crate::experiment::{Scenario, setup};
+use grasp_testbed::experiment::dataset::{PoseMode, write_dataset};
+use grasp_testbed::experiment::{Scenario, setup};
 
 /// Write a BOP-format dataset of the scenario's objects seen by both cameras.
 ///
@@ -27,7 +27,7 @@ pub struct DatasetArgs {
     #[arg(long, default_value_t = 20)]
     pub scenes: usize,
     /// How poses are drawn.
-    #[arg(long, value_enum, default_value = "free")]
+    #[arg(long, default_value = "free", value_parser = super::named::<PoseMode>())]
     pub pose_mode: PoseMode,
     /// Seed.
     #[arg(long, default_value_t = 0)]

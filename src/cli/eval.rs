@@ -7,10 +7,10 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::Args;
 
-use crate::estimator::{EstimatorConfig, Method, TemplateParams};
-use crate::experiment::evaluate::{self, EstimatorPool, Report};
-use crate::experiment::{Scenario, setup};
-use crate::segmentation::NoiseModel;
+use grasp_testbed::estimator::{EstimatorConfig, Method, TemplateParams};
+use grasp_testbed::experiment::evaluate::{self, EstimatorPool, Report};
+use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::segmentation::NoiseModel;
 
 /// Evaluate the pose estimator on a BOP-format dataset or on the paper's synthetic protocol.
 ///
@@ -41,7 +41,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub cameras: u8,
     /// Estimation method.
-    #[arg(long, value_enum, default_value = "refined")]
+    #[arg(long, default_value = "refined", value_parser = super::named::<Method>())]
     pub method: Method,
     /// Segmentation noise: perfect or realistic (about 2 px of boundary error).
     #[arg(long, default_value = "perfect")]
@@ -103,7 +103,7 @@ pub fn run(args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
     let results = evaluate::evaluate(&samples, &objects, &pool, args.cameras as usize);
     let report = evaluate::summarize(&results, &objects);
     if let Some(path) = &args.results {
-        crate::bop::save_results_csv(path, &evaluate::result_rows(&results))?;
+        grasp_testbed::bop::save_results_csv(path, &evaluate::result_rows(&results))?;
         eprintln!("wrote {}", path.display());
     }
     if args.per_image {
@@ -146,7 +146,7 @@ fn print_table(r: &Report, args: &EvalArgs) {
         "{:<10} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>7}",
         "object", "n", "ADD-S mm", "<10%D", "<15%D", "<20%D", "MSSD<10%", "te mm", "re °", "refused"
     );
-    let row = |name: &str, s: &crate::experiment::evaluate::ObjectSummary| {
+    let row = |name: &str, s: &grasp_testbed::experiment::evaluate::ObjectSummary| {
         println!(
             "{:<10} {:>5} {:>9.1} ± {:>6.1} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>8.1} {:>8.2} {:>7}",
             name,

@@ -47,9 +47,17 @@ pub enum Command {
     Bench(bench::BenchArgs),
 }
 
+/// A clap parser for a library choice enum: its names as the possible values (shown in
+/// `--help`), parsed with the library's own mapping.
+pub fn named<T: grasp_testbed::names::Named + Send + Sync>() -> impl clap::builder::TypedValueParser<Value = T> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(T::names())
+        .map(|s| T::from_name(&s).expect("clap accepted only the listed names"))
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
-    let models = cli.models.unwrap_or_else(crate::sim::compose::default_models_dir);
+    let models = cli.models.unwrap_or_else(grasp_testbed::sim::spec::default_models_dir);
     match cli.command {
         Command::Scene(a) => scene::run(a, &models),
         Command::Render(a) => render::run(a, &models),

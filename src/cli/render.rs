@@ -8,12 +8,12 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
-use crate::experiment::dataset::image_rng;
-use crate::experiment::placement::table_pose;
-use crate::experiment::{Scenario, setup};
-use crate::geometry::pose::pose_to_rows;
-use crate::render::{Outputs, SceneRenderer, io, seg};
-use crate::sim::Sim;
+use grasp_testbed::experiment::dataset::image_rng;
+use grasp_testbed::experiment::placement::separated_table_poses;
+use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::geometry::pose::pose_to_rows;
+use grasp_testbed::render::{Outputs, io, seg};
+use grasp_testbed::sim::{Physics, Sim};
 
 /// Render both cameras of a scenario's scene: objects placed as a trial would, then settled.
 ///
@@ -60,24 +60,13 @@ pub fn run(args: RenderArgs, models: &Path) -> anyhow::Result<ExitCode> {
     let scene = Arc::new(setup::build_scene(&scenario, objects, models)?);
     let mut sim = Sim::new(scene.clone());
     let mut rng = image_rng(args.seed, 0);
-    let mut placed: Vec<(f64, f64, f64)> = Vec::new();
-    for (i, (obj, _)) in scene.spec.objects.iter().enumerate() {
-        // Keep objects apart: resample until the footprint circles do not overlap.
-        let radius = 0.5 * obj.diameter.min(0.25);
-        let mut pose = table_pose(obj, &scenario.placement, &mut rng);
-        for _ in 0..200 {
-            let t = pose.translation.vector;
-            if placed.iter().all(|&(x, y, r)| ((t.x - x).powi(2) + (t.y - y).powi(2)).sqrt() > r + radius) {
-                break;
-            }
-            pose = table_pose(obj, &scenario.placement, &mut rng);
-        }
-        placed.push((pose.translation.x, pose.translation.y, radius));
-        sim.set_object_pose(i, &pose);
+    let models: Vec<_> = scene.spec.objects.iter().map(|(o, _)| o).collect();
+    for (i, pose) in separated_table_poses(&models, &scenario.placement, &mut rng).iter().enumerate() {
+        sim.set_object_pose(i, pose);
     }
     sim.forward();
     sim.settle(scenario.placement.settle_s, 2e-3)?;
-    let renderer = SceneRenderer::new(&scene);
+    let renderer = scene.renderer();
     let mut cams = Vec::new();
     for c in 0..scene.cameras().len() {
         let cam = renderer.camera(&sim, c)?;

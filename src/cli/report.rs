@@ -5,8 +5,8 @@ use std::process::ExitCode;
 
 use clap::Args;
 
-use crate::experiment::report::{REPORT_JSON, REPORT_PNG, format_report, report_dir};
-use crate::experiment::results;
+use grasp_testbed::experiment::report::{REPORT_JSON, REPORT_PNG, format_report, report_dir};
+use grasp_testbed::experiment::results;
 
 /// Pose accuracy against grasp outcome for a results folder: success per object and by
 /// ADD-S / diameter, a logistic fit with the error at which success drops to 50 %, and the

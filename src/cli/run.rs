@@ -8,14 +8,14 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::experiment::Scenario;
-use crate::experiment::results::{self, Existing, RunError};
-use crate::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run_observed, run_selected, summarize};
-use crate::experiment::scenario::Override;
-use crate::experiment::trial::{PerceptionMode, TrialRecord};
-use crate::grasp::config::{GraspConfig, OrientationMode};
-use crate::grasp::hand::FingerSet;
-use crate::logging::RerunLog;
+use grasp_testbed::experiment::Scenario;
+use grasp_testbed::experiment::results::{self, Existing, RunError};
+use grasp_testbed::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run_observed, run_selected, summarize};
+use grasp_testbed::experiment::scenario::Override;
+use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
+use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
+use grasp_testbed::grasp::hand::FingerSet;
+use grasp_testbed::logging::RerunLog;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
 ///
@@ -35,17 +35,17 @@ pub struct RunArgs {
     #[arg(long)]
     pub trials: Option<usize>,
     /// Where the grasp's object pose comes from.
-    #[arg(long, value_enum, default_value = "estimated")]
+    #[arg(long, default_value = "estimated", value_parser = super::named::<PerceptionMode>())]
     pub perception: PerceptionMode,
     /// Seed (default: the scenario's).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Hand orientation: from the estimated pose, or fixed (the paper's).
-    #[arg(long, value_enum, default_value = "estimated")]
-    pub orientation: OrientationArg,
+    #[arg(long, default_value = "estimated", value_parser = super::named::<OrientationMode>())]
+    pub orientation: OrientationMode,
     /// Fingers that close.
-    #[arg(long, value_enum, default_value = "two")]
-    pub fingers: FingersArg,
+    #[arg(long, default_value = "two", value_parser = super::named::<FingerSet>())]
+    pub fingers: FingerSet,
     /// Output folder.
     #[arg(long, default_value = "out/run", conflicts_with = "resume")]
     pub out: PathBuf,
@@ -75,24 +75,6 @@ pub struct RunArgs {
     pub quiet: bool,
 }
 
-/// Hand orientation mode.
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
-pub enum OrientationArg {
-    /// From the estimated pose.
-    Estimated,
-    /// Fixed, palm parallel to the table (the paper).
-    Fixed,
-}
-
-/// Fingers that close.
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
-pub enum FingersArg {
-    /// Fingers 1 and 2 pinch (the paper).
-    Two,
-    /// All three.
-    Three,
-}
-
 /// Runs the subcommand.
 pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
     let overrides: Vec<Override> = args
@@ -103,14 +85,8 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         .map_err(|e| anyhow::anyhow!("--set {e}"))?;
     let scenario = Scenario::load_with(&args.scenario, &overrides)?;
     let grasp = GraspConfig {
-        orientation: match args.orientation {
-            OrientationArg::Estimated => OrientationMode::Estimated,
-            OrientationArg::Fixed => OrientationMode::Fixed,
-        },
-        fingers: match args.fingers {
-            FingersArg::Two => FingerSet::Two,
-            FingersArg::Three => FingerSet::Three,
-        },
+        orientation: args.orientation,
+        fingers: args.fingers,
         ..Default::default()
     };
     let stop = Arc::new(AtomicBool::new(false));
@@ -171,7 +147,9 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(log) = &log {
-        log.flush()?;
+        for warning in log.flush()? {
+            eprintln!("warning: {warning}");
+        }
         if let Some(path) = &args.rrd {
             eprintln!("wrote {} (open it with `rerun {}`)", path.display(), path.display());
         }

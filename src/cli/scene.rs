@@ -7,10 +7,10 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
-use crate::experiment::{Scenario, setup};
-use crate::geometry::pose::pose_to_rows;
-use crate::sim::tactile::{COLS, PAD_COUNT, ROWS};
-use crate::sim::{Scene, Sim};
+use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::geometry::pose::pose_to_rows;
+use grasp_testbed::sim::tactile::{COLS, PAD_COUNT, ROWS};
+use grasp_testbed::sim::{Physics, Scene, Sim};
 
 /// Summarise a scenario's scene.
 ///
@@ -37,7 +37,7 @@ pub fn load_scene(scenario: &Path, models: &Path) -> anyhow::Result<(Scenario, S
     let objects = setup::build_objects(&scenario)?;
     for o in &objects {
         for note in &o.repairs {
-            eprintln!("warning: object '{}' ({}): {note}", o.name, o.origin);
+            eprintln!("warning: object '{}' ({}): {note}", o.name, o.origin());
         }
     }
     let scene = setup::build_scene(&scenario, objects, models)?;
@@ -65,7 +65,7 @@ pub fn summary(scene: &Scene) -> serde_json::Value {
         .map(|o| {
             json!({
                 "name": o.name,
-                "origin": o.origin,
+                "origin": o.origin(),
                 "mass": o.mass,
                 "diameter": o.diameter,
                 "symmetry": o.symmetries.label(),
@@ -123,7 +123,7 @@ pub fn run(args: SceneArgs, models: &Path) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(out) = &args.save_xml {
-        let spec = crate::sim::compose::build_spec(&scene.spec)?;
+        let spec = grasp_testbed::sim::compose::build_spec(&scene.spec)?;
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         }
@@ -133,7 +133,7 @@ pub fn run(args: SceneArgs, models: &Path) -> anyhow::Result<ExitCode> {
         eprintln!("wrote {}", out.display());
     }
     if let Some(out) = &args.save_urdf {
-        crate::sim::urdf::write(&scene, out).map_err(anyhow::Error::msg)?;
+        grasp_testbed::sim::urdf::write(&scene, out).map_err(anyhow::Error::msg)?;
         eprintln!("wrote {}", out.display());
     }
     Ok(ExitCode::SUCCESS)

@@ -33,7 +33,7 @@ use crate::geometry::{Camera, Pose};
 use crate::segmentation::Mask;
 
 /// Which method estimates the pose.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// The paper, faithfully: best template in camera 1; with camera 2, its cost decides.
@@ -41,6 +41,8 @@ pub enum Method {
     /// Hypotheses with flips, silhouette scoring in all cameras, 6-DoF contour refinement.
     Refined,
 }
+
+crate::names::named_enum!(Method, "method", { Method::Paper => "paper", Method::Refined => "refined" });
 
 /// Estimator settings.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -4,8 +4,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -13,11 +11,11 @@ use super::placement::{free_pose, table_pose};
 use super::scenario::Scenario;
 use crate::bop::{self, GtInfo, GtPose, ModelInfo, SceneCamera};
 use crate::render::raster::Frame;
-use crate::render::{Outputs, SceneRenderer, io, seg};
-use crate::sim::{Scene, Sim, SimError};
+use crate::render::{Outputs, io, seg};
+use crate::sim::{Physics, Scene, SceneRenderer, Sim, SimError};
 
 /// How object poses are drawn.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PoseMode {
     /// Uniformly random orientation, anywhere in both views, not touching the table (the
@@ -26,6 +24,8 @@ pub enum PoseMode {
     /// Resting on the table after physics settles it (the grasp trials' start).
     Table,
 }
+
+crate::names::named_enum!(PoseMode, "pose mode", { PoseMode::Free => "free", PoseMode::Table => "table" });
 
 /// Errors writing a dataset.
 #[derive(Debug, thiserror::Error)]
@@ -64,12 +64,7 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> DatasetError {
     DatasetError::Io { path: path.into(), reason: e.to_string() }
 }
 
-/// The random stream of image `im_id` of a dataset with `seed` (independent of threads).
-pub fn image_rng(seed: u64, im_id: u32) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(im_id as u64 + 1);
-    rng
-}
+pub use super::streams::image_rng;
 
 /// What one image produced, per camera.
 struct ImageRecord {
@@ -117,7 +112,7 @@ pub fn write_dataset(
         models_info.insert(id, ModelInfo::of(obj));
     }
     bop::save_json(&out.join("models/models_info.json"), &models_info)?;
-    let renderer = SceneRenderer::new(&scene);
+    let renderer = scene.renderer();
     let n_objects = scene.spec.objects.len();
     let jobs: Vec<(u32, usize)> = (0..n_objects)
         .flat_map(|o| (0..scenes_per_object).map(move |s| ((o * scenes_per_object + s) as u32, o)))

@@ -17,9 +17,9 @@ use crate::geometry::{Camera, Pose, TriMesh};
 use crate::metrics::pose_error::{NearestNeighbours, add, adds, mspd, mssd, rotation_error, translation_error};
 use crate::metrics::summary::{Stats, success_rate};
 use crate::models::{ObjectModel, Symmetries};
-use crate::render::{Outputs, SceneRenderer, seg};
-use crate::segmentation::{GroundTruthSegmenter, Mask, NoiseModel, Segmenter};
-use crate::sim::{Scene, Sim};
+use crate::render::Outputs;
+use crate::segmentation::{FrameInput, GroundTruthSegmenter, Mask, NoiseModel, Segmenter};
+use crate::sim::{Physics, Scene, Sim};
 
 /// One image to estimate: ground truth and the masks of each camera (camera 1 first).
 pub struct Sample {
@@ -278,7 +278,7 @@ pub fn synthetic_samples(
     seed: u64,
     noise: &NoiseModel,
 ) -> Result<Vec<Sample>, String> {
-    let renderer = SceneRenderer::new(scene);
+    let renderer = scene.renderer();
     let n_obj = scene.spec.objects.len();
     let jobs: Vec<(u32, usize)> =
         (0..n_obj).flat_map(|o| (0..scenes).map(move |s| ((o * scenes + s) as u32, o))).collect();
@@ -300,8 +300,9 @@ pub fn synthetic_samples(
                 for cam in &cameras {
                     let frame = renderer.render_with(sim, cam, Outputs::default());
                     let mask = segmenter
-                        .segment(&frame.seg, frame.width, frame.height, seg::object_id(object), &mut rng)
-                        .unwrap_or_else(|_| Mask::empty(frame.width, frame.height));
+                        .segment(&FrameInput::from_frame(&frame), object + 1, &mut rng)
+                        .and_then(|mut found| found.swap_remove(object))
+                        .map_or_else(|_| Mask::empty(frame.width, frame.height), |d| d.mask);
                     masks.push(mask);
                 }
                 Ok(Sample {
@@ -420,7 +421,7 @@ pub fn load_bop(
                     });
                     let labels: Vec<u16> = data.iter().map(|&m| m as u16).collect();
                     let mut rng = image_rng(seed, *im_id * 1000 + gt_id as u32 + 1_000_000 * k as u32);
-                    masks.push(segmenter.segment(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)));
+                    masks.push(segmenter.mask_of(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)));
                 }
                 samples.push(Sample {
                     scene_id: group[0],

@@ -9,6 +9,7 @@ pub mod results;
 pub mod run;
 pub mod scenario;
 pub mod setup;
+pub mod streams;
 pub mod trial;
 
 pub use scenario::{Scenario, ScenarioError};

@@ -65,3 +65,27 @@ pub fn free_pose(object: &ObjectModel, cameras: &[Camera], margin_px: f64, rng: 
     }
     None
 }
+
+/// Attempts at a non-overlapping spot before an object is left where the last draw put it.
+const SEPARATION_ATTEMPTS: usize = 200;
+
+/// Table poses for several objects at once, kept apart: each is redrawn until its footprint
+/// circle (half its diameter, at most 12.5 cm) overlaps none placed before it.
+pub fn separated_table_poses(objects: &[&ObjectModel], placement: &Placement, rng: &mut impl Rng) -> Vec<Pose> {
+    let mut placed: Vec<(f64, f64, f64)> = Vec::new();
+    let mut poses = Vec::with_capacity(objects.len());
+    for obj in objects {
+        let radius = 0.5 * obj.diameter.min(0.25);
+        let mut pose = table_pose(obj, placement, rng);
+        for _ in 0..SEPARATION_ATTEMPTS {
+            let t = pose.translation.vector;
+            if placed.iter().all(|&(x, y, r)| ((t.x - x).powi(2) + (t.y - y).powi(2)).sqrt() > r + radius) {
+                break;
+            }
+            pose = table_pose(obj, placement, rng);
+        }
+        placed.push((pose.translation.x, pose.translation.y, radius));
+        poses.push(pose);
+    }
+    poses
+}

@@ -129,7 +129,8 @@ pub const REPORT_JSON: &str = "report.json";
 /// File name of the report's plot.
 pub const REPORT_PNG: &str = "report.png";
 
-/// Reads a results folder, reports on it and writes `report.json` and `report.png` there; the
+/// Reads a results folder, reports on it and writes `report.json` and (with the `plot`
+/// feature) `report.png` there; the
 /// notice of a dropped partial line comes back too.
 pub fn report_dir(dir: &Path) -> Result<(Report, Option<String>), RunError> {
     let (manifest, records, dropped) = load_dir(dir)?;
@@ -142,8 +143,9 @@ pub fn write_report(dir: &Path, manifest: &Manifest, records: &[TrialRecord]) ->
     let json = serde_json::to_string_pretty(&report)
         .map_err(|e| RunError::Io { path: dir.join(REPORT_JSON), message: e.to_string() })?;
     write_atomic(&dir.join(REPORT_JSON), json.as_bytes())?;
+    #[cfg(feature = "plot")]
     plot_report(&report, records, &dir.join(REPORT_PNG))
-        .map_err(|message| RunError::Io { path: dir.join(REPORT_PNG), message })?;
+        .map_err(|e| RunError::Io { path: dir.join(REPORT_PNG), message: e.to_string() })?;
     Ok(report)
 }
 
@@ -230,9 +232,15 @@ pub fn format_report(r: &Report) -> String {
     s
 }
 
+/// The plot could not be drawn or written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct PlotError(pub String);
+
 /// Plots success against ADD-S / diameter as a PNG: per-trial outcomes, binned rates with
 /// their 95 % intervals and the logistic fit.
-pub fn plot_report(report: &Report, records: &[TrialRecord], path: &Path) -> Result<(), String> {
+#[cfg(feature = "plot")]
+pub fn plot_report(report: &Report, records: &[TrialRecord], path: &Path) -> Result<(), PlotError> {
     use plotters::prelude::*;
     static FONT: std::sync::Once = std::sync::Once::new();
     FONT.call_once(|| {
@@ -241,7 +249,7 @@ pub fn plot_report(report: &Report, records: &[TrialRecord], path: &Path) -> Res
     let posed: Vec<(f64, bool)> = records.iter().filter_map(|r| r.adds_over_diameter.map(|a| (a, r.success))).collect();
     let x_max = posed.iter().map(|p| p.0).fold(0.1f64, f64::max).min(1.0) * 1.05 * 100.0;
     let root = BitMapBackend::new(path, (960, 600)).into_drawing_area();
-    let e = |e: &dyn std::fmt::Display| format!("{}: cannot draw the plot: {e}", path.display());
+    let e = |e: &dyn std::fmt::Display| PlotError(format!("{}: cannot draw the plot: {e}", path.display()));
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let title = format!("{}: grasp success vs pose error ({} trials)", report.scenario, report.trials);
     let mut chart = ChartBuilder::on(&root)

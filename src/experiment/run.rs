@@ -11,11 +11,14 @@ use serde::{Deserialize, Serialize};
 
 use super::scenario::Scenario;
 use super::setup::{self, SetupError};
-use super::trial::{NoObserver, PerceptionMode, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed};
+use super::trial::{
+    NoObserver, PerceptionMode, TrialContext, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed,
+};
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
 use crate::grasp::config::GraspConfig;
 use crate::metrics::summary::{Z_95, wilson_interval};
-use crate::sim::{Scene, Sim};
+use crate::segmentation::GroundTruthSegmenter;
+use crate::sim::{Physics, Scene, Sim};
 
 /// The paper's robot success rates (10 grasps each) and DOPE's on comparable YCB objects.
 pub const PAPER_RATES: [(&str, f64, f64); 5] = [
@@ -177,8 +180,11 @@ fn run_on_current_pool(
     let estimators: Vec<Option<Estimator>> = scenes
         .par_iter()
         .map(|scene| {
-            let scene = scene.as_ref()?;
-            (opts.perception == PerceptionMode::Estimated).then(|| {
+            let Some(scene) = scene.as_ref() else { return Ok(None) };
+            if opts.perception != PerceptionMode::Estimated {
+                return Ok(None);
+            }
+            {
                 let config = EstimatorConfig {
                     method: scenario.perception.method,
                     templates: TemplateParams { views: scenario.perception.views, ..Default::default() },
@@ -186,16 +192,14 @@ fn run_on_current_pool(
                     ..Default::default()
                 };
                 let cam1 = Sim::new(scene.clone()).camera(0);
-                Estimator::new(
-                    EstimatorModel::from_object(&scene.spec.objects[0].0),
-                    &cam1,
-                    config,
-                    opts.cache_dir.as_deref(),
-                )
-                .ok()
-            })?
+                let object = &scene.spec.objects[0].0;
+                Estimator::new(EstimatorModel::from_object(object), &cam1, config, opts.cache_dir.as_deref())
+                    .map(Some)
+                    .map_err(|source| SetupError::Estimator { object: object.name.clone(), source })
+            }
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
+    let segmenter = GroundTruthSegmenter { noise: scenario.perception.noise.clone() };
     let records: Vec<Option<TrialRecord>> = trials
         .par_iter()
         .map_init(Vec::<Option<TrialWorker>>::new, |workers, &index| {
@@ -207,21 +211,22 @@ fn run_on_current_pool(
             if workers.len() < scenes.len() {
                 workers.resize_with(scenes.len(), || None);
             }
-            let worker = workers[object].get_or_insert_with(|| TrialWorker::new(scene.clone()));
+            let worker = workers[object].get_or_insert_with(|| TrialWorker::mujoco(scene));
             let mut observer: Box<dyn TrialObserver> = match observer_for {
                 Some(f) => f(index),
                 None => Box::new(NoObserver),
             };
-            let record = run_trial(
+            let record = run_trial(TrialContext {
                 scenario,
                 worker,
-                estimators[object].as_ref(),
-                opts.perception,
-                &opts.grasp,
-                index,
-                trial_seed(seed, index),
-                observer.as_mut(),
-            );
+                segmenter: &segmenter,
+                estimator: estimators[object].as_ref(),
+                perception: opts.perception,
+                grasp: &opts.grasp,
+                observer: observer.as_mut(),
+                trial: index,
+                seed: trial_seed(seed, index),
+            });
             on_record(&record);
             Some(record)
         })

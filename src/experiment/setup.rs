@@ -8,7 +8,8 @@ use super::scenario::Scenario;
 use crate::models::ObjectModel;
 use crate::models::object::ObjectError;
 use crate::sim::Scene;
-use crate::sim::compose::{ComposeError, SceneSpec};
+use crate::sim::SceneSpec;
+use crate::sim::compose::ComposeError;
 
 /// Errors preparing a scenario's scene.
 #[derive(Debug, thiserror::Error)]
@@ -29,6 +30,14 @@ pub enum SetupError {
     /// The model did not compile.
     #[error(transparent)]
     Compose(#[from] ComposeError),
+    /// The pose estimator could not be set up for an object (templates, camera, cache).
+    #[error("object '{object}': the pose estimator could not be set up: {source}")]
+    Estimator {
+        /// Object name.
+        object: String,
+        /// Cause.
+        source: crate::estimator::EstimateError,
+    },
 }
 
 /// Builds every object model of a scenario (in parallel, in scenario order).
@@ -56,7 +65,7 @@ pub fn build_scene(scenario: &Scenario, objects: Vec<ObjectModel>, models_dir: &
         .map(|(i, mut o)| {
             o.mass *= scale;
             o.inertia *= scale;
-            (o, crate::sim::state::parking_pose(i))
+            (o, crate::sim::physics::parking_pose(i))
         })
         .collect();
     let spec = SceneSpec {

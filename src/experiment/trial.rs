@@ -8,23 +8,22 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use super::dataset::image_rng;
 use super::placement::table_pose;
 use super::scenario::{CalibrationError, Scenario};
+use super::streams::{Purpose, trial_stream};
 use crate::estimator::{CameraView, Estimator};
 use crate::geometry::pose::pose_to_rows;
 use crate::geometry::{Camera, Pose};
-use crate::grasp::annotation::annotations_for;
 use crate::grasp::config::GraspConfig;
+use crate::grasp::strategy::GraspPlanner;
 use crate::grasp::trial::{ChosenGrasp, GraspExecutor, GraspOutcome, TraceStep};
 use crate::metrics::pose_error::{NearestNeighbours, adds};
-use crate::render::{Frame, Outputs, SceneRenderer, seg};
-use crate::segmentation::Mask;
-use crate::segmentation::{GroundTruthSegmenter, Segmenter};
-use crate::sim::{Scene, Sim};
+use crate::render::{Frame, Outputs};
+use crate::segmentation::{FrameInput, Mask, Segmenter};
+use crate::sim::{Physics, Scene, SceneRenderer, Sim};
 
 /// Where the grasp's belief about the object pose comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PerceptionMode {
     /// The ground-truth pose: isolates control failures.
@@ -91,30 +90,47 @@ pub struct TrialRecord {
     pub timings_s: TrialTimings,
 }
 
-/// Per-worker state for one object's scene: a simulation with its own model copy (per-trial
-/// friction and mass change it), its renderer and grasp executor.
+crate::names::named_enum!(PerceptionMode, "perception", {
+    PerceptionMode::Oracle => "oracle",
+    PerceptionMode::Estimated => "estimated",
+});
+
+/// Per-worker state for one object's scene: the worker's engine (a world of its own, as
+/// per-trial friction and mass change it), its renderer and grasp executor.
 pub struct TrialWorker {
-    /// The simulation.
-    pub sim: Sim,
-    /// The scene as compiled, shared: the nominal physics per-trial values scale from.
-    base: Arc<Scene>,
+    /// The world.
+    pub world: Box<dyn Physics>,
     renderer: SceneRenderer,
     executor: GraspExecutor,
     nn: NearestNeighbours,
 }
 
 impl TrialWorker {
-    /// A worker for a one-object scene.
-    pub fn new(base: Arc<Scene>) -> Self {
-        let scene = Arc::new(base.with_own_model());
-        let nn = NearestNeighbours::new(&scene.spec.objects[0].0.points);
-        TrialWorker {
-            renderer: SceneRenderer::new(&scene),
-            executor: GraspExecutor::new(scene.clone()),
-            sim: Sim::new(scene),
-            base,
-            nn,
-        }
+    /// A worker over any engine's world of a one-object scene.
+    pub fn new(world: Box<dyn Physics>) -> Self {
+        let nn = NearestNeighbours::new(&world.spec().objects[0].0.points);
+        TrialWorker { renderer: SceneRenderer::new(world.as_ref()), executor: GraspExecutor::new(world.as_ref()), world, nn }
+    }
+
+    /// A MuJoCo worker with its own copy of the compiled scene's model.
+    pub fn mujoco(base: &Scene) -> Self {
+        Self::new(Box::new(Sim::new(Arc::new(base.with_own_model()))))
+    }
+
+    /// The same worker with another source of candidate grasps.
+    pub fn with_planner(mut self, planner: Box<dyn GraspPlanner>) -> Self {
+        self.executor = self.executor.with_planner(planner);
+        self
+    }
+
+    /// The grasp executor (its planner and phases).
+    pub fn executor_mut(&mut self) -> &mut GraspExecutor {
+        &mut self.executor
+    }
+
+    /// The renderer of the worker's world.
+    pub fn renderer(&self) -> &SceneRenderer {
+        &self.renderer
     }
 }
 
@@ -125,13 +141,13 @@ pub trait TrialObserver {
         false
     }
     /// The trial begins.
-    fn begin(&mut self, _trial: usize, _object: &str, _sim: &Sim) {}
+    fn begin(&mut self, _trial: usize, _object: &str, _world: &dyn Physics) {}
     /// Camera `index` saw `frame` (true camera) and segmentation produced `mask`.
-    fn camera(&mut self, _sim: &Sim, _index: usize, _camera: &Camera, _frame: &Frame, _mask: Option<&Mask>) {}
+    fn camera(&mut self, _world: &dyn Physics, _index: usize, _camera: &Camera, _frame: &Frame, _mask: Option<&Mask>) {}
     /// The true pose after settling and the pose the grasp will use.
-    fn poses(&mut self, _sim: &Sim, _truth: &Pose, _believed: Option<&Pose>) {}
+    fn poses(&mut self, _world: &dyn Physics, _truth: &Pose, _believed: Option<&Pose>) {}
     /// One control step of the grasp.
-    fn step(&mut self, _sim: &Sim, _step: &TraceStep) {}
+    fn step(&mut self, _world: &dyn Physics, _step: &TraceStep) {}
     /// The trial ended.
     fn end(&mut self, _record: &TrialRecord) {}
 }
@@ -140,10 +156,7 @@ pub trait TrialObserver {
 pub struct NoObserver;
 impl TrialObserver for NoObserver {}
 
-/// The seed of trial `trial` of a run seeded with `seed`.
-pub fn trial_seed(seed: u64, trial: usize) -> u64 {
-    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(trial as u64)
-}
+pub use super::streams::trial_seed;
 
 /// A copy of `camera` with calibration error drawn from `error`: the intrinsics and
 /// extrinsics a miscalibrated estimator believes in.
@@ -171,37 +184,46 @@ pub fn miscalibrated(camera: &Camera, error: &CalibrationError, rng: &mut impl R
     cam
 }
 
-/// Random streams of a trial, one per purpose, so adding a draw to one never shifts another.
-const PLACEMENT_STREAM: u32 = 0;
-const PHYSICS_STREAM: u32 = 1000;
-const CALIBRATION_STREAM: u32 = 1001;
-
 fn sample_range(r: [f64; 2], rng: &mut impl Rng) -> f64 {
     if r[0] < r[1] { rng.random_range(r[0]..=r[1]) } else { r[0] }
 }
 
-/// Runs one trial of object 0 of the worker's scene, with `observer` watching
-/// ([`NoObserver`] for none).
-#[allow(clippy::too_many_arguments)]
-pub fn run_trial(
-    scenario: &Scenario,
-    worker: &mut TrialWorker,
-    estimator: Option<&Estimator>,
-    perception: PerceptionMode,
-    grasp: &GraspConfig,
-    trial: usize,
-    seed: u64,
-    observer: &mut dyn TrialObserver,
-) -> TrialRecord {
+/// Everything one trial uses: the scenario, the worker (its engine, renderer and grasp
+/// executor with its planner), the segmenter, the estimator and the observer.
+pub struct TrialContext<'a> {
+    /// The scenario (placement, physics ranges, perception settings).
+    pub scenario: &'a Scenario,
+    /// The worker whose world runs the trial.
+    pub worker: &'a mut TrialWorker,
+    /// The segmentation front end.
+    pub segmenter: &'a dyn Segmenter,
+    /// The pose estimator of the object (`None`: estimated perception fails with the reason).
+    pub estimator: Option<&'a Estimator>,
+    /// Where the grasp's belief comes from.
+    pub perception: PerceptionMode,
+    /// Grasp settings.
+    pub grasp: &'a GraspConfig,
+    /// Who watches ([`NoObserver`] for none).
+    pub observer: &'a mut dyn TrialObserver,
+    /// Trial index in the run.
+    pub trial: usize,
+    /// The trial's seed ([`trial_seed`]).
+    pub seed: u64,
+}
+
+/// Runs one trial of object 0 of the worker's scene.
+pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
+    let TrialContext { scenario, worker, segmenter, estimator, perception, grasp, observer, trial, seed } = ctx;
     let t0 = Instant::now();
     let mut timings = TrialTimings::default();
-    let mut rng = image_rng(seed, PLACEMENT_STREAM);
-    let mut physics_rng = image_rng(seed, PHYSICS_STREAM);
-    let mut calibration_rng = image_rng(seed, CALIBRATION_STREAM);
+    let mut placement_rng = trial_stream(seed, Purpose::Placement);
+    let mut physics_rng = trial_stream(seed, Purpose::Physics);
+    let mut calibration_rng = trial_stream(seed, Purpose::Calibration);
+    let mut segmentation_rng = trial_stream(seed, Purpose::Segmentation);
     let friction = sample_range(scenario.physics.friction, &mut physics_rng);
     let mass_scale = sample_range(scenario.physics.mass_scale, &mut physics_rng);
-    let sim = &mut worker.sim;
-    let model = sim.scene().spec.objects[0].0.clone();
+    let world = worker.world.as_mut();
+    let model = world.spec().objects[0].0.clone();
     let mut record = TrialRecord {
         trial,
         seed,
@@ -222,44 +244,47 @@ pub fn run_trial(
         pads_in_contact: 0,
         timings_s: TrialTimings::default(),
     };
-    sim.set_object_physics(&worker.base, 0, friction, mass_scale);
-    sim.reset();
-    observer.begin(trial, &model.name, sim);
-    sim.set_object_pose(0, &table_pose(&model, &scenario.placement, &mut rng));
-    sim.forward();
-    if let Err(e) = sim.settle(scenario.placement.settle_s, 2e-3) {
+    world.set_object_physics(0, friction, mass_scale);
+    world.reset();
+    observer.begin(trial, &model.name, world);
+    world.set_object_pose(0, &table_pose(&model, &scenario.placement, &mut placement_rng));
+    world.forward();
+    if let Err(e) = world.settle(scenario.placement.settle_s, 2e-3) {
         record.reason = Some("simulation_error".into());
         record.detail = Some(format!("while settling: {e}"));
         return finish(record, timings, t0, observer);
     }
     timings.settle = t0.elapsed().as_secs_f64();
-    let truth = sim.object_pose(0);
+    let truth = world.object_pose(0);
     record.true_pose = pose_to_rows(&truth);
+    let renderer = &worker.renderer;
     let believed = match perception {
         PerceptionMode::Oracle => {
             // Only for the observer: nothing here draws from the trial's random streams.
             if observer.wants_rgb() {
-                for c in 0..sim.scene().cameras().len() {
-                    let cam = sim.camera(c);
-                    let frame = worker.renderer.render_with(sim, &cam, Outputs { rgb: true });
-                    observer.camera(sim, c, &cam, &frame, None);
+                for c in 0..world.spec().cameras.len() {
+                    let cam = world.camera(c);
+                    let frame = renderer.render_with(world, &cam, Outputs { rgb: true });
+                    observer.camera(world, c, &cam, &frame, None);
                 }
             }
             Some(truth)
         }
         PerceptionMode::Estimated => {
             let t = Instant::now();
-            let n = scenario.perception.cameras.min(sim.scene().cameras().len());
-            let segmenter = GroundTruthSegmenter { noise: scenario.perception.noise.clone() };
+            let n = scenario.perception.cameras.min(world.spec().cameras.len());
             let mut cams = Vec::new();
             let mut masks = Vec::new();
             let mut failure = None;
-            let outputs = Outputs { rgb: observer.wants_rgb(), ..Outputs::default() };
+            let outputs = Outputs { rgb: observer.wants_rgb() || segmenter.needs_rgb() };
             for c in 0..n {
-                let cam = sim.camera(c);
-                let frame = worker.renderer.render_with(sim, &cam, outputs);
-                let mask = segmenter.segment(&frame.seg, frame.width, frame.height, seg::object_id(0), &mut rng);
-                observer.camera(sim, c, &cam, &frame, mask.as_ref().ok());
+                let cam = world.camera(c);
+                let frame = renderer.render_with(world, &cam, outputs);
+                let found = segmenter
+                    .segment(&FrameInput::from_frame(&frame), 1, &mut segmentation_rng)
+                    .and_then(|mut instances| instances.swap_remove(0));
+                let mask = found.map(|d| d.mask);
+                observer.camera(world, c, &cam, &frame, mask.as_ref().ok());
                 match mask {
                     Ok(m) => masks.push(m),
                     Err(e) => failure = Some(format!("camera {}: {e}", c + 1)),
@@ -296,15 +321,14 @@ pub fn run_trial(
             }
         }
     };
-    observer.poses(sim, &truth, believed.as_ref());
+    observer.poses(world, &truth, believed.as_ref());
     let Some(believed) = believed else { return finish(record, timings, t0, observer) };
     let a = adds(&worker.nn, &model.points, &believed, &truth);
     record.estimated_pose = Some(pose_to_rows(&believed));
     record.adds_m = Some(a);
     record.adds_over_diameter = Some(a / model.diameter);
-    let annotations = annotations_for(&model);
     let outcome: GraspOutcome =
-        worker.executor.execute_with(sim, 0, &believed, &annotations, grasp, &mut |s, step| observer.step(s, step));
+        worker.executor.execute_with(world, 0, &believed, grasp, &mut |w, step| observer.step(w, step));
     timings.plan = outcome.timings_s.planning;
     timings.execute = outcome.timings_s.execution;
     record.success = outcome.success;

@@ -558,7 +558,7 @@ mod tests {
 
     /// The unit cube with a corner at the origin.
     fn unit_cube() -> TriMesh {
-        let mut m = crate::models::procedural::cuboid([1.0, 1.0, 1.0]);
+        let mut m = crate::geometry::shapes::cuboid([1.0, 1.0, 1.0]);
         m.transform(&crate::geometry::Pose::translation(0.5, 0.5, 0.5));
         m
     }

@@ -98,9 +98,9 @@ pub fn annotations_for(object: &ObjectModel) -> Vec<GraspAnnotation> {
     paper_object(object).map(|p| paper_annotations(p, object)).unwrap_or_else(|| default_annotations(object))
 }
 
-/// Which paper object a model was built from (`origin` is `procedural:<name>`).
+/// Which paper object a model was built from.
 pub fn paper_object(object: &ObjectModel) -> Option<PaperObject> {
-    object.origin.strip_prefix("procedural:").and_then(PaperObject::from_name)
+    object.paper_object()
 }
 
 /// The annotated grasps of a paper object, best first. All approach from above; why each was

@@ -37,7 +37,7 @@ impl LineLimits {
             max_speed_m_s,
             max_angular_speed_rad_s: 0.5,
             max_joint_step_rad: 0.05,
-            joint_velocity_limit: ik.scene().index.arm_velocity_limit,
+            joint_velocity_limit: ik.limits().velocity,
             start_tolerance_m: 1e-3,
             start_tolerance_rad: 1e-2,
         }

@@ -16,6 +16,11 @@ pub enum OrientationMode {
     Estimated,
 }
 
+crate::names::named_enum!(OrientationMode, "orientation", {
+    OrientationMode::Fixed => "fixed",
+    OrientationMode::Estimated => "estimated",
+});
+
 /// Everything a grasp trial can be tuned by. SI units; the defaults are the tested ones.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -1,18 +1,15 @@
 //! The SDH hand as the grasp layer sees it: finger sets, preshapes and the hand's geometry in
-//! the palm frame, measured from the compiled model (so the layer follows `sdh.xml`).
+//! the palm frame, measured from the engine's robot model (so the layer follows `sdh.xml`).
 //!
 //! Palm frame (as in `models/schunk_sdh/README.md`): origin at the mounting face, z along the
 //! fingers, thumb on −x, finger 1 on +y, finger 2 on −y.
 
-use std::sync::Arc;
-
-use mujoco_rs::prelude::*;
 use nalgebra::{Matrix3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Pose;
-use crate::geometry::pose::pose_from_mujoco;
-use crate::sim::Scene;
+pub use crate::sim::physics::Primitive;
+use crate::sim::physics::{HandGeomInfo, RobotFrame, RobotModel};
 
 /// Hand actuators (see [`crate::sim::scene::HAND_ACTUATORS`]): knuckle, then proximal and
 /// distal flexion of finger 1, finger 2 and the thumb.
@@ -36,6 +33,8 @@ pub enum FingerSet {
     /// All three fingers close towards the palm axis (knuckle at 60°, pads 120° apart).
     Three,
 }
+
+crate::names::named_enum!(FingerSet, "finger set", { FingerSet::Two => "two", FingerSet::Three => "three" });
 
 impl FingerSet {
     /// The knuckle angle of this finger set, radians.
@@ -119,23 +118,10 @@ impl Preshape {
     }
 }
 
-/// A collision primitive of the hand.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Primitive {
-    /// Half extents.
-    Box(Vector3<f64>),
-    /// Radius and half length along the local z.
-    Cylinder(f64, f64),
-    /// Radius and half length of the segment along the local z.
-    Capsule(f64, f64),
-    /// Radius.
-    Sphere(f64),
-}
-
 /// One collision geom of the hand, posed in the palm frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HandGeom {
-    /// MuJoCo geom id.
+    /// The engine's geom id.
     pub geom: usize,
     /// Palm-frame pose of the geom.
     pub palm_from_geom: Pose,
@@ -259,14 +245,11 @@ impl HandShape {
     }
 }
 
-/// Measures [`HandShape`]s on a scratch copy of the model.
+/// Measures [`HandShape`]s on the robot model's scratch state.
 pub struct HandModel {
-    scene: Arc<Scene>,
-    data: MjData<Arc<MjModel>>,
+    robot: Box<dyn RobotModel>,
     /// Collision geoms of the palm and its descendants, with the finger whose links carry them.
-    geoms: Vec<(usize, Primitive, Option<usize>)>,
-    /// Distal bodies of finger 1, finger 2, thumb.
-    distal_bodies: [usize; 3],
+    geoms: Vec<HandGeomInfo>,
 }
 
 impl std::fmt::Debug for HandModel {
@@ -281,93 +264,44 @@ pub fn distal_pad(f: usize) -> usize {
 }
 
 impl HandModel {
-    /// Reads the hand's collision geoms from a scene.
-    pub fn new(scene: Arc<Scene>) -> Self {
-        use mujoco_rs::mujoco_c::_mjtGeomBase::*;
-        let m = &scene.model;
-        let palm = scene.index.palm_body;
-        let parent = m.body_parentid();
-        let in_hand = |mut b: usize| loop {
-            if b == palm {
-                return true;
-            }
-            if b == 0 {
-                return false;
-            }
-            b = parent[b] as usize;
-        };
-        let (types, sizes, bodies) = (m.geom_type(), m.geom_size(), m.geom_bodyid());
-        let (contype, conaff) = (m.geom_contype(), m.geom_conaffinity());
-        let mut geoms = Vec::new();
-        for g in 0..m.ffi().ngeom as usize {
-            if !in_hand(bodies[g] as usize) || (contype[g] == 0 && conaff[g] == 0) {
-                continue;
-            }
-            let s = sizes[g];
-            let shape = match types[g] {
-                mjGEOM_BOX => Primitive::Box(Vector3::new(s[0], s[1], s[2])),
-                mjGEOM_CYLINDER => Primitive::Cylinder(s[0], s[1]),
-                mjGEOM_CAPSULE => Primitive::Capsule(s[0], s[1]),
-                mjGEOM_SPHERE => Primitive::Sphere(s[0]),
-                // Not used by the SDH model; a sphere of the bounding radius is conservative.
-                _ => Primitive::Sphere(m.geom_rbound()[g]),
-            };
-            let link_of = |p: usize| bodies[scene.index.pad_geom[p]] as usize;
-            let b = bodies[g] as usize;
-            let finger = (0..3).find(|&f| b == link_of(2 * f) || b == link_of(2 * f + 1));
-            geoms.push((g, shape, finger));
-        }
-        let distal_bodies = scene.index.pad_geom.map(|g| bodies[g] as usize);
-        let distal_bodies = [distal_bodies[1], distal_bodies[3], distal_bodies[5]];
-        let data = MjData::new(scene.model.clone());
-        HandModel { scene, data, geoms, distal_bodies }
-    }
-
-    /// The scene.
-    pub fn scene(&self) -> &Arc<Scene> {
-        &self.scene
+    /// Reads the hand's collision geoms from `robot`, whose scratch state it takes.
+    pub fn new(robot: Box<dyn RobotModel>) -> Self {
+        let geoms = robot.hand_geoms().to_vec();
+        HandModel { robot, geoms }
     }
 
     /// The hand's shape at joint configuration `q` (actuator order) for a grasp with `fingers`.
     pub fn shape(&mut self, q: &[f64; 7], fingers: FingerSet) -> HandShape {
-        let idx = self.scene.index.clone();
-        {
-            let qpos = self.data.qpos_mut();
-            for i in 0..7 {
-                qpos[idx.hand_qpos[i]] = q[i];
-            }
-            qpos[idx.hand_qpos[7]] = q[0];
-        }
-        self.data.kinematics();
-        let world_from_palm = pose_from_mujoco(&self.data.xpos()[idx.palm_body], &self.data.xmat()[idx.palm_body]);
-        let palm_from_world = world_from_palm.inverse();
-        let geom_pose = |data: &MjData<Arc<MjModel>>, g: usize| {
-            palm_from_world * pose_from_mujoco(&data.geom_xpos()[g], &data.geom_xmat()[g])
-        };
+        self.robot.set_hand_q(q);
+        self.robot.kinematics();
+        let robot = &self.robot;
+        let palm_from_world = robot.frame_pose(RobotFrame::Palm).inverse();
+        let in_palm = |frame: RobotFrame| palm_from_world * robot.frame_pose(frame);
         let geoms: Vec<HandGeom> = self
             .geoms
             .iter()
-            .map(|&(geom, shape, finger)| HandGeom { geom, palm_from_geom: geom_pose(&self.data, geom), shape, finger })
+            .enumerate()
+            .map(|(k, g)| HandGeom {
+                geom: g.id,
+                palm_from_geom: in_palm(RobotFrame::HandGeom(k)),
+                shape: g.shape,
+                finger: g.finger,
+            })
             .collect();
-        let sizes = self.scene.model.geom_size();
         let pad_width_axis =
-            std::array::from_fn(|f| geom_pose(&self.data, idx.pad_geom[distal_pad(f)]).rotation * Vector3::y());
-        let distal_pad_half_length = sizes[idx.pad_geom[1]][2];
+            std::array::from_fn(|f| in_palm(RobotFrame::Pad(distal_pad(f))).rotation * Vector3::y());
+        let distal_pad_half_length = robot.pad_half_size(1).z;
         let pad_faces = std::array::from_fn(|p| {
-            let g = idx.pad_geom[p];
-            let pose = geom_pose(&self.data, g);
+            let pose = in_palm(RobotFrame::Pad(p));
             // Pads are boxes on the links' −x faces: x is the thickness.
             let normal = pose.rotation * -Vector3::x();
-            (Point3::from(pose.translation.vector + normal * sizes[g][0]), normal)
+            (Point3::from(pose.translation.vector + normal * robot.pad_half_size(p).x), normal)
         });
-        let palm_from_tcp = palm_from_world
-            * pose_from_mujoco(&self.data.site_xpos()[idx.tcp_site], &self.data.site_xmat()[idx.tcp_site]);
+        let palm_from_tcp = in_palm(RobotFrame::Tcp);
         let closing = fingers.closing();
-        let bodies = self.scene.model.geom_bodyid();
         let mut tip_z = f64::NEG_INFINITY;
-        for g in &geoms {
-            let b = bodies[g.geom] as usize;
-            if (0..3).any(|f| closing[f] && self.distal_bodies[f] == b) {
+        for (g, info) in geoms.iter().zip(&self.geoms) {
+            if info.distal && info.finger.is_some_and(|f| closing[f]) {
                 tip_z = tip_z.max(g.support(&Vector3::z()).z);
             }
         }

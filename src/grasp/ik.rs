@@ -1,21 +1,18 @@
-//! Inverse kinematics of the 7-DoF arm on MuJoCo's site Jacobians.
+//! Inverse kinematics of the 7-DoF arm on the engine's frame Jacobians ([`RobotModel`]).
 //!
 //! Levenberg–Marquardt with adaptive damping on the pose error of one site, joint limits as
 //! box constraints (iterates clamped, joints pinned at a limit drop out of the step), a
 //! null-space term pulling towards a rest posture, and deterministic restarts when an attempt
-//! stalls. The solver owns a scratch `MjData`, so it never disturbs a running [`crate::sim::Sim`].
+//! stalls. The solver owns a [`RobotModel`] with scratch state, so it never disturbs a running
+//! simulation.
 
-use std::sync::Arc;
-
-use mujoco_rs::prelude::*;
 use nalgebra::{Matrix3, Point3, SMatrix, SVector, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::geometry::Pose;
-use crate::geometry::pose::pose_from_mujoco;
-use crate::sim::Scene;
-use crate::sim::scene::ARM_HOME;
+use crate::sim::physics::{ArmLimits, RobotFrame, RobotModel};
+use crate::sim::spec::ARM_HOME;
 
 type Jacobian = SMatrix<f64, 6, 7>;
 type Joints = SVector<f64, 7>;
@@ -43,14 +40,6 @@ pub enum IkError {
     NonFinite {
         /// Which input: "target" or "seed".
         what: &'static str,
-    },
-    /// The site id does not exist in the model.
-    #[error("site {site} does not exist (the model has {nsite} sites)")]
-    NoSuchSite {
-        /// Requested site id.
-        site: usize,
-        /// Number of sites in the model.
-        nsite: usize,
     },
 }
 
@@ -164,16 +153,16 @@ const LAMBDA_MAX: f64 = 1e4;
 
 /// Inverse kinematics for the arm joints, moving one site.
 pub struct IkSolver {
-    scene: Arc<Scene>,
-    site: usize,
-    data: MjData<Arc<MjModel>>,
+    robot: Box<dyn RobotModel>,
+    frame: RobotFrame,
+    limits: ArmLimits,
     /// Settings; may be changed between calls.
     pub config: IkConfig,
 }
 
 impl std::fmt::Debug for IkSolver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("IkSolver").field("site", &self.site).field("config", &self.config).finish()
+        f.debug_struct("IkSolver").field("frame", &self.frame).field("config", &self.config).finish()
     }
 }
 
@@ -192,33 +181,23 @@ impl Residual {
 }
 
 impl IkSolver {
-    /// A solver for `site` (e.g. `scene.index.tcp_site`) with default settings.
-    pub fn new(scene: Arc<Scene>, site: usize) -> Result<Self, IkError> {
-        let nsite = scene.model.ffi().nsite as usize;
-        if site >= nsite {
-            return Err(IkError::NoSuchSite { site, nsite });
-        }
-        Ok(Self::build(scene, site))
+    /// A solver moving `frame` of `robot` (its scratch state becomes the solver's), with
+    /// default settings.
+    pub fn new(robot: Box<dyn RobotModel>, frame: RobotFrame) -> Self {
+        let limits = robot.arm_limits();
+        let mut solver = IkSolver { robot, frame, limits, config: IkConfig::default() };
+        solver.apply_hand();
+        solver
     }
 
     /// A solver for the tool centre point between the fingers.
-    pub fn tcp(scene: Arc<Scene>) -> Self {
-        let site = scene.index.tcp_site;
-        Self::build(scene, site)
+    pub fn tcp(robot: Box<dyn RobotModel>) -> Self {
+        Self::new(robot, RobotFrame::Tcp)
     }
 
     /// A solver for the arm's flange.
-    pub fn flange(scene: Arc<Scene>) -> Self {
-        let site = scene.index.flange_site;
-        Self::build(scene, site)
-    }
-
-    /// `site` must exist (the scene index's sites do).
-    fn build(scene: Arc<Scene>, site: usize) -> Self {
-        let data = MjData::new(scene.model.clone());
-        let mut solver = IkSolver { scene, site, data, config: IkConfig::default() };
-        solver.apply_hand();
-        solver
+    pub fn flange(robot: Box<dyn RobotModel>) -> Self {
+        Self::new(robot, RobotFrame::Flange)
     }
 
     /// A solver with the given settings.
@@ -228,14 +207,14 @@ impl IkSolver {
         self
     }
 
-    /// The scene.
-    pub fn scene(&self) -> &Arc<Scene> {
-        &self.scene
+    /// The arm's joint limits.
+    pub fn limits(&self) -> &ArmLimits {
+        &self.limits
     }
 
-    /// The site being moved.
-    pub fn site(&self) -> usize {
-        self.site
+    /// The frame being moved.
+    pub fn frame(&self) -> RobotFrame {
+        self.frame
     }
 
     /// Sets the hand configuration of the scratch model (actuator order, knuckle coupled).
@@ -245,13 +224,8 @@ impl IkSolver {
     }
 
     fn apply_hand(&mut self) {
-        let idx = &self.scene.index.hand_qpos;
         let q = self.config.hand_q;
-        let qpos = self.data.qpos_mut();
-        for i in 0..7 {
-            qpos[idx[i]] = q[i];
-        }
-        qpos[idx[7]] = q[0];
+        self.robot.set_hand_q(&q);
     }
 
     /// World pose of the site at arm configuration `q` (forward kinematics).
@@ -322,7 +296,7 @@ impl IkSolver {
     /// (second half) uniform samples of the joint box. Seeded by `k` alone, so every call with
     /// the same inputs gives the same answer.
     fn restart_seed(&self, seed: &[f64; 7], k: usize, restarts: usize) -> [f64; 7] {
-        let range = self.limits();
+        let range = self.margin_limits();
         if k == 0 {
             return std::array::from_fn(|i| seed[i].clamp(range[i][0], range[i][1]));
         }
@@ -336,9 +310,9 @@ impl IkSolver {
     }
 
     /// Joint limits shrunk by the margin.
-    fn limits(&self) -> [[f64; 2]; 7] {
+    fn margin_limits(&self) -> [[f64; 2]; 7] {
         let m = self.config.limit_margin_rad;
-        self.scene.index.arm_range.map(|[lo, hi]| {
+        self.limits.range.map(|[lo, hi]| {
             let m = m.min(0.25 * (hi - lo));
             [lo + m, hi - m]
         })
@@ -351,7 +325,7 @@ impl IkSolver {
         start: &[f64; 7],
         opts: SolveOptions,
     ) -> ([f64; 7], Residual, usize, bool) {
-        let range = self.limits();
+        let range = self.margin_limits();
         let rest = Joints::from(self.config.rest_posture);
         let mut q = Joints::from(*start);
         let mut lambda = LAMBDA_START;
@@ -458,16 +432,12 @@ impl IkSolver {
     }
 
     fn set_q(&mut self, q: &[f64; 7]) {
-        let idx = self.scene.index.arm_qpos;
-        let qpos = self.data.qpos_mut();
-        for i in 0..7 {
-            qpos[idx[i]] = q[i];
-        }
-        self.data.kinematics();
+        self.robot.set_arm_q(q);
+        self.robot.kinematics();
     }
 
     fn site_pose(&self) -> Pose {
-        pose_from_mujoco(&self.data.site_xpos()[self.site], &self.data.site_xmat()[self.site])
+        self.robot.frame_pose(self.frame)
     }
 
     /// Residual at the configuration last set.
@@ -503,17 +473,11 @@ impl IkSolver {
 
     /// The weighted task Jacobian over the arm joints at the configuration last set.
     fn task_jacobian(&mut self, target: &IkTarget) -> Jacobian {
-        // mj_jacSite needs cdof and subtree_com, which mj_comPos computes.
-        self.data.com_pos();
-        let (jacp, jacr) = self.data.jac_site(true, true, self.site);
-        let nv = self.scene.model.ffi().nv as usize;
-        let dof = self.scene.index.arm_dof;
         let w = self.config.rotation_weight_m;
-        let mut jac = Jacobian::zeros();
-        for (c, &d) in dof.iter().enumerate() {
-            for r in 0..3 {
-                jac[(r, c)] = jacp[r * nv + d];
-                jac[(r + 3, c)] = jacr[r * nv + d] * w;
+        let mut jac: Jacobian = self.robot.jacobian(self.frame);
+        for c in 0..7 {
+            for r in 3..6 {
+                jac[(r, c)] *= w;
             }
         }
         if let IkTarget::Approach { site_axis, .. } = target {

@@ -6,21 +6,25 @@
 //!   serialisable [`GraspOutcome`] (success or a [`FailureReason`]), optionally with a per-step
 //!   trace and a live observer.
 //! - [`GraspConfig`] ([`config`]): orientation mode, finger set, thresholds, gains, speeds.
+//! - [`GraspPlanner`] ([`strategy`]): the plug-in point for candidate grasps, given the model at
+//!   the believed pose, the table and the hand; [`AnnotatedGrasps`] (the default) and
+//!   [`PrincipalAxesGrasps`] ship.
 //! - [`GraspAnnotation`] ([`annotation`]): candidate grasps in an object's model frame; the
 //!   paper objects' are hand-made, any other object gets defaults from its point cloud.
-//! - [`GraspPlanner`] ([`planner`]): candidates under the object's symmetries, the opening,
+//! - [`MotionPlanner`] ([`planner`]): candidates under the object's symmetries, the opening,
 //!   table clearance, overlap checks, IK and trajectories; unreachable grasps are errors.
+//! - [`TrialPhase`] ([`trial`]): the phases as data; a protocol adds its own.
 //! - [`fingers`]: the paper's force-feedback law v = k·(F_d − F_c); [`hand`]: preshapes and the
-//!   hand's geometry measured from the model; [`contacts`]: collisions and pad contacts.
+//!   hand's geometry measured from the robot model.
 //!
 //! The motion layer:
-//! - [`IkSolver`] ([`ik`]): inverse kinematics of the 7 arm joints for one site (TCP or
-//!   flange) on MuJoCo's Jacobians — [`IkSolver::solve`] for a 6D pose,
+//! - [`IkSolver`] ([`ik`]): inverse kinematics of the 7 arm joints for one frame (TCP or
+//!   flange) on the engine's Jacobians — [`IkSolver::solve`] for a 6D pose,
 //!   [`IkSolver::solve_approach`] for a position plus approach axis, with joint limits, a
-//!   rest-posture null-space term and deterministic restarts. It uses its own scratch `MjData`.
+//!   rest-posture null-space term and deterministic restarts, on a scratch robot model of its own.
 //! - [`point_to_point`] ([`trajectory`]): time-optimal, jerk-limited, synchronised joint
 //!   motion (Ruckig) within [`JointLimits`], sampled every control period into a
-//!   [`JointTrajectory`] whose samples can be fed to [`crate::sim::Sim::set_arm_target`].
+//!   [`JointTrajectory`] whose samples can be fed to [`crate::sim::Physics::set_arm_target`].
 //! - [`cartesian_line`] ([`cartesian`]): a straight-line site motion (lerp + slerp, quintic
 //!   timing) turned into a [`JointTrajectory`] by IK continuation, checked for jumps and joint
 //!   speed limits.
@@ -30,12 +34,12 @@
 pub mod annotation;
 pub mod cartesian;
 pub mod config;
-pub mod contacts;
 pub mod fingers;
 pub mod hand;
 pub mod ik;
 pub mod planner;
 pub mod servo;
+pub mod strategy;
 pub mod trajectory;
 pub mod trial;
 
@@ -44,10 +48,14 @@ pub use cartesian::{LineLimits, cartesian_line, cartesian_line_with};
 pub use config::{GraspConfig, OrientationMode};
 pub use hand::{FingerSet, Preshape};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
-pub use planner::{GraspPlan, GraspPlanner, PlanError};
+pub use planner::{GraspPlan, MotionPlanner, PlanError};
+pub use strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest, PrincipalAxesGrasps, RankedGrasps};
 pub use servo::ServoFeedforward;
 pub use trajectory::{
     DEFAULT_ACCELERATION, DEFAULT_JERK, JointLimits, JointTrajectory, TrajectoryError, point_to_point,
     point_to_point_from_velocity,
 };
-pub use trial::{FailureReason, GraspExecutor, GraspOutcome, TraceStep, execute_grasp};
+pub use trial::{
+    FailureReason, GraspExecutor, GraspOutcome, Phase, PhaseRun, Stop, TraceStep, TrialPhase, default_phases,
+    execute_grasp,
+};

@@ -1,5 +1,6 @@
-//! Grasp planning: from a believed object pose and its annotations to TCP poses (pre-grasp,
-//! grasp, lift), a preshape and arm trajectories.
+//! Motion planning of a grasp: from a believed object pose and ranked candidate grasps (a
+//! [`super::strategy::GraspPlanner`]'s) to TCP poses (pre-grasp, grasp, lift), a preshape and
+//! arm trajectories.
 //!
 //! Candidates are every annotation under every symmetry of the object (and half a turn about
 //! the approach, where the hand allows it), mapped into the world by the believed pose, or
@@ -15,19 +16,19 @@
 //!
 //! Nothing is forced: when no candidate passes, the error says why the best one failed.
 
-use std::sync::Arc;
-
 use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use super::annotation::{ApproachPath, GraspAnnotation, flip};
+use super::strategy::RankedGrasps;
 use super::cartesian::cartesian_line;
 use super::config::{GraspConfig, OrientationMode};
 use super::hand::{FingerSet, HandGeom, HandModel, HandShape, Preshape};
 use super::ik::IkSolver;
 use super::trajectory::{JointLimits, JointTrajectory, point_to_point};
 use crate::geometry::Pose;
-use crate::sim::scene::ARM_HOME;
-use crate::sim::{Scene, Sim};
+use crate::models::ObjectModel;
+use crate::sim::physics::Physics;
+use crate::sim::spec::ARM_HOME;
 
 /// Why no grasp could be planned.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -94,17 +95,16 @@ pub struct GraspPlan {
 }
 
 /// Plans grasps in one scene; owns its IK solver and hand model (scratch data of their own).
-pub struct GraspPlanner {
-    scene: Arc<Scene>,
+pub struct MotionPlanner {
     ik: IkSolver,
     hand: HandModel,
     home_palm: UnitQuaternion<f64>,
     palm_from_tcp: Pose,
 }
 
-impl std::fmt::Debug for GraspPlanner {
+impl std::fmt::Debug for MotionPlanner {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GraspPlanner").finish_non_exhaustive()
+        f.debug_struct("MotionPlanner").finish_non_exhaustive()
     }
 }
 
@@ -118,15 +118,15 @@ const PREGRASP_MARGIN: f64 = 0.02;
 /// Positions checked along the straight approach.
 const APPROACH_SAMPLES: usize = 16;
 
-impl GraspPlanner {
-    /// A planner for a scene.
-    pub fn new(scene: Arc<Scene>) -> Self {
-        let mut ik = IkSolver::tcp(scene.clone());
-        let mut hand = HandModel::new(scene.clone());
+impl MotionPlanner {
+    /// A planner for a world's robot (IK and hand model on scratch state of their own).
+    pub fn new(world: &dyn Physics) -> Self {
+        let mut ik = IkSolver::tcp(world.robot_model());
+        let mut hand = HandModel::new(world.robot_model());
         let home_palm = ik.forward_kinematics(&ARM_HOME).rotation
             * hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp.rotation.inverse();
         let palm_from_tcp = hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp;
-        GraspPlanner { scene, ik, hand, home_palm, palm_from_tcp }
+        MotionPlanner { ik, hand, home_palm, palm_from_tcp }
     }
 
     /// The IK solver (for planning the lift from where the arm actually is).
@@ -149,97 +149,57 @@ impl GraspPlanner {
         world_from_palm * self.palm_from_tcp
     }
 
-    /// Every candidate for `object` believed at `world_from_model`, in preference order.
+    /// Every candidate of `annotations` for `model` believed at `world_from_model`, in
+    /// preference order ([`rank_candidates`] with this robot's home palm).
     pub fn candidates(
         &self,
-        object: usize,
+        model: &ObjectModel,
         world_from_model: &Pose,
         annotations: &[GraspAnnotation],
         config: &GraspConfig,
     ) -> Vec<Candidate> {
-        let Some(model) = self.scene.spec.objects.get(object).map(|o| &o.0) else { return vec![] };
-        let symmetries = model.symmetries.transforms(config.symmetry_steps.clamp(1, 720));
-        // Annotations for the requested finger set; if there are none, the others.
-        let matching: Vec<usize> =
-            (0..annotations.len()).filter(|&i| annotations[i].fingers.is_none_or(|f| f == config.fingers)).collect();
-        let usable = if matching.is_empty() { (0..annotations.len()).collect() } else { matching };
-        let down = -Vector3::z();
-        let mut out = Vec::new();
-        for &a in &usable {
-            let ann = &annotations[a];
-            let fingers = ann.fingers.unwrap_or(config.fingers);
-            let Some(model_from_grasp) = ann.model_from_grasp() else { continue };
-            let syms: Vec<usize> = if ann.use_symmetry { (0..symmetries.len()).collect() } else { vec![0] };
-            let mut per_annotation = Vec::new();
-            for &s in &syms {
-                let sym = symmetries.get(s).copied().unwrap_or_else(Pose::identity);
-                for flipped in [false, true] {
-                    if flipped && !ann.flippable {
-                        continue;
-                    }
-                    let mut grasp = sym * model_from_grasp;
-                    if flipped {
-                        grasp.rotation *= flip();
-                    }
-                    let estimated = world_from_model * grasp;
-                    let (world_from_grasp, retreat, cost) = match config.orientation {
-                        OrientationMode::Estimated => {
-                            let retreat = match ann.path {
-                                ApproachPath::AlongApproach => -(estimated.rotation * Vector3::z()),
-                                ApproachPath::ObjectZ => world_from_model.rotation * (sym.rotation * Vector3::z()),
-                            };
-                            (estimated, retreat, estimated.rotation.angle_to(&self.home_palm))
-                        }
-                        OrientationMode::Fixed => {
-                            let fixed = if flipped {
-                                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
-                                    * self.home_palm
-                            } else {
-                                self.home_palm
-                            };
-                            // Of the symmetric variants, the one whose annotated frame is
-                            // closest to the fixed hand.
-                            let cost = estimated.rotation.angle_to(&fixed);
-                            (Pose::from_parts(estimated.translation, fixed), Vector3::z(), cost)
-                        }
-                    };
-                    let approach = world_from_grasp.rotation * Vector3::z();
-                    if approach.angle(&down) > config.max_tilt_rad {
-                        continue;
-                    }
-                    let Some(retreat) = Unit::try_new(retreat, 1e-9) else { continue };
-                    per_annotation.push(Candidate {
-                        annotation: a,
-                        symmetry: s,
-                        flipped,
-                        fingers,
-                        world_from_grasp,
-                        retreat,
-                        cost,
-                    });
-                }
-            }
-            // Cheapest first; ties keep generation order (deterministic).
-            per_annotation.sort_by(|x, y| x.cost.total_cmp(&y.cost));
-            out.extend(per_annotation);
-        }
-        out
+        rank_candidates(model, world_from_model, annotations, config, self.home_palm)
     }
 
-    /// Plans a grasp of `object` believed at `world_from_model`, from the arm's configuration
-    /// in `sim`.
+    /// Plans a grasp of `object` believed at `world_from_model` from its `annotations`
+    /// (ranked by [`rank_candidates`]), from the arm's configuration in `world`.
     pub fn plan(
         &mut self,
-        sim: &Sim,
+        world: &dyn Physics,
         object: usize,
         world_from_model: &Pose,
         annotations: &[GraspAnnotation],
         config: &GraspConfig,
     ) -> Result<GraspPlan, PlanError> {
-        if object >= self.scene.spec.objects.len() {
+        let Some((model, _)) = world.spec().objects.get(object) else {
             return Err(PlanError::InvalidInput(format!(
                 "object {object} does not exist (the scene has {})",
-                self.scene.spec.objects.len()
+                world.object_count()
+            )));
+        };
+        let ranked = RankedGrasps {
+            annotations: annotations.to_vec(),
+            candidates: self.candidates(model, world_from_model, annotations, config),
+        };
+        self.plan_ranked(world, object, world_from_model, &ranked, config)
+    }
+
+    /// Plans a grasp of `object` believed at `world_from_model` from ranked candidates, tried
+    /// in their order, from the arm's configuration in `world`.
+    pub fn plan_ranked(
+        &mut self,
+        world: &dyn Physics,
+        object: usize,
+        world_from_model: &Pose,
+        ranked: &RankedGrasps,
+        config: &GraspConfig,
+    ) -> Result<GraspPlan, PlanError> {
+        let annotations = &ranked.annotations[..];
+        let objects = &world.spec().objects;
+        if object >= objects.len() {
+            return Err(PlanError::InvalidInput(format!(
+                "object {object} does not exist (the scene has {})",
+                objects.len()
             )));
         }
         let finite = world_from_model.translation.vector.iter().chain(world_from_model.rotation.coords.iter());
@@ -249,7 +209,8 @@ impl GraspPlanner {
         if annotations.is_empty() {
             return Err(PlanError::Unreachable { candidates: 0, reason: "the object has no grasp annotations".into() });
         }
-        let candidates = self.candidates(object, world_from_model, annotations, config);
+        let model = &objects[object].0;
+        let candidates = &ranked.candidates;
         if candidates.is_empty() {
             return Err(PlanError::Unreachable {
                 candidates: 0,
@@ -259,19 +220,13 @@ impl GraspPlanner {
                 ),
             });
         }
-        let points: Vec<Point3<f64>> = {
-            let model = &self.scene.spec.objects[object].0;
-            model.points.iter().map(|p| world_from_model * p).collect()
-        };
-        let table_top = {
-            let g = self.scene.index.table_geom;
-            sim.data().geom_xpos()[g][2] + self.scene.model.geom_size()[g][2]
-        };
-        let q_start = sim.arm_q();
-        let dt = sim.timestep();
+        let points: Vec<Point3<f64>> = model.points.iter().map(|p| world_from_model * p).collect();
+        let table_top = world.table_top_z();
+        let q_start = world.arm_q();
+        let dt = world.timestep();
         let mut first_reason: Option<String> = None;
         let mut ik_tries = 0;
-        for cand in &candidates {
+        for cand in candidates {
             let result = self.try_candidate(cand, annotations, &points, table_top, &q_start, dt, config, &mut ik_tries);
             match result {
                 Ok(mut plan) => {
@@ -372,7 +327,7 @@ impl GraspPlanner {
         let q_grasp = *approach.last_position().unwrap_or(&q_pre);
         cartesian_line(&mut self.ik, &grasp_tcp, &lift_tcp, &q_grasp, config.lift_speed_m_s, dt)
             .map_err(|e| format!("lift line: {e}"))?;
-        let limits = JointLimits::lwr4(&self.scene).with_speed_fraction(config.reach_speed_fraction.clamp(0.01, 1.0));
+        let limits = JointLimits::lwr4(self.ik.limits()).with_speed_fraction(config.reach_speed_fraction.clamp(0.01, 1.0));
         let reach = point_to_point(q_start, &q_pre, &limits, dt).map_err(|e| format!("reach: {e}"))?;
         Ok(GraspPlan {
             candidate: cand.clone(),
@@ -389,4 +344,82 @@ impl GraspPlanner {
             candidates: 0,
         })
     }
+}
+
+/// Every candidate of `annotations` for `model` believed at `world_from_model`, in preference
+/// order: annotation by annotation, each under every symmetry of the object (and half a turn
+/// about the approach where allowed), cheapest wrist turn from `home_palm` first.
+pub fn rank_candidates(
+    model: &ObjectModel,
+    world_from_model: &Pose,
+    annotations: &[GraspAnnotation],
+    config: &GraspConfig,
+    home_palm: UnitQuaternion<f64>,
+) -> Vec<Candidate> {
+    let symmetries = model.symmetries.transforms(config.symmetry_steps.clamp(1, 720));
+    // Annotations for the requested finger set; if there are none, the others.
+    let matching: Vec<usize> =
+        (0..annotations.len()).filter(|&i| annotations[i].fingers.is_none_or(|f| f == config.fingers)).collect();
+    let usable = if matching.is_empty() { (0..annotations.len()).collect() } else { matching };
+    let down = -Vector3::z();
+    let mut out = Vec::new();
+    for &a in &usable {
+        let ann = &annotations[a];
+        let fingers = ann.fingers.unwrap_or(config.fingers);
+        let Some(model_from_grasp) = ann.model_from_grasp() else { continue };
+        let syms: Vec<usize> = if ann.use_symmetry { (0..symmetries.len()).collect() } else { vec![0] };
+        let mut per_annotation = Vec::new();
+        for &s in &syms {
+            let sym = symmetries.get(s).copied().unwrap_or_else(Pose::identity);
+            for flipped in [false, true] {
+                if flipped && !ann.flippable {
+                    continue;
+                }
+                let mut grasp = sym * model_from_grasp;
+                if flipped {
+                    grasp.rotation *= flip();
+                }
+                let estimated = world_from_model * grasp;
+                let (world_from_grasp, retreat, cost) = match config.orientation {
+                    OrientationMode::Estimated => {
+                        let retreat = match ann.path {
+                            ApproachPath::AlongApproach => -(estimated.rotation * Vector3::z()),
+                            ApproachPath::ObjectZ => world_from_model.rotation * (sym.rotation * Vector3::z()),
+                        };
+                        (estimated, retreat, estimated.rotation.angle_to(&home_palm))
+                    }
+                    OrientationMode::Fixed => {
+                        let fixed = if flipped {
+                            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+                                * home_palm
+                        } else {
+                            home_palm
+                        };
+                        // Of the symmetric variants, the one whose annotated frame is
+                        // closest to the fixed hand.
+                        let cost = estimated.rotation.angle_to(&fixed);
+                        (Pose::from_parts(estimated.translation, fixed), Vector3::z(), cost)
+                    }
+                };
+                let approach = world_from_grasp.rotation * Vector3::z();
+                if approach.angle(&down) > config.max_tilt_rad {
+                    continue;
+                }
+                let Some(retreat) = Unit::try_new(retreat, 1e-9) else { continue };
+                per_annotation.push(Candidate {
+                    annotation: a,
+                    symmetry: s,
+                    flipped,
+                    fingers,
+                    world_from_grasp,
+                    retreat,
+                    cost,
+                });
+            }
+        }
+        // Cheapest first; ties keep generation order (deterministic).
+        per_annotation.sort_by(|x, y| x.cost.total_cmp(&y.cost));
+        out.extend(per_annotation);
+    }
+    out
 }

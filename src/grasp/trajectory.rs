@@ -1,7 +1,7 @@
 //! Time-optimal, jerk-limited joint trajectories (the official Ruckig), sampled at a control
 //! period, and the joint limits they respect.
 
-use crate::sim::Scene;
+use crate::sim::physics::ArmLimits;
 
 use super::ik::IkError;
 
@@ -105,12 +105,12 @@ pub struct JointLimits {
 }
 
 impl JointLimits {
-    /// The LWR 4+ limits of a scene: its joint ranges and velocity limits, with
+    /// The LWR 4+ limits of a robot: its joint ranges and velocity limits, with
     /// [`DEFAULT_ACCELERATION`] and [`DEFAULT_JERK`].
-    pub fn lwr4(scene: &Scene) -> Self {
+    pub fn lwr4(arm: &ArmLimits) -> Self {
         JointLimits {
-            position: scene.index.arm_range,
-            velocity: scene.index.arm_velocity_limit,
+            position: arm.range,
+            velocity: arm.velocity,
             acceleration: DEFAULT_ACCELERATION,
             jerk: DEFAULT_JERK,
         }

@@ -1,7 +1,9 @@
 //! One grasp trial: plan from the believed pose, reach, approach, close with force feedback,
 //! lift, hold, judge. Every failure is an outcome with a reason; nothing panics.
 //!
-//! Phases, all tracked at the simulation rate with [`ServoFeedforward`]:
+//! The phases are data: a list of [`TrialPhase`]s that runs in order ([`default_phases`]), and
+//! that a protocol extends with its own ([`GraspExecutor::phases_mut`]). The default ones,
+//! all tracked at the simulation rate with [`ServoFeedforward`]:
 //! 1. `reach`: Ruckig joint motion from the start to the pre-grasp while the hand opens to its
 //!    preshape;
 //! 2. `approach`: the straight line to the grasp — any robot contact with the table or object
@@ -9,26 +11,27 @@
 //! 3. `close`: force feedback until the total pad pressure passes the threshold, then hold;
 //! 4. `lift`: straight up (re-planned from where the arm is), then `hold` at the top.
 //!
+//! Candidates come from a [`GraspPlanner`] (the object's annotations by default).
+//!
 //! Success: the object ends at least `success_height_m` above where it rested and at least
 //! `min_pads_in_contact` pads still touch it.
 
-use std::sync::Arc;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use nalgebra::Translation3;
 use serde::Serialize;
 
-use super::annotation::{GraspAnnotation, annotations_for};
 use super::cartesian::cartesian_line;
 use super::config::GraspConfig;
-use super::contacts::ContactClassifier;
 use super::fingers::{ForceFeedback, posture_command};
 use super::hand::{FingerSet, Preshape};
-use super::planner::{GraspPlan, GraspPlanner, PlanError};
+use super::planner::{GraspPlan, MotionPlanner, PlanError};
 use super::servo::ServoFeedforward;
+use super::strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest};
 use super::trajectory::JointTrajectory;
 use crate::geometry::Pose;
-use crate::sim::{Scene, Sim, SimError};
+use crate::sim::physics::{Physics, SimError};
 
 /// Why a trial failed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, serde::Deserialize)]
@@ -53,20 +56,34 @@ pub enum FailureReason {
     InvalidInput,
 }
 
-/// Phases of a trial.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
+/// A phase of a trial, by name (`reach`, `approach`, `close`, `lift`, `hold`, or a
+/// protocol's own). Serialises as its name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Phase(pub &'static str);
+
+impl Phase {
     /// Joint motion to the pre-grasp, hand opening.
-    Reach,
+    pub const REACH: Phase = Phase("reach");
     /// Straight line to the grasp.
-    Approach,
+    pub const APPROACH: Phase = Phase("approach");
     /// Fingers closing under force feedback.
-    Close,
+    pub const CLOSE: Phase = Phase("close");
     /// Straight lift.
-    Lift,
+    pub const LIFT: Phase = Phase("lift");
     /// Holding at the top.
-    Hold,
+    pub const HOLD: Phase = Phase("hold");
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.0)
+    }
+}
+
+impl Serialize for Phase {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.0)
+    }
 }
 
 /// A pose as plain numbers.
@@ -114,7 +131,7 @@ pub struct ChosenGrasp {
 }
 
 /// Simulated duration of each phase, seconds (0 for phases not reached).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct PhaseTimes {
     /// Reach (including waiting for the preshape).
     pub reach: f64,
@@ -126,6 +143,9 @@ pub struct PhaseTimes {
     pub lift: f64,
     /// Hold.
     pub hold: f64,
+    /// Phases a protocol added, by name.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub extra: BTreeMap<String, f64>,
 }
 
 /// Wall-clock seconds spent.
@@ -210,30 +230,32 @@ impl GraspOutcome {
     }
 }
 
-/// Grasps object `object` of `sim`, believed at `believed_world_from_model`, with its
-/// annotations ([`annotations_for`]). The object must already rest on the table; the arm
+/// Grasps object `object` of `world`, believed at `believed_world_from_model`, with its
+/// annotations ([`AnnotatedGrasps`]). The object must already rest on the table; the arm
 /// starts where it is (normally home). A convenience over [`GraspExecutor`], which keeps
 /// the planner's scratch data across trials.
 pub fn execute_grasp(
-    sim: &mut Sim,
+    world: &mut dyn Physics,
     object: usize,
     believed_world_from_model: &Pose,
     config: &GraspConfig,
 ) -> GraspOutcome {
-    let mut exec = GraspExecutor::new(sim.scene().clone());
-    exec.execute(sim, object, believed_world_from_model, config)
+    let mut exec = GraspExecutor::new(world);
+    exec.execute(world, object, believed_world_from_model, config)
 }
 
-/// Runs grasp trials in one scene, reusing its planner and servo model.
+/// Runs grasp trials in one world, reusing its planners and servo model.
 pub struct GraspExecutor {
-    scene: Arc<Scene>,
-    planner: GraspPlanner,
+    planner: Box<dyn GraspPlanner>,
+    motion: MotionPlanner,
     servo: ServoFeedforward,
+    phases: Vec<Box<dyn TrialPhase>>,
 }
 
 impl std::fmt::Debug for GraspExecutor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GraspExecutor").finish_non_exhaustive()
+        let phases: Vec<&str> = self.phases.iter().map(|p| p.phase().0).collect();
+        f.debug_struct("GraspExecutor").field("planner", &self.planner.name()).field("phases", &phases).finish()
     }
 }
 
@@ -249,48 +271,79 @@ const CLOSED_TOLERANCE: f64 = 0.02;
 const SLIP_LAG_M: f64 = 0.02;
 
 impl GraspExecutor {
-    /// An executor for a scene.
-    pub fn new(scene: Arc<Scene>) -> Self {
-        GraspExecutor { planner: GraspPlanner::new(scene.clone()), servo: ServoFeedforward::new(scene.clone()), scene }
+    /// An executor for a world's robot, with the annotated planner and [`default_phases`].
+    pub fn new(world: &dyn Physics) -> Self {
+        GraspExecutor {
+            planner: Box::new(AnnotatedGrasps),
+            motion: MotionPlanner::new(world),
+            servo: ServoFeedforward::new(world.robot_model()),
+            phases: default_phases(),
+        }
     }
 
-    /// The planner.
-    pub fn planner(&mut self) -> &mut GraspPlanner {
-        &mut self.planner
+    /// The same executor with another source of candidate grasps.
+    pub fn with_planner(mut self, planner: Box<dyn GraspPlanner>) -> Self {
+        self.planner = planner;
+        self
     }
 
-    /// [`execute_grasp`] with the object's own annotations.
-    pub fn execute(&mut self, sim: &mut Sim, object: usize, believed: &Pose, config: &GraspConfig) -> GraspOutcome {
-        let annotations = match self.scene.spec.objects.get(object) {
-            Some((model, _)) => annotations_for(model),
-            None => vec![],
-        };
-        self.execute_with(sim, object, believed, &annotations, config, &mut |_, _| {})
+    /// The candidate source.
+    pub fn grasp_planner(&self) -> &dyn GraspPlanner {
+        self.planner.as_ref()
     }
 
-    /// A trial with explicit annotations; `observer` sees every control step as it happens
-    /// (for live visualisation), whether or not the trace is recorded.
-    pub fn execute_with(
+    /// The motion planner (IK, openings, trajectories).
+    pub fn planner(&mut self) -> &mut MotionPlanner {
+        &mut self.motion
+    }
+
+    /// The phases, in the order they run: push, insert or replace to change the protocol.
+    pub fn phases_mut(&mut self) -> &mut Vec<Box<dyn TrialPhase>> {
+        &mut self.phases
+    }
+
+    /// A trial with the executor's planner and no observer.
+    pub fn execute(
         &mut self,
-        sim: &mut Sim,
+        world: &mut dyn Physics,
         object: usize,
         believed: &Pose,
-        annotations: &[GraspAnnotation],
         config: &GraspConfig,
-        observer: &mut dyn FnMut(&Sim, &TraceStep),
+    ) -> GraspOutcome {
+        self.execute_with(world, object, believed, config, &mut |_, _| {})
+    }
+
+    /// A trial; `observer` sees every control step as it happens (for live visualisation),
+    /// whether or not the trace is recorded.
+    pub fn execute_with(
+        &mut self,
+        world: &mut dyn Physics,
+        object: usize,
+        believed: &Pose,
+        config: &GraspConfig,
+        observer: &mut dyn FnMut(&dyn Physics, &TraceStep),
     ) -> GraspOutcome {
         let t0 = Instant::now();
-        if !Arc::ptr_eq(sim.scene(), &self.scene) {
-            return GraspOutcome::failure(
-                FailureReason::InvalidInput,
-                "the simulation is not of the executor's scene".into(),
-                None,
-            );
-        }
         if let Err(e) = config.validate() {
             return GraspOutcome::failure(FailureReason::InvalidInput, format!("configuration: {e}"), None);
         }
-        let plan = self.planner.plan(sim, object, believed, annotations, config);
+        let plan = match world.spec().objects.get(object) {
+            None => Err(PlanError::InvalidInput(format!(
+                "object {object} does not exist (the scene has {})",
+                world.object_count()
+            ))),
+            Some((model, _)) => {
+                let request = GraspRequest {
+                    model,
+                    world_from_model: believed,
+                    table_top_z: world.table_top_z(),
+                    home_palm: self.motion.home_palm(),
+                    config,
+                };
+                let ranked = self.planner.plan(&request);
+                self.motion.plan_ranked(&*world, object, believed, &ranked, config)
+            }
+        };
         let planning = t0.elapsed().as_secs_f64();
         let mut outcome = match plan {
             Err(PlanError::InvalidInput(d)) => GraspOutcome::failure(FailureReason::InvalidInput, d, None),
@@ -299,8 +352,8 @@ impl GraspExecutor {
             }
             Ok(plan) => {
                 let t1 = Instant::now();
-                let mut run = Run::new(sim, object, config, observer, &self.scene);
-                let mut o = run.execute(&plan, &mut self.servo, &mut self.planner);
+                let mut run = PhaseRun::new(world, object, config, observer, &plan, &mut self.servo, &mut self.motion);
+                let mut o = run.execute(&mut self.phases);
                 o.grasp = Some(chosen(&plan));
                 o.timings_s.execution = t1.elapsed().as_secs_f64();
                 o
@@ -329,10 +382,13 @@ fn chosen(plan: &GraspPlan) -> ChosenGrasp {
     }
 }
 
-/// Why a phase stopped early.
-struct Stop {
-    reason: FailureReason,
-    detail: String,
+/// Why a phase stopped the trial early.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stop {
+    /// The failure.
+    pub reason: FailureReason,
+    /// What happened, for people.
+    pub detail: String,
 }
 
 impl From<SimError> for Stop {
@@ -341,13 +397,30 @@ impl From<SimError> for Stop {
     }
 }
 
-/// The state of one running trial.
-struct Run<'a> {
-    sim: &'a mut Sim,
+/// One stage of a trial's execution.
+pub trait TrialPhase: Send {
+    /// The phase's name, as recorded in traces and failures.
+    fn phase(&self) -> Phase;
+    /// Runs the phase to its end; an error ends the trial with its reason.
+    fn run(&mut self, run: &mut PhaseRun<'_>) -> Result<(), Stop>;
+}
+
+/// The default phases: reach, approach, close, lift, hold.
+pub fn default_phases() -> Vec<Box<dyn TrialPhase>> {
+    vec![Box::new(Reach), Box::new(Approach), Box::new(Close), Box::new(Lift), Box::new(Hold)]
+}
+
+/// The state of one running trial, as the phases see it.
+pub struct PhaseRun<'a> {
+    world: &'a mut dyn Physics,
     object: usize,
     config: &'a GraspConfig,
-    observer: &'a mut dyn FnMut(&Sim, &TraceStep),
-    contacts: ContactClassifier,
+    observer: &'a mut dyn FnMut(&dyn Physics, &TraceStep),
+    plan: &'a GraspPlan,
+    /// The servo feed-forward (its scratch hand follows the preshape).
+    pub servo: &'a mut ServoFeedforward,
+    /// The motion planner (IK for re-planned motions).
+    pub motion: &'a mut MotionPlanner,
     trace: Option<Vec<TraceStep>>,
     phase: Phase,
     phase_s: PhaseTimes,
@@ -355,77 +428,125 @@ struct Run<'a> {
     lift_reference: Option<(f64, f64)>,
     /// When the object first lagged the hand by [`SLIP_LAG_M`].
     slip: Option<(Phase, f64)>,
+    /// The arm's servo target where the last motion ended (the next phase holds it).
+    pub arm_hold: [f64; 7],
+    /// Total pad pressure when the grasp was declared, Pa.
+    pub grasp_pressure: Option<f64>,
 }
 
-impl<'a> Run<'a> {
+impl<'a> PhaseRun<'a> {
     fn new(
-        sim: &'a mut Sim,
+        world: &'a mut dyn Physics,
         object: usize,
         config: &'a GraspConfig,
-        observer: &'a mut dyn FnMut(&Sim, &TraceStep),
-        scene: &Scene,
+        observer: &'a mut dyn FnMut(&dyn Physics, &TraceStep),
+        plan: &'a GraspPlan,
+        servo: &'a mut ServoFeedforward,
+        motion: &'a mut MotionPlanner,
     ) -> Self {
-        Run {
-            contacts: ContactClassifier::new(scene, object),
-            sim,
+        let arm_hold = world.arm_q();
+        PhaseRun {
+            world,
             object,
             config,
             observer,
+            plan,
+            servo,
+            motion,
             trace: config.record.then(Vec::new),
-            phase: Phase::Reach,
+            phase: Phase::REACH,
             phase_s: PhaseTimes::default(),
             lift_reference: None,
             slip: None,
+            arm_hold,
+            grasp_pressure: None,
         }
     }
 
-    fn hand_q(&self) -> [f64; 7] {
-        let q = self.sim.hand_q();
+    /// The world.
+    pub fn world(&self) -> &dyn Physics {
+        &*self.world
+    }
+
+    /// The world, to change (a disturbance protocol pushes the object).
+    pub fn world_mut(&mut self) -> &mut dyn Physics {
+        &mut *self.world
+    }
+
+    /// The object grasped.
+    pub fn object(&self) -> usize {
+        self.object
+    }
+
+    /// The trial's configuration.
+    pub fn config(&self) -> &GraspConfig {
+        self.config
+    }
+
+    /// The planned grasp.
+    pub fn plan(&self) -> &GraspPlan {
+        self.plan
+    }
+
+    /// The force-feedback law of this grasp.
+    pub fn law(&self) -> ForceFeedback {
+        ForceFeedback {
+            gain_rad_s_per_n: self.config.finger_gain_rad_s_per_n,
+            desired_force_n: self.config.desired_force_n,
+            preshape: self.plan.preshape,
+        }
+    }
+
+    /// Hand joints in actuator order.
+    pub fn hand_q(&self) -> [f64; 7] {
+        let q = self.world.hand_q();
         std::array::from_fn(|i| q[i])
     }
 
     /// One control step: command, step, record.
-    fn step(&mut self, arm_target: &[f64; 7], hand: &[f64; 7]) -> Result<(), SimError> {
-        self.sim.set_arm_target(arm_target);
-        self.sim.set_hand_velocity(hand);
-        let r = self.sim.step(1);
-        let tactile = self.sim.tactile();
+    pub fn step(&mut self, arm_target: &[f64; 7], hand: &[f64; 7]) -> Result<(), SimError> {
+        self.world.set_arm_target(arm_target);
+        self.world.set_hand_velocity(hand);
+        let r = self.world.step(1);
+        let tactile = self.world.tactile();
         let step = TraceStep {
-            time_s: self.sim.time(),
+            time_s: self.world.time(),
             phase: self.phase,
-            arm_q: self.sim.arm_q(),
+            arm_q: self.world.arm_q(),
             arm_target: *arm_target,
             hand_q: self.hand_q(),
             finger_command: *hand,
             total_pressure_pa: tactile.total_pressure(),
             pad_force_n: tactile.pad_force,
-            object_pose: PoseRecord::from(&self.sim.object_pose(self.object)),
+            object_pose: PoseRecord::from(&self.world.object_pose(self.object)),
         };
-        (self.observer)(self.sim, &step);
+        (self.observer)(&*self.world, &step);
         if let Some(t) = &mut self.trace {
             t.push(step);
         }
-        let dt = self.sim.timestep();
+        let dt = self.world.timestep();
         let slot = match self.phase {
-            Phase::Reach => &mut self.phase_s.reach,
-            Phase::Approach => &mut self.phase_s.approach,
-            Phase::Close => &mut self.phase_s.close,
-            Phase::Lift => &mut self.phase_s.lift,
-            Phase::Hold => &mut self.phase_s.hold,
+            Phase::REACH => &mut self.phase_s.reach,
+            Phase::APPROACH => &mut self.phase_s.approach,
+            Phase::CLOSE => &mut self.phase_s.close,
+            Phase::LIFT => &mut self.phase_s.lift,
+            Phase::HOLD => &mut self.phase_s.hold,
+            Phase(other) => self.phase_s.extra.entry(other.to_string()).or_default(),
         };
         *slot += dt;
         if let (Some((tcp_z0, object_z0)), None) = (self.lift_reference, self.slip) {
-            let hand_gain = self.sim.site_pose(self.sim.scene().index.tcp_site).translation.z - tcp_z0;
-            let gain = self.sim.object_pose(self.object).translation.z - object_z0;
+            let hand_gain = self.world.tcp_pose().translation.z - tcp_z0;
+            let gain = self.world.object_pose(self.object).translation.z - object_z0;
             if hand_gain - gain > SLIP_LAG_M {
-                self.slip = Some((self.phase, self.sim.time()));
+                self.slip = Some((self.phase, self.world.time()));
             }
         }
         r
     }
 
-    fn collision_check(&self) -> Result<(), Stop> {
-        match self.contacts.robot_collision(self.sim.data(), self.config.collision_n) {
+    /// A failure if the robot touches the table or the object harder than the configured force.
+    pub fn collision_check(&self) -> Result<(), Stop> {
+        match self.world.robot_collision(self.object, self.config.collision_n) {
             None => Ok(()),
             Some(c) => Err(Stop {
                 reason: FailureReason::CollisionBeforeClosing,
@@ -435,16 +556,15 @@ impl<'a> Run<'a> {
         }
     }
 
-    /// Follows a trajectory; `hand` gives the hand command from the hand joints.
-    fn follow(
+    /// Follows a trajectory; `hand` gives the hand command from the run.
+    pub fn follow(
         &mut self,
         traj: &JointTrajectory,
-        servo: &mut ServoFeedforward,
         check_collisions: bool,
         hand: &mut dyn FnMut(&Self) -> [f64; 7],
     ) -> Result<(), Stop> {
         for k in 0..traj.len().saturating_sub(1) {
-            let target = servo.command(traj, k).unwrap_or_else(|| self.sim.arm_q());
+            let target = self.servo.command(traj, k).unwrap_or_else(|| self.world.arm_q());
             let cmd = hand(self);
             self.step(&target, &cmd)?;
             if check_collisions {
@@ -454,23 +574,38 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    fn execute(&mut self, plan: &GraspPlan, servo: &mut ServoFeedforward, planner: &mut GraspPlanner) -> GraspOutcome {
-        let start_time = self.sim.time();
-        let rest_z = self.sim.object_pose(self.object).translation.z;
-        let mut grasp_pressure = None;
-        let result = self.run_phases(plan, servo, planner, &mut grasp_pressure);
-        let gain = self.sim.object_pose(self.object).translation.z - rest_z;
+    /// Starts watching for the object lagging the hand (from now on).
+    pub fn watch_slip(&mut self, tcp_z: f64) {
+        self.lift_reference = Some((tcp_z, self.world.object_pose(self.object).translation.z));
+    }
+
+    /// Pads touching the object harder than the configured contact force.
+    pub fn pads_touching(&self) -> usize {
+        let f = self.world.pad_object_forces(self.object);
+        f.iter().filter(|&&v| v > self.config.pad_contact_n).count()
+    }
+
+    fn execute(&mut self, phases: &mut [Box<dyn TrialPhase>]) -> GraspOutcome {
+        let start_time = self.world.time();
+        let rest_z = self.world.object_pose(self.object).translation.z;
+        let mut result = Ok(());
+        for phase in phases.iter_mut() {
+            self.phase = phase.phase();
+            result = phase.run(self);
+            if result.is_err() {
+                break;
+            }
+        }
+        let gain = self.world.object_pose(self.object).translation.z - rest_z;
         let pads = self.pads_touching();
         let slip = match self.slip {
-            Some((phase, t)) => {
-                format!("; it began to lag the hand in the {phase:?} phase at t = {t:.2} s").to_lowercase()
-            }
+            Some((phase, t)) => format!("; it began to lag the hand in the {phase} phase at t = {t:.2} s").to_lowercase(),
             None => String::new(),
         };
         let (success, reason, detail, failed_in) = match result {
             Err(stop) => (false, Some(stop.reason), Some(stop.detail), Some(self.phase)),
             Ok(()) => {
-                let lag_phase = self.slip.map(|s| s.0).or(Some(Phase::Hold));
+                let lag_phase = self.slip.map(|s| s.0).or(Some(Phase::HOLD));
                 if gain >= self.config.success_height_m && pads >= self.config.min_pads_in_contact {
                     (true, None, None, None)
                 } else if pads == 0 {
@@ -491,82 +626,96 @@ impl<'a> Run<'a> {
             detail,
             failed_in,
             grasp: None,
-            phase_s: self.phase_s,
-            sim_time_s: self.sim.time() - start_time,
+            phase_s: self.phase_s.clone(),
+            sim_time_s: self.world.time() - start_time,
             height_gain_m: gain,
             pads_in_contact: pads,
-            grasp_pressure_pa: grasp_pressure,
+            grasp_pressure_pa: self.grasp_pressure,
             timings_s: WallTimings::default(),
             trace: self.trace.take(),
         }
     }
+}
 
-    fn pads_touching(&self) -> usize {
-        let f = self.contacts.pad_object_forces(self.sim.data());
-        f.iter().filter(|&&v| v > self.config.pad_contact_n).count()
+/// Joint motion to the pre-grasp while the hand opens, then waiting for the preshape.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Reach;
+
+impl TrialPhase for Reach {
+    fn phase(&self) -> Phase {
+        Phase::REACH
     }
 
-    fn run_phases(
-        &mut self,
-        plan: &GraspPlan,
-        servo: &mut ServoFeedforward,
-        planner: &mut GraspPlanner,
-        grasp_pressure: &mut Option<f64>,
-    ) -> Result<(), Stop> {
-        let cfg = self.config;
-        let dt = self.sim.timestep();
+    fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
+        let plan = r.plan;
+        let dt = r.world.timestep();
         let pre = plan.preshape.joints();
-        servo.set_hand_q(&pre);
-
-        // 1. Reach, opening the hand on the way.
-        self.phase = Phase::Reach;
-        self.follow(&plan.reach, servo, true, &mut |r| posture_command(&r.hand_q(), &pre))?;
-        let hold_pre = servo.command(&plan.reach, plan.reach.len()).unwrap_or(plan.q_pregrasp);
+        r.servo.set_hand_q(&pre);
+        r.follow(&plan.reach, true, &mut |r| posture_command(&r.hand_q(), &pre))?;
+        let hold_pre = r.servo.command(&plan.reach, plan.reach.len()).unwrap_or(plan.q_pregrasp);
+        r.arm_hold = hold_pre;
         let mut waited = 0.0;
-        while (0..7).any(|i| (self.hand_q()[i] - pre[i]).abs() > PRESHAPE_TOLERANCE) {
+        while (0..7).any(|i| (r.hand_q()[i] - pre[i]).abs() > PRESHAPE_TOLERANCE) {
             if waited > PRESHAPE_WAIT_S {
                 return Err(Stop {
                     reason: FailureReason::Timeout,
                     detail: format!("the hand did not reach its preshape within {PRESHAPE_WAIT_S} s"),
                 });
             }
-            let cmd = posture_command(&self.hand_q(), &pre);
-            self.step(&hold_pre, &cmd)?;
-            self.collision_check()?;
+            let cmd = posture_command(&r.hand_q(), &pre);
+            r.step(&hold_pre, &cmd)?;
+            r.collision_check()?;
             waited += dt;
         }
+        Ok(())
+    }
+}
 
-        // 2. Straight approach.
-        self.phase = Phase::Approach;
-        self.follow(&plan.approach, servo, true, &mut |r| posture_command(&r.hand_q(), &pre))?;
-        let hold_grasp = servo.command(&plan.approach, plan.approach.len()).unwrap_or(plan.q_grasp);
+/// The straight approach from the pre-grasp to the grasp.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Approach;
 
-        // 3. Close with force feedback until the pressure threshold.
-        self.phase = Phase::Close;
-        let law = ForceFeedback {
-            gain_rad_s_per_n: cfg.finger_gain_rad_s_per_n,
-            desired_force_n: cfg.desired_force_n,
-            preshape: plan.preshape,
-        };
-        let closing = plan.preshape.closing_joints();
-        let upper: [f64; 7] = {
-            let m = &self.sim.scene().model;
-            let idx = &self.sim.scene().index;
-            let range = m.jnt_range();
-            let jnt = m.actuator_trnid();
-            std::array::from_fn(|i| range[jnt[idx.hand_actuator[i]][0] as usize][1])
-        };
+impl TrialPhase for Approach {
+    fn phase(&self) -> Phase {
+        Phase::APPROACH
+    }
+
+    fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
+        let plan = r.plan;
+        let pre = plan.preshape.joints();
+        r.follow(&plan.approach, true, &mut |r| posture_command(&r.hand_q(), &pre))?;
+        r.arm_hold = r.servo.command(&plan.approach, plan.approach.len()).unwrap_or(plan.q_grasp);
+        Ok(())
+    }
+}
+
+/// Closing with force feedback until the pressure threshold holds, then a short settle.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Close;
+
+impl TrialPhase for Close {
+    fn phase(&self) -> Phase {
+        Phase::CLOSE
+    }
+
+    fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
+        let cfg = r.config;
+        let dt = r.world.timestep();
+        let hold_grasp = r.arm_hold;
+        let law = r.law();
+        let closing = r.plan.preshape.closing_joints();
+        let upper = r.world.hand_upper_limits();
         let mut t_close = 0.0;
         let mut above_s = 0.0;
         loop {
-            let tactile = self.sim.tactile();
+            let tactile = r.world.tactile();
             let total = tactile.total_pressure();
             above_s = if total > cfg.grasp_pressure_pa { above_s + dt } else { 0.0 };
             if above_s > 0.0 && above_s + 0.5 * dt >= cfg.grasp_confirm_s {
-                *grasp_pressure = Some(total);
+                r.grasp_pressure = Some(total);
                 break;
             }
-            let q = self.hand_q();
+            let q = r.hand_q();
             if (0..7).filter(|&i| closing[i]).all(|i| q[i] >= upper[i] - CLOSED_TOLERANCE) {
                 return Err(Stop {
                     reason: FailureReason::ClosedOnNothing,
@@ -574,7 +723,7 @@ impl<'a> Run<'a> {
                 });
             }
             if t_close > cfg.closing_timeout_s {
-                let touching = self.pads_touching();
+                let touching = r.pads_touching();
                 return Err(if touching == 0 {
                     Stop {
                         reason: FailureReason::ClosedOnNothing,
@@ -594,34 +743,64 @@ impl<'a> Run<'a> {
                 });
             }
             let cmd = law.closing(&tactile, &q);
-            self.step(&hold_grasp, &cmd)?;
+            r.step(&hold_grasp, &cmd)?;
             t_close += dt;
         }
         for _ in 0..(GRIP_SETTLE_S / dt).round() as usize {
-            let cmd = law.holding(&self.hand_q());
-            self.step(&hold_grasp, &cmd)?;
+            let cmd = law.holding(&r.hand_q());
+            r.step(&hold_grasp, &cmd)?;
         }
-        if self.pads_touching() == 0 {
+        if r.pads_touching() == 0 {
             return Err(Stop {
                 reason: FailureReason::ClosedOnNothing,
                 detail: "the pads reached the pressure threshold without touching the object (on each other)".into(),
             });
         }
+        Ok(())
+    }
+}
 
-        // 4. Lift straight up from where the arm is, then hold.
-        self.phase = Phase::Lift;
-        let q_now = self.sim.arm_q();
-        let from = planner.ik().forward_kinematics(&q_now);
+/// Straight up from where the arm is (re-planned), holding the grip.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Lift;
+
+impl TrialPhase for Lift {
+    fn phase(&self) -> Phase {
+        Phase::LIFT
+    }
+
+    fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
+        let cfg = r.config;
+        let dt = r.world.timestep();
+        let law = r.law();
+        let q_now = r.world.arm_q();
+        let from = r.motion.ik().forward_kinematics(&q_now);
         let to = Translation3::new(0.0, 0.0, cfg.lift_m) * from;
-        let lift = cartesian_line(planner.ik(), &from, &to, &q_now, cfg.lift_speed_m_s, dt)
+        let lift = cartesian_line(r.motion.ik(), &from, &to, &q_now, cfg.lift_speed_m_s, dt)
             .map_err(|e| Stop { reason: FailureReason::Unreachable, detail: format!("lift from the grasp: {e}") })?;
-        self.lift_reference = Some((from.translation.z, self.sim.object_pose(self.object).translation.z));
-        self.follow(&lift, servo, false, &mut |r| law.holding(&r.hand_q()))?;
-        self.phase = Phase::Hold;
-        let top = servo.command(&lift, lift.len()).unwrap_or(q_now);
-        for _ in 0..(cfg.hold_s.max(0.0) / dt).round() as usize {
-            let cmd = law.holding(&self.hand_q());
-            self.step(&top, &cmd)?;
+        r.watch_slip(from.translation.z);
+        r.follow(&lift, false, &mut |r| law.holding(&r.hand_q()))?;
+        r.arm_hold = r.servo.command(&lift, lift.len()).unwrap_or(q_now);
+        Ok(())
+    }
+}
+
+/// Holding still at the top for `hold_s`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Hold;
+
+impl TrialPhase for Hold {
+    fn phase(&self) -> Phase {
+        Phase::HOLD
+    }
+
+    fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
+        let dt = r.world.timestep();
+        let law = r.law();
+        let top = r.arm_hold;
+        for _ in 0..(r.config.hold_s.max(0.0) / dt).round() as usize {
+            let cmd = law.holding(&r.hand_q());
+            r.step(&top, &cmd)?;
         }
         Ok(())
     }

@@ -19,7 +19,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
-use mujoco_rs::prelude::*;
 use nalgebra::Point3;
 
 use crate::experiment::trial::{TrialObserver, TrialRecord};
@@ -27,8 +26,9 @@ use crate::geometry::{Camera, Pose};
 use crate::grasp::trial::TraceStep;
 use crate::render::{Frame, seg};
 use crate::segmentation::Mask;
+use crate::sim::Physics;
+use crate::sim::physics::{Primitive, RobotLink};
 use crate::sim::tactile::{COLS, ROWS};
-use crate::sim::{Scene, Sim};
 
 /// A rerun sink could not be opened or written.
 #[derive(Debug, thiserror::Error)]
@@ -47,10 +47,36 @@ struct Totals {
     adds: Vec<(f64, bool)>,
 }
 
+/// Logging failures by kind: the first of each kind is reported, the rest only counted, so a
+/// dead viewer or a full disk says so once instead of once per frame.
+#[derive(Clone, Default)]
+struct Warnings(Arc<Mutex<BTreeMap<&'static str, usize>>>);
+
+impl Warnings {
+    /// Notes the outcome of logging `what`.
+    fn check<T, E: std::fmt::Display>(&self, what: &'static str, result: Result<T, E>) {
+        if let Err(e) = result {
+            let mut seen = self.0.lock().unwrap_or_else(|p| p.into_inner());
+            let count = seen.entry(what).or_insert(0);
+            if *count == 0 {
+                eprintln!("warning: rerun: cannot log {what}: {e} (later failures of this kind are counted, not shown)");
+            }
+            *count += 1;
+        }
+    }
+
+    /// One line per kind of failure with its count, if any.
+    fn summary(&self) -> Vec<String> {
+        let seen = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        seen.iter().map(|(what, n)| format!("rerun: {n} failure(s) logging {what}")).collect()
+    }
+}
+
 /// One run's rerun recording: to a file (`--rrd`) or a viewer (`--connect`).
 #[derive(Clone)]
 pub struct RerunLog {
     rec: rerun::RecordingStream,
+    warnings: Warnings,
     totals: Arc<Mutex<Totals>>,
     objects: Vec<String>,
     /// Entity path prefix: empty, or `sweep/NN/` for a sweep's grid point.
@@ -78,7 +104,13 @@ impl RerunLog {
     }
 
     fn with(rec: rerun::RecordingStream, objects: &[String]) -> RerunLog {
-        let log = RerunLog { rec, totals: Default::default(), objects: objects.to_vec(), prefix: String::new() };
+        let log = RerunLog {
+            rec,
+            warnings: Warnings::default(),
+            totals: Default::default(),
+            objects: objects.to_vec(),
+            prefix: String::new(),
+        };
         log.log_context();
         log
     }
@@ -98,14 +130,14 @@ impl RerunLog {
         }
         // One object per trial scene: always object instance 0.
         classes.push((seg::object_id(0), "object", rgba(40, 200, 90)).into());
-        self.rec.log_static("/", &rerun::AnnotationContext::new(classes)).ok();
-        self.rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()).ok();
-        self.rec
+        self.warnings.check("the scene context", self.rec.log_static("/", &rerun::AnnotationContext::new(classes)));
+        self.warnings.check("the scene context", self.rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()));
+        self.warnings.check("the scene context", self.rec
             .log_static(
                 "summary/objects",
                 &rerun::TextDocument::new(format!("bars, in order: {}", self.objects.join(", "))),
             )
-            .ok();
+            );
     }
 
     /// The same recording for grid point `index` of a sweep: its trials and totals under
@@ -113,7 +145,7 @@ impl RerunLog {
     /// indices do not overwrite each other.
     pub fn for_sweep_point(&self, index: usize, label: &str) -> RerunLog {
         let prefix = format!("sweep/{index:02}/");
-        self.rec.log_static(format!("{prefix}point"), &rerun::TextDocument::new(label.to_string())).ok();
+        self.warnings.check("sweep labels", self.rec.log_static(format!("{prefix}point"), &rerun::TextDocument::new(label.to_string())));
         RerunLog { prefix, totals: Default::default(), ..self.clone() }
     }
 
@@ -121,6 +153,7 @@ impl RerunLog {
     pub fn observer(&self, trial: usize) -> Box<dyn TrialObserver> {
         Box::new(TrialLogger {
             rec: self.rec.clone(),
+            warnings: self.warnings.clone(),
             trial,
             prefix: format!("{}trials/{trial:04}", self.prefix),
             steps: 0,
@@ -145,46 +178,39 @@ impl RerunLog {
             .map(|o| t.per_object.get(o).map_or(0.0, |&(n, s)| s as f64 / n.max(1) as f64))
             .collect();
         self.rec.set_time_sequence("trials_done", done as i64);
-        self.rec.log(format!("{}summary/success_rate", self.prefix), &rerun::BarChart::new(rates)).ok();
+        self.warnings.check("summary views", self.rec.log(format!("{}summary/success_rate", self.prefix), &rerun::BarChart::new(rates)));
         let points: Vec<[f32; 2]> = t.adds.iter().map(|&(a, s)| [a as f32, s as u8 as f32]).collect();
         let colors: Vec<rerun::Color> = t
             .adds
             .iter()
             .map(|&(_, s)| if s { rerun::Color::from_rgb(40, 200, 90) } else { rerun::Color::from_rgb(220, 50, 40) })
             .collect();
-        self.rec
+        self.warnings.check("summary views", self.rec
             .log(
                 format!("{}summary/adds_vs_outcome", self.prefix),
                 &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004]),
             )
-            .ok();
+            );
         self.rec.reset_time();
     }
 
-    /// Waits until everything logged is written.
-    pub fn flush(&self) -> Result<(), LogError> {
-        self.rec.flush_blocking().map_err(|e| LogError(format!("cannot flush the recording: {e}")))
+    /// Waits until everything logged is written; then each kind of logging failure seen, with
+    /// its count (already reported once when it first happened).
+    pub fn flush(&self) -> Result<Vec<String>, LogError> {
+        self.rec.flush_blocking().map_err(|e| LogError(format!("cannot flush the recording: {e}")))?;
+        Ok(self.warnings.summary())
     }
 }
 
 struct TrialLogger {
     rec: rerun::RecordingStream,
+    warnings: Warnings,
     trial: usize,
     prefix: String,
     steps: usize,
-    /// The robot's bodies (id, entity name), resolved once per trial, not per sample.
-    bodies: Vec<(usize, String)>,
+    /// The robot's links, resolved once per trial, not per sample.
+    bodies: Vec<RobotLink>,
     series: Series,
-}
-
-/// Every body of the robot's tree, with its entity name.
-fn robot_bodies(scene: &Scene) -> Vec<(usize, String)> {
-    seg::robot_ranks(scene)
-        .iter()
-        .enumerate()
-        .filter(|(_, rank)| rank.is_some())
-        .map(|(b, _)| (b, scene.model.id_to_name(MjtObjBase::mjOBJ_BODY, b).unwrap_or("body").replace('/', "_")))
-        .collect()
 }
 
 /// Time series gathered during a trial and sent as columns when it ends: one chunk per entity
@@ -222,78 +248,76 @@ fn points(ps: &[Point3<f64>]) -> Vec<[f32; 3]> {
 }
 
 impl TrialLogger {
-    fn at(&self, sim: &Sim) {
+    fn at(&self, world: &dyn Physics) {
         self.rec.set_time_sequence("trial", self.trial as i64);
-        self.rec.set_duration_secs("sim_time", sim.time());
+        self.rec.set_duration_secs("sim_time", world.time());
     }
 
     fn path(&self, rest: &str) -> String {
         format!("{}/{rest}", self.prefix)
     }
 
-    /// Each robot body's visual primitives in its own frame (static).
-    fn log_robot_geometry(&mut self, scene: &Scene) {
-        let m = &scene.model;
-        let (types, sizes, bodies, groups) = (m.geom_type(), m.geom_size(), m.geom_bodyid(), m.geom_group());
-        let (gpos, gquat, rgba) = (m.geom_pos(), m.geom_quat(), m.geom_rgba());
-        for g in 0..m.ffi().ngeom as usize {
-            let b = bodies[g] as usize;
-            let Some((_, name)) = self.bodies.iter().find(|(id, _)| *id == b).filter(|_| groups[g] == 2) else {
-                continue;
-            };
-            let s = sizes[g].map(|v| v as f32);
-            let q = gquat[g];
-            let local = Pose::from_parts(
-                nalgebra::Translation3::new(gpos[g][0], gpos[g][1], gpos[g][2]),
-                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3])),
-            );
-            let c = rgba[g];
-            let color = rerun::Color::from_unmultiplied_rgba(
-                (c[0] * 255.0) as u8,
-                (c[1] * 255.0) as u8,
-                (c[2] * 255.0) as u8,
-                (c[3] * 255.0) as u8,
-            );
-            let path = self.path(&format!("robot/{name}/geom_{g}"));
-            let placed = |shift: f32| transform(&(local * nalgebra::Translation3::new(0.0, 0.0, shift as f64)));
-            let logged = match types[g] {
-                MjtGeomBase::mjGEOM_BOX => self.rec.log_static(
-                    path.as_str(),
-                    &rerun::Boxes3D::from_half_sizes([[s[0], s[1], s[2]]])
-                        .with_colors([color])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                ),
-                // rerun's capsule starts at its origin and runs along +z; MuJoCo's is centred.
-                MjtGeomBase::mjGEOM_CAPSULE => self.rec.log_static(
-                    path.as_str(),
-                    &rerun::Capsules3D::from_lengths_and_radii([2.0 * s[1]], [s[0]]).with_colors([color]),
-                ),
-                MjtGeomBase::mjGEOM_CYLINDER => self.rec.log_static(
-                    path.as_str(),
-                    &rerun::Cylinders3D::from_lengths_and_radii([2.0 * s[1]], [s[0]]).with_colors([color]),
-                ),
-                MjtGeomBase::mjGEOM_SPHERE => self.rec.log_static(
-                    path.as_str(),
-                    &rerun::Ellipsoids3D::from_radii([s[0]])
-                        .with_colors([color])
-                        .with_fill_mode(rerun::FillMode::Solid),
-                ),
-                _ => continue,
-            };
-            let shift = if types[g] == MjtGeomBase::mjGEOM_CAPSULE { -s[1] } else { 0.0 };
-            logged.and_then(|_| self.rec.log_static(path.as_str(), &placed(shift))).ok();
+    /// Each robot link's visual primitives in its own frame (static).
+    fn log_robot_geometry(&mut self) {
+        for link in &self.bodies {
+            for v in &link.visuals {
+                let c = v.rgba;
+                let color = rerun::Color::from_unmultiplied_rgba(
+                    (c[0] * 255.0) as u8,
+                    (c[1] * 255.0) as u8,
+                    (c[2] * 255.0) as u8,
+                    (c[3] * 255.0) as u8,
+                );
+                let path = self.path(&format!("robot/{}/geom_{}", link.name, v.id));
+                let placed = |shift: f64| transform(&(v.link_from_geom * nalgebra::Translation3::new(0.0, 0.0, shift)));
+                let f = |x: f64| x as f32;
+                let (logged, shift) = match v.shape {
+                    Primitive::Box(h) => (
+                        self.rec.log_static(
+                            path.as_str(),
+                            &rerun::Boxes3D::from_half_sizes([[f(h.x), f(h.y), f(h.z)]])
+                                .with_colors([color])
+                                .with_fill_mode(rerun::FillMode::Solid),
+                        ),
+                        0.0,
+                    ),
+                    // rerun's capsule starts at its origin and runs along +z; MuJoCo's is centred.
+                    Primitive::Capsule(r, half) => (
+                        self.rec.log_static(
+                            path.as_str(),
+                            &rerun::Capsules3D::from_lengths_and_radii([2.0 * f(half)], [f(r)]).with_colors([color]),
+                        ),
+                        -(f(half) as f64),
+                    ),
+                    Primitive::Cylinder(r, half) => (
+                        self.rec.log_static(
+                            path.as_str(),
+                            &rerun::Cylinders3D::from_lengths_and_radii([2.0 * f(half)], [f(r)]).with_colors([color]),
+                        ),
+                        0.0,
+                    ),
+                    Primitive::Sphere(r) => (
+                        self.rec.log_static(
+                            path.as_str(),
+                            &rerun::Ellipsoids3D::from_radii([f(r)]).with_colors([color]).with_fill_mode(rerun::FillMode::Solid),
+                        ),
+                        0.0,
+                    ),
+                };
+                self.warnings.check("robot geometry", logged.and_then(|_| self.rec.log_static(path.as_str(), &placed(shift))));
+            }
         }
     }
 
-    fn sample_poses(&mut self, sim: &Sim) {
-        self.series.pose_times.push(sim.time());
+    fn sample_poses(&mut self, world: &dyn Physics) {
+        self.series.pose_times.push(world.time());
         self.series.bodies.resize_with(self.bodies.len(), Default::default);
-        for ((b, _), series) in self.bodies.iter().zip(&mut self.series.bodies) {
-            let (t, q) = parts(&sim.body_pose(*b));
+        for (pose, series) in world.robot_link_poses().iter().zip(&mut self.series.bodies) {
+            let (t, q) = parts(pose);
             series.0.push(t);
             series.1.push(q);
         }
-        let (t, q) = parts(&sim.object_pose(0));
+        let (t, q) = parts(&world.object_pose(0));
         self.series.object.0.push(t);
         self.series.object.1.push(q);
     }
@@ -311,8 +335,8 @@ impl TrialLogger {
                 .with_many_quaternion(q.into_iter().map(rerun::Quaternion::from_xyzw))
                 .columns_of_unit_batches()
         };
-        for ((_, name), series) in self.bodies.iter().zip(s.bodies) {
-            self.rec.send_columns(self.path(&format!("robot/{name}")), poses(&s.pose_times), transforms(series)?)?;
+        for (link, series) in self.bodies.iter().zip(s.bodies) {
+            self.rec.send_columns(self.path(&format!("robot/{}", link.name)), poses(&s.pose_times), transforms(series)?)?;
         }
         self.rec.send_columns(self.path("object/truth"), poses(&s.pose_times), transforms(s.object)?)?;
         let n = s.step_times.len();
@@ -349,27 +373,27 @@ impl TrialObserver for TrialLogger {
         true
     }
 
-    fn begin(&mut self, _trial: usize, object: &str, sim: &Sim) {
-        self.at(sim);
-        self.bodies = robot_bodies(sim.scene());
-        self.log_robot_geometry(sim.scene());
-        let model = &sim.scene().spec.objects[0].0;
-        self.rec
+    fn begin(&mut self, _trial: usize, object: &str, world: &dyn Physics) {
+        self.at(world);
+        self.bodies = world.robot_links();
+        self.log_robot_geometry();
+        let model = &world.spec().objects[0].0;
+        self.warnings.check("object points", self.rec
             .log_static(
                 self.path("object/truth/points"),
                 &rerun::Points3D::new(points(&model.points))
                     .with_colors([rerun::Color::from_rgb(40, 200, 90)])
                     .with_radii([0.0015]),
             )
-            .ok();
-        self.rec.log_static(self.path("object/name"), &rerun::TextDocument::new(object.to_string())).ok();
+            );
+        self.warnings.check("object points", self.rec.log_static(self.path("object/name"), &rerun::TextDocument::new(object.to_string())));
     }
 
-    fn camera(&mut self, sim: &Sim, index: usize, camera: &Camera, frame: &Frame, mask: Option<&Mask>) {
-        self.at(sim);
+    fn camera(&mut self, world: &dyn Physics, index: usize, camera: &Camera, frame: &Frame, mask: Option<&Mask>) {
+        self.at(world);
         let cam = self.path(&format!("cam{}", index + 1));
         let (w, h) = (frame.width as u32, frame.height as u32);
-        self.rec.log(cam.as_str(), &transform(&camera.world_from_camera())).ok();
+        self.warnings.check("cameras", self.rec.log(cam.as_str(), &transform(&camera.world_from_camera())));
         // rerun puts pixel centres at +0.5; OpenCV (ours) at integers.
         let pinhole = rerun::Pinhole::from_focal_length_and_resolution(
             [camera.fx() as f32, camera.fy() as f32],
@@ -377,21 +401,21 @@ impl TrialObserver for TrialLogger {
         )
         .with_principal_point([camera.cx() as f32 + 0.5, camera.cy() as f32 + 0.5])
         .with_image_plane_distance(0.1);
-        self.rec.log(cam.as_str(), &pinhole).ok();
+        self.warnings.check("cameras", self.rec.log(cam.as_str(), &pinhole));
         if let Some(rgb) = &frame.rgb {
             let mut jpeg = Vec::new();
             let encoded =
                 jpeg_encoder::Encoder::new(&mut jpeg, 85).encode(rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb);
             if encoded.is_ok() {
-                self.rec
+                self.warnings.check("camera images", self.rec
                     .log(
                         format!("{cam}/rgb"),
                         &rerun::EncodedImage::from_file_contents(jpeg).with_media_type("image/jpeg"),
                     )
-                    .ok();
+                    );
             }
         }
-        self.rec
+        self.warnings.check("camera images", self.rec
             .log(
                 format!("{cam}/seg"),
                 &rerun::SegmentationImage::new(
@@ -399,11 +423,11 @@ impl TrialObserver for TrialLogger {
                     rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U16),
                 ),
             )
-            .ok();
+            );
         // What the estimator was given: the segmenter's mask (with its noise), as object ids.
         if let Some(m) = mask {
             let ids: Vec<u8> = m.data.iter().map(|&on| if on { seg::object_id(0) as u8 } else { 0 }).collect();
-            self.rec
+            self.warnings.check("camera images", self.rec
                 .log(
                     format!("{cam}/mask"),
                     &rerun::SegmentationImage::new(
@@ -411,10 +435,10 @@ impl TrialObserver for TrialLogger {
                         rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U8),
                     ),
                 )
-                .ok();
+                );
         }
         let depth_mm: Vec<u16> = frame.depth.iter().map(|&d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
-        self.rec
+        self.warnings.check("camera images", self.rec
             .log(
                 format!("{cam}/depth"),
                 &rerun::DepthImage::new(
@@ -423,35 +447,35 @@ impl TrialObserver for TrialLogger {
                 )
                 .with_meter(1000.0),
             )
-            .ok();
+            );
     }
 
-    fn poses(&mut self, sim: &Sim, _truth: &Pose, believed: Option<&Pose>) {
-        self.at(sim);
-        self.sample_poses(sim);
+    fn poses(&mut self, world: &dyn Physics, _truth: &Pose, believed: Option<&Pose>) {
+        self.at(world);
+        self.sample_poses(world);
         if let Some(b) = believed {
-            let model = &sim.scene().spec.objects[0].0;
-            self.rec.log(self.path("object/estimate"), &transform(b)).ok();
-            self.rec
+            let model = &world.spec().objects[0].0;
+            self.warnings.check("the estimate", self.rec.log(self.path("object/estimate"), &transform(b)));
+            self.warnings.check("the estimate", self.rec
                 .log_static(
                     self.path("object/estimate/points"),
                     &rerun::Points3D::new(points(&model.points))
                         .with_colors([rerun::Color::from_rgb(220, 50, 40)])
                         .with_radii([0.0015]),
                 )
-                .ok();
+                );
         }
     }
 
-    fn step(&mut self, sim: &Sim, step: &TraceStep) {
+    fn step(&mut self, world: &dyn Physics, step: &TraceStep) {
         self.steps += 1;
         if self.steps % STEP_STRIDE != 1 {
             return;
         }
-        self.sample_poses(sim);
+        self.sample_poses(world);
         let s = &mut self.series;
-        s.step_times.push(sim.time());
-        let tactile = sim.tactile();
+        s.step_times.push(world.time());
+        let tactile = world.tactile();
         s.pads.resize_with(tactile.pressure.len(), Vec::new);
         for (k, pad) in tactile.pressure.iter().enumerate() {
             s.pads[k].push(pad.iter().flatten().map(|&p| p as f32).collect());
@@ -461,9 +485,8 @@ impl TrialObserver for TrialLogger {
     }
 
     fn end(&mut self, record: &TrialRecord) {
-        if let Err(e) = self.send_series() {
-            eprintln!("warning: rerun: trial {}: {e}", record.trial);
-        }
+        let sent = self.send_series();
+        self.warnings.check("time series", sent);
         let text = format!(
             "# Trial {} — {}: {}\n\n- reason: {}\n- detail: {}\n- ADD-S / diameter: {}\n- height gained: {:.3} m\n- pads in contact: {}\n- friction {:.2}, mass scale {:.2}\n",
             record.trial,
@@ -477,7 +500,7 @@ impl TrialObserver for TrialLogger {
             record.friction,
             record.mass_scale,
         );
-        self.rec.log(self.path("outcome"), &rerun::TextDocument::from_markdown(text)).ok();
+        self.warnings.check("outcomes", self.rec.log(self.path("outcome"), &rerun::TextDocument::from_markdown(text)));
         self.rec.reset_time();
     }
 }

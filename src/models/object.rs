@@ -102,8 +102,8 @@ pub struct ObjectModel {
     pub rgba: [f32; 4],
     /// What was repaired while loading, for a warning.
     pub repairs: Vec<String>,
-    /// Human-readable origin (`procedural:cup`, or the file path).
-    pub origin: String,
+    /// Where its shape came from (grasp planners key on it, never on a name).
+    pub source: ObjectSource,
 }
 
 /// Errors building an object.
@@ -127,7 +127,7 @@ impl ObjectModel {
     /// collisions, computes mass properties from the density and samples the point cloud.
     pub fn build(spec: &ObjectSpec) -> Result<ObjectModel, ObjectError> {
         let mut designed_parts = None;
-        let (mesh, repairs, origin, default_symmetry, concave) = match &spec.source {
+        let (mesh, repairs, default_symmetry, concave) = match &spec.source {
             ObjectSource::Paper(p) => {
                 let (mesh, parts) = p.mesh_and_parts();
                 designed_parts = parts;
@@ -136,11 +136,11 @@ impl ObjectModel {
                     PaperObject::Bottle | PaperObject::Plate => Symmetries::revolution_z(Point3::origin()),
                     PaperObject::Spoon | PaperObject::Cup => Symmetries::none(),
                 };
-                (mesh, vec![], format!("procedural:{}", p.name()), sym, p.is_concave())
+                (mesh, vec![], sym, p.is_concave())
             }
             ObjectSource::File { path, scale } => {
                 let (mesh, notes) = TriMesh::load(path, *scale)?;
-                (mesh, notes, path.display().to_string(), Symmetries::none(), true)
+                (mesh, notes, Symmetries::none(), true)
             }
         };
         let invalid = |reason: String| ObjectError::Invalid { name: spec.name.clone(), reason };
@@ -189,8 +189,24 @@ impl ObjectModel {
             symmetries: spec.symmetries.clone().unwrap_or(default_symmetry),
             rgba: spec.rgba,
             repairs,
-            origin,
+            source: spec.source.clone(),
         })
+    }
+
+    /// Human-readable origin: `procedural:cup`, or the file path.
+    pub fn origin(&self) -> String {
+        match &self.source {
+            ObjectSource::Paper(p) => format!("procedural:{}", p.name()),
+            ObjectSource::File { path, .. } => path.display().to_string(),
+        }
+    }
+
+    /// The paper object this model was generated from, if any.
+    pub fn paper_object(&self) -> Option<PaperObject> {
+        match self.source {
+            ObjectSource::Paper(p) => Some(p),
+            ObjectSource::File { .. } => None,
+        }
     }
 
     /// Half extents of the axis-aligned bounding box and its centre.

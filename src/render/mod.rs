@@ -1,17 +1,15 @@
-//! Cameras' images: a CPU rasterizer (default, headless, multi-threaded) and, behind the
-//! `mujoco-gl` feature, MuJoCo's own OpenGL renderer for cross-checks.
+//! The engine-free rendering core: a CPU rasterizer, single-mesh silhouettes, tessellated
+//! primitives, segmentation ids and image files. It depends on [`crate::geometry`] alone, so
+//! the estimator renders its templates with the same code that renders a scene.
 //!
-//! Entry points: [`SceneRenderer`] renders a live simulation; [`raster::rasterize`] renders
-//! any posed meshes (the estimator's templates). Ids are in [`seg`]; files in [`io`].
+//! Entry points: [`raster::rasterize`] renders any posed meshes; [`silhouette`] renders the
+//! estimator's windowed silhouettes; ids are in [`seg`]; files in [`io`]. Rendering a live
+//! simulation is [`crate::sim::SceneRenderer`].
 
 pub mod io;
-#[cfg(feature = "mujoco-gl")]
-pub mod mujoco_gl;
 pub mod raster;
-pub mod scene;
 pub mod seg;
 pub mod silhouette;
 pub mod tessellate;
 
 pub use raster::{DrawItem, Frame, Lighting, Outputs, RenderMesh};
-pub use scene::{RenderError, SceneRenderer};

@@ -24,21 +24,3 @@ pub fn object_id(i: usize) -> u16 {
 pub fn object_index(id: u16) -> Option<usize> {
     (id >= OBJECT_FIRST).then(|| (id - OBJECT_FIRST) as usize)
 }
-
-/// Rank of every body in the robot's tree (arm base = 0, then model order); `None` for bodies
-/// outside it. Robot link `k` gets id `ROBOT_FIRST + k`.
-pub fn robot_ranks(scene: &crate::sim::Scene) -> Vec<Option<u16>> {
-    let m = &scene.model;
-    let nbody = m.ffi().nbody as usize;
-    let parent = m.body_parentid();
-    let root = scene.index.arm_base_body;
-    let mut ranks = vec![None; nbody];
-    let mut next = 0u16;
-    for b in 0..nbody {
-        if b == root || (b > 0 && ranks[parent[b] as usize].is_some()) {
-            ranks[b] = Some(next);
-            next += 1;
-        }
-    }
-    ranks
-}

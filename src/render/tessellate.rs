@@ -17,7 +17,7 @@ fn mesh(positions: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> RenderMesh {
 
 /// A box with half sizes `h`.
 pub fn boxed(h: [f64; 3]) -> RenderMesh {
-    let m = crate::models::procedural::cuboid([2.0 * h[0], 2.0 * h[1], 2.0 * h[2]]);
+    let m = crate::geometry::shapes::cuboid([2.0 * h[0], 2.0 * h[1], 2.0 * h[2]]);
     mesh(m.vertices, m.triangles)
 }
 
@@ -32,7 +32,7 @@ pub fn plane(hx: f64, hy: f64) -> RenderMesh {
 
 /// Rings of a surface of revolution about z: `(radius, z)` per ring; radius 0 is a pole.
 fn revolve(rings: &[(f64, f64)]) -> RenderMesh {
-    let mut m = crate::models::procedural::lathe(rings, SEGMENTS);
+    let mut m = crate::geometry::shapes::lathe(rings, SEGMENTS);
     m.uvs = None;
     mesh(m.vertices, m.triangles)
 }

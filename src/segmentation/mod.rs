@@ -2,9 +2,10 @@
 //! signature the pose estimator consumes.
 //!
 //! Entry points:
-//! - [`Segmenter`]: the front-end interface (labels → [`Mask`]). [`GroundTruthSegmenter`] is the
-//!   renderer's ground truth, optionally degraded by a [`NoiseModel`]; a learned front end will
-//!   implement the same trait.
+//! - [`Segmenter`]: the front-end interface (a camera frame → one [`Mask`] per object instance,
+//!   with a score). [`GroundTruthSegmenter`] is the renderer's ground truth, optionally
+//!   degraded by a [`NoiseModel`]; [`BackgroundDifference`] ([`background`]) thresholds RGB
+//!   against a known empty scene; a learned front end implements the same trait.
 //! - [`Mask`] ([`mask`]): binary mask with area, centroid, bounding box, disk erosion/dilation
 //!   and IoU.
 //! - [`components()`] and [`largest_component`] ([`mod@components`]): 8-connected labelling.
@@ -17,6 +18,7 @@
 //! Conventions: masks are row-major (pixel (x, y) at `y * width + x`), x right, y down, pixel
 //! centres at integer coordinates (OpenCV).
 
+pub mod background;
 pub mod components;
 pub mod contour;
 mod distance;
@@ -26,6 +28,7 @@ pub mod noise;
 pub use components::{Component, Labeling, components, label_components, largest_component};
 pub use contour::{outer_contour, polar_signature};
 pub use mask::Mask;
+pub use background::BackgroundDifference;
 pub use noise::NoiseModel;
 
 /// Errors of the segmentation front end.
@@ -38,6 +41,12 @@ pub enum SegmentationError {
         object_id: u16,
         /// True when the object had pixels but the noise model removed them all.
         erased_by_noise: bool,
+    },
+    /// The frame lacks a channel the segmenter needs.
+    #[error("the frame has no {channel} image, which this segmenter needs")]
+    MissingChannel {
+        /// `rgb`, `depth` or `ids`.
+        channel: &'static str,
     },
     /// A pixel buffer whose length is not `width * height`.
     #[error("{what} has {len} pixels but the image is {width}×{height}; the length must be width × height")]
@@ -61,20 +70,82 @@ fn not_visible_reason(erased_by_noise: &bool) -> &'static str {
     }
 }
 
-/// The front-end interface: turns a rendered segmentation image into one object's silhouette.
-pub trait Segmenter {
-    /// The mask of `object_id` in `labels` (row-major, `width * height` ids).
+/// A camera frame as a segmenter sees it: RGB as a real camera gives it, and the renderer's
+/// depth and id images for segmenters that use ground truth. Row-major, `width * height`
+/// pixels (RGB: 3 bytes each).
+#[derive(Clone, Copy, Debug)]
+pub struct FrameInput<'a> {
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// RGB8.
+    pub rgb: Option<&'a [u8]>,
+    /// Depth along the optical axis, metres (0: nothing).
+    pub depth: Option<&'a [f32]>,
+    /// Segmentation ids ([`crate::render::seg`]).
+    pub ids: Option<&'a [u16]>,
+}
+
+impl<'a> FrameInput<'a> {
+    /// Every channel of a rendered frame.
+    pub fn from_frame(frame: &'a crate::render::Frame) -> Self {
+        FrameInput {
+            width: frame.width,
+            height: frame.height,
+            rgb: frame.rgb.as_deref(),
+            depth: Some(&frame.depth),
+            ids: Some(&frame.seg),
+        }
+    }
+
+    /// The RGB image, checked for size.
+    pub fn rgb_checked(&self) -> Result<&'a [u8], SegmentationError> {
+        let rgb = self.rgb.ok_or(SegmentationError::MissingChannel { channel: "rgb" })?;
+        if rgb.len() != 3 * self.width * self.height {
+            return Err(SegmentationError::SizeMismatch {
+                what: "rgb (bytes / 3)",
+                len: rgb.len() / 3,
+                width: self.width,
+                height: self.height,
+            });
+        }
+        Ok(rgb)
+    }
+}
+
+/// One object instance a segmenter found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// Its silhouette.
+    pub mask: Mask,
+    /// How sure the segmenter is, 0–1.
+    pub score: f64,
+}
+
+/// What a segmenter says of one instance: found, or why not.
+pub type InstanceResult = Result<Detection, SegmentationError>;
+
+/// The front-end interface: from a camera frame to one mask per object instance.
+pub trait Segmenter: Send + Sync {
+    /// A short name for records (`ground_truth`, `background_difference`).
+    fn name(&self) -> &str;
+
+    /// Whether it reads the RGB image (a frame without one costs less to render).
+    fn needs_rgb(&self) -> bool {
+        true
+    }
+
+    /// The masks of object instances `0..instances` (scenario order) in `frame`, each found
+    /// or not with the reason.
     ///
-    /// Errors when `labels` does not have `width * height` entries, or when the resulting mask
-    /// is empty (the object is not visible).
+    /// Errors when the frame lacks a channel the segmenter needs or has the wrong size.
     fn segment(
         &self,
-        labels: &[u16],
-        width: usize,
-        height: usize,
-        object_id: u16,
+        frame: &FrameInput<'_>,
+        instances: usize,
         rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> Result<Mask, SegmentationError>;
+    ) -> Result<Vec<InstanceResult>, SegmentationError>;
 }
 
 /// The renderer's ground-truth segmentation, degraded by `noise` (none by default).
@@ -84,8 +155,12 @@ pub struct GroundTruthSegmenter {
     pub noise: NoiseModel,
 }
 
-impl Segmenter for GroundTruthSegmenter {
-    fn segment(
+impl GroundTruthSegmenter {
+    /// The mask of `object_id` in `labels` (row-major, `width * height` ids), with noise.
+    ///
+    /// Errors when `labels` does not have `width * height` entries, or when the resulting mask
+    /// is empty (the object is not visible).
+    pub fn mask_of(
         &self,
         labels: &[u16],
         width: usize,
@@ -105,6 +180,39 @@ impl Segmenter for GroundTruthSegmenter {
     }
 }
 
+impl Segmenter for GroundTruthSegmenter {
+    fn name(&self) -> &str {
+        "ground_truth"
+    }
+
+    fn needs_rgb(&self) -> bool {
+        false
+    }
+
+    fn segment(
+        &self,
+        frame: &FrameInput<'_>,
+        instances: usize,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<Vec<InstanceResult>, SegmentationError> {
+        let ids = frame.ids.ok_or(SegmentationError::MissingChannel { channel: "ids" })?;
+        if ids.len() != frame.width * frame.height {
+            return Err(SegmentationError::SizeMismatch {
+                what: "labels",
+                len: ids.len(),
+                width: frame.width,
+                height: frame.height,
+            });
+        }
+        Ok((0..instances)
+            .map(|i| {
+                let id = crate::render::seg::object_id(i);
+                self.mask_of(ids, frame.width, frame.height, id, rng).map(|mask| Detection { mask, score: 1.0 })
+            })
+            .collect())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,7 +227,7 @@ mod tests {
     fn ground_truth_is_the_label_mask() {
         let labels = labels_with_box(40, 30, 100);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let m = GroundTruthSegmenter::default().segment(&labels, 40, 30, 100, &mut rng).unwrap();
+        let m = GroundTruthSegmenter::default().mask_of(&labels, 40, 30, 100, &mut rng).unwrap();
         assert_eq!(m.area(), 400);
         assert_eq!(m.bbox(), Some((10, 5, 29, 24)));
     }
@@ -128,7 +236,7 @@ mod tests {
     fn absent_object_is_not_visible() {
         let labels = labels_with_box(40, 30, 100);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let e = GroundTruthSegmenter::default().segment(&labels, 40, 30, 101, &mut rng).unwrap_err();
+        let e = GroundTruthSegmenter::default().mask_of(&labels, 40, 30, 101, &mut rng).unwrap_err();
         assert_eq!(e, SegmentationError::NotVisible { object_id: 101, erased_by_noise: false });
         assert!(e.to_string().contains("not visible"), "{e}");
     }
@@ -138,7 +246,7 @@ mod tests {
         let labels = labels_with_box(40, 30, 100);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let seg = GroundTruthSegmenter { noise: NoiseModel { erode_dilate_px: -15, ..NoiseModel::perfect() } };
-        let e = seg.segment(&labels, 40, 30, 100, &mut rng).unwrap_err();
+        let e = seg.mask_of(&labels, 40, 30, 100, &mut rng).unwrap_err();
         assert_eq!(e, SegmentationError::NotVisible { object_id: 100, erased_by_noise: true });
     }
 
@@ -146,7 +254,7 @@ mod tests {
     fn wrong_size_is_an_error() {
         let labels = labels_with_box(40, 30, 100);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let e = GroundTruthSegmenter::default().segment(&labels, 41, 30, 100, &mut rng).unwrap_err();
+        let e = GroundTruthSegmenter::default().mask_of(&labels, 41, 30, 100, &mut rng).unwrap_err();
         assert_eq!(e, SegmentationError::SizeMismatch { what: "labels", len: 1200, width: 41, height: 30 });
         assert!(e.to_string().contains("1200 pixels"), "{e}");
     }

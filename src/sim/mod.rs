@@ -1,15 +1,25 @@
-//! Scene and simulation: model composition, stepping with error detection, tactile pads.
+//! Simulation: what a scene is, the physics seam every trial goes through, and its MuJoCo
+//! implementation.
 //!
-//! Entry points: [`Scene::build`] compiles a [`SceneSpec`]; [`Sim`] owns one `MjData` and
-//! steps it, reporting MuJoCo warnings and non-finite states as [`SimError`]s.
+//! - [`spec`]: the scene as plain data ([`SceneSpec`], [`CameraSpec`], joint and pad names).
+//! - [`physics`]: the seam — [`Physics`] (one running world) and [`RobotModel`] (the robot's
+//!   kinematics and dynamics on scratch state). Grasping, rendering, logging and the trial
+//!   runner use only these.
+//! - [`tactile`]: the 6 × 14 taxel grid of each pad.
+//! - [`render`]: [`SceneRenderer`], the CPU rasterizer over any world's visuals and poses.
+//! - [`mujoco`]: the MuJoCo engine — model composition ([`mujoco::compose`]), the compiled
+//!   [`Scene`], [`Sim`] (its [`Physics`]), the robot model, contacts, URDF export and, behind
+//!   the `mujoco-gl` feature, MuJoCo's own OpenGL renderer. Nothing else in the crate names
+//!   mujoco-rs.
 
-pub mod compose;
-pub mod scene;
-pub mod state;
+pub mod mujoco;
+pub mod physics;
+pub mod render;
+pub mod spec;
 pub mod tactile;
-pub mod urdf;
 
-pub use compose::{CameraSpec, SceneSpec};
-pub use scene::{Scene, SceneIndex};
-pub use state::{Sim, SimError};
+pub use mujoco::{Scene, SceneIndex, Sim, compose, scene, urdf};
+pub use physics::{Physics, RobotModel, SimError};
+pub use render::{RenderError, SceneRenderer};
+pub use spec::{CameraSpec, SceneSpec};
 pub use tactile::Tactile;

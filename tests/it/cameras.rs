@@ -78,7 +78,7 @@ fn frontal_box_face_area_matches_analytic() {
 fn depth_of_the_table_is_exact() {
     let scene = paper_scene("bottle");
     let sim = Sim::new(scene.clone());
-    let renderer = SceneRenderer::new(&scene);
+    let renderer = scene.renderer();
     let frame = renderer.render(&sim, 1, Outputs::default()).unwrap();
     let table: Vec<f32> =
         frame.seg.iter().zip(&frame.depth).filter(|(s, _)| **s == seg::TABLE).map(|(_, d)| *d).collect();
@@ -106,11 +106,11 @@ fn segmentation_ids_are_stable_across_frames() {
     sim.set_object_pose(0, &Pose::translation(0.02, 0.03, 0.06));
     sim.forward();
     sim.settle(2.0, 1e-4).unwrap();
-    let r1 = SceneRenderer::new(&scene);
+    let r1 = scene.renderer();
     let f1 = r1.render(&sim, 0, Outputs::default()).unwrap();
     sim.set_arm_target(&[0.3, 0.5, 0.0, 1.5, 0.0, -1.0, 0.0]);
     sim.step(400).unwrap();
-    let r2 = SceneRenderer::new(&scene);
+    let r2 = scene.renderer();
     let f2 = r2.render(&sim, 0, Outputs::default()).unwrap();
     assert_eq!(r1.labels, r2.labels);
     let ids = |f: &grasp_testbed::render::Frame| f.seg.iter().copied().collect::<std::collections::BTreeSet<u16>>();
@@ -131,7 +131,7 @@ fn unknown_camera_and_bad_resolution_are_errors() {
     let sim = Sim::new(scene.clone());
     let e = SceneRenderer::camera_index(&sim, "cam3").unwrap_err().to_string();
     assert!(e.contains("cam3") && e.contains("cam1, cam2"), "{e}");
-    let r = SceneRenderer::new(&scene);
+    let r = scene.renderer();
     assert!(r.render(&sim, 5, Outputs::default()).is_err());
     let mut cam = cam2();
     cam.width = 0;
@@ -149,7 +149,7 @@ fn object_out_of_view_gives_an_empty_mask() {
     let mut sim = Sim::new(scene.clone());
     sim.park_objects_except(None);
     sim.forward();
-    let r = SceneRenderer::new(&scene);
+    let r = scene.renderer();
     let cam = sim.camera(0);
     let full = r.render_object_only(&sim, &cam, 0);
     let frame = r.render_with(&sim, &cam, Outputs::default());

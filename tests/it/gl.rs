@@ -66,7 +66,7 @@ fn mujoco_gl_agrees_with_the_rasterizer() {
         sim.set_object_pose(0, &table_pose(obj, &scenario.placement, &mut image_rng(scenario.seed, k as u32)));
         sim.forward();
         sim.settle(scenario.placement.settle_s.max(0.5), 2e-3).unwrap();
-        let cpu = SceneRenderer::new(&scene);
+        let cpu = scene.renderer();
         let id = seg::object_id(0);
         for c in 0..scene.cameras().len() {
             let a = cpu.render(&sim, c, Outputs::default()).unwrap();

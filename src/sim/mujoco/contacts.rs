@@ -4,33 +4,13 @@
 use mujoco_rs::prelude::*;
 use mujoco_rs::wrappers::mj_model::traits::ModelType;
 
-use crate::sim::Scene;
+use super::scene::Scene;
+use crate::sim::physics::{Obstacle, RobotContact};
 use crate::sim::tactile::PAD_COUNT;
-
-/// What a robot geom touched.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Obstacle {
-    /// The table top.
-    Table,
-    /// The object being grasped.
-    Object,
-}
-
-/// A contact between the robot and the table or the object.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct RobotContact {
-    /// Name of the robot body that touched (`hand/f1_distal`, `arm/link7`, ...).
-    pub robot_body: String,
-    /// What it touched.
-    pub obstacle: Obstacle,
-    /// Normal force, newton.
-    pub force_n: f64,
-}
 
 /// Geom classes of one scene, for one object.
 #[derive(Clone, Debug)]
-pub struct ContactClassifier {
+pub(crate) struct ContactClassifier {
     robot: Vec<bool>,
     object: Vec<bool>,
     pad_of_geom: Vec<Option<usize>>,

@@ -1,34 +1,13 @@
-//! A compiled scene: the MuJoCo model plus the indices every other module needs.
+//! A compiled MuJoCo scene: the model plus the indices the MuJoCo engine needs.
 
 use std::sync::Arc;
 
 use mujoco_rs::prelude::*;
 
-use super::compose::{self, ARM_PREFIX, CameraSpec, ComposeError, HAND_PREFIX, OBJECT_PREFIX, SceneSpec};
+use super::compose::{self, ComposeError};
+use super::visuals::{self, SceneVisuals};
+use crate::sim::spec::{ARM_JOINTS, ARM_PREFIX, CameraSpec, HAND_ACTUATORS, HAND_JOINTS, HAND_PREFIX, OBJECT_PREFIX, PADS, SceneSpec};
 use crate::models::ObjectModel;
-
-/// Arm joint names, base to flange (without prefix).
-pub const ARM_JOINTS: [&str; 7] = ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6", "joint7"];
-/// Hand actuators (without prefix): one knuckle motor and two flexion motors per finger.
-pub const HAND_ACTUATORS: [&str; 7] =
-    ["knuckle", "f1_proximal", "f1_distal", "f2_proximal", "f2_distal", "thumb_proximal", "thumb_distal"];
-/// Hand joints, in actuator order plus the coupled second knuckle last.
-pub const HAND_JOINTS: [&str; 8] = [
-    "f1_knuckle",
-    "f1_proximal",
-    "f1_distal",
-    "f2_proximal",
-    "f2_distal",
-    "thumb_proximal",
-    "thumb_distal",
-    "f2_knuckle",
-];
-/// The six tactile pads, in `[pad]` order of every tactile array.
-pub const PADS: [&str; 6] = ["f1_proximal", "f1_distal", "f2_proximal", "f2_distal", "thumb_proximal", "thumb_distal"];
-
-/// Home pose of the arm (radians): hand above the table's robot-side edge, pointing down,
-/// clear of both cameras' view of the workspace.
-pub const ARM_HOME: [f64; 7] = [0.0, 0.3, 0.0, 1.9, 0.0, -1.54, 0.0];
 
 /// Model indices, resolved once by name.
 #[derive(Clone, Debug)]
@@ -71,6 +50,8 @@ pub struct SceneIndex {
     pub object_dof: Vec<usize>,
     /// Camera ids, in scene order.
     pub camera: Vec<usize>,
+    /// Body ids of the robot's tree (arm base first, then model order).
+    pub robot_bodies: Vec<usize>,
 }
 
 /// A compiled, immutable scene shared by all simulations of a run.
@@ -82,6 +63,8 @@ pub struct Scene {
     pub spec: SceneSpec,
     /// Resolved indices.
     pub index: SceneIndex,
+    /// What is drawn, built once.
+    pub(crate) visuals: Arc<SceneVisuals>,
 }
 
 impl std::fmt::Debug for Scene {
@@ -101,13 +84,19 @@ impl Scene {
     pub fn build(spec: SceneSpec) -> Result<Scene, ComposeError> {
         let (model, _) = compose::compile(&spec)?;
         let index = Self::resolve(&model, &spec)?;
-        Ok(Scene { model: Arc::new(model), spec, index })
+        let visuals = Arc::new(visuals::collect(&model, &index, &spec));
+        Ok(Scene { model: Arc::new(model), spec, index, visuals })
     }
 
     /// The same scene with its own copy of the model, so per-trial physics changes
     /// ([`crate::sim::Sim::set_object_physics`]) stay private to one worker.
     pub fn with_own_model(&self) -> Scene {
-        Scene { model: Arc::new((*self.model).clone()), spec: self.spec.clone(), index: self.index.clone() }
+        Scene {
+            model: Arc::new((*self.model).clone()),
+            spec: self.spec.clone(),
+            index: self.index.clone(),
+            visuals: self.visuals.clone(),
+        }
     }
 
     fn resolve(m: &MjModel, spec: &SceneSpec) -> Result<SceneIndex, ComposeError> {
@@ -136,6 +125,7 @@ impl Scene {
             object_qpos: vec![],
             object_dof: vec![],
             camera: vec![],
+            robot_bodies: vec![],
         };
         let frcrange = m.jnt_actfrcrange();
         for i in 0..7 {
@@ -173,7 +163,21 @@ impl Scene {
         for c in &spec.cameras {
             index.camera.push(id(m, mjOBJ_CAMERA, &c.name)?);
         }
+        let parent = m.body_parentid();
+        let mut in_robot = vec![false; m.ffi().nbody as usize];
+        for b in 0..in_robot.len() {
+            in_robot[b] = b == index.arm_base_body || (b > 0 && in_robot[parent[b] as usize]);
+            if in_robot[b] {
+                index.robot_bodies.push(b);
+            }
+        }
         Ok(index)
+    }
+
+    /// A renderer of this scene's visuals (for any [`super::Sim`] of it).
+    pub fn renderer(&self) -> crate::sim::SceneRenderer {
+        let visuals = self.visuals.items.iter().map(|(v, _)| v.clone()).collect();
+        crate::sim::SceneRenderer::from_visuals(visuals, self.visuals.labels.clone())
     }
 
     /// The object models, in scene order.

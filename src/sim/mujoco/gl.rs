@@ -34,11 +34,10 @@ use mujoco_rs::mujoco_c::{mjtDepthMap, mjtRndFlag, mjv_copyData};
 use mujoco_rs::prelude::*;
 use mujoco_rs::renderer::MjRenderer;
 
-use super::raster::{Frame, Outputs};
-use super::scene::RenderError;
-use super::seg;
-use crate::sim::compose::OBJECT_PREFIX;
-use crate::sim::{Scene, Sim};
+use super::{Scene, Sim};
+use crate::render::{Frame, Outputs, seg};
+use crate::sim::render::RenderError;
+use crate::sim::spec::OBJECT_PREFIX;
 
 /// Extra scene-geom slots beyond the model's geoms (none are needed without decor).
 const EXTRA_GEOMS: usize = 16;
@@ -258,7 +257,7 @@ impl Drop for MujocoGlRenderer {
 /// [`super::SceneRenderer`]; `None` for geoms it does not draw.
 fn geom_seg_ids(scene: &Scene) -> Vec<Option<u16>> {
     let m = &scene.model;
-    let robot_rank = super::seg::robot_ranks(scene);
+    let robot_rank = super::visuals::robot_ranks(scene);
     let (gtype, gbody, ggroup, grgba, gmat, gdata) =
         (m.geom_type(), m.geom_bodyid(), m.geom_group(), m.geom_rgba(), m.geom_matid(), m.geom_dataid());
     let mat_rgba = m.mat_rgba();

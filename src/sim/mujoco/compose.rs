@@ -2,77 +2,13 @@
 //! hand attached at the arm's flange, the scenario's cameras and objects.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use mujoco_rs::prelude::*;
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion};
 
-use crate::geometry::{Pose, TriMesh};
-use crate::models::ObjectModel;
-
-/// Name prefix of everything from `models/kuka_lwr4`.
-pub const ARM_PREFIX: &str = "arm/";
-/// Name prefix of everything from `models/schunk_sdh`.
-pub const HAND_PREFIX: &str = "hand/";
-/// Name prefix of object bodies, geoms and meshes.
-pub const OBJECT_PREFIX: &str = "object/";
-
-/// A camera as placed in the scene.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct CameraSpec {
-    /// Name (`cam1`, `cam2`).
-    pub name: String,
-    /// Optical centre, world frame, metres.
-    pub position: Vector3<f64>,
-    /// Orientation of MuJoCo's camera frame (looks along -z, y up) in the world.
-    pub orientation: UnitQuaternion<f64>,
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Vertical field of view, radians.
-    pub fovy: f64,
-}
-
-impl CameraSpec {
-    /// A camera from a lens and sensor (the paper: 16 mm on a 36 mm-wide sensor), square pixels.
-    pub fn from_lens(
-        name: &str,
-        position: Vector3<f64>,
-        orientation: UnitQuaternion<f64>,
-        width: u32,
-        height: u32,
-        focal_mm: f64,
-        sensor_width_mm: f64,
-    ) -> Self {
-        let fx = width as f64 * focal_mm / sensor_width_mm;
-        let fovy = 2.0 * (0.5 * height as f64 / fx).atan();
-        CameraSpec { name: name.into(), position, orientation, width, height, fovy }
-    }
-
-    /// The OpenCV camera model of this camera.
-    pub fn camera(&self) -> crate::geometry::Camera {
-        let world_from_mj = Pose::from_parts(self.position.into(), self.orientation);
-        crate::geometry::Camera::from_mujoco(&self.name, self.width, self.height, self.fovy, &world_from_mj)
-    }
-}
-
-/// Everything that goes into one compiled model.
-#[derive(Clone, Debug)]
-pub struct SceneSpec {
-    /// Folder holding `kuka_lwr4/`, `schunk_sdh/` and `testbed/`.
-    pub models_dir: PathBuf,
-    /// Cameras.
-    pub cameras: Vec<CameraSpec>,
-    /// Objects; each gets a free body placed at its initial pose.
-    pub objects: Vec<(ObjectModel, Pose)>,
-    /// Timestep, seconds.
-    pub timestep: f64,
-    /// Noslip iterations (0 disables).
-    pub noslip_iterations: u32,
-    /// Sliding friction of object collision geoms.
-    pub object_friction: f64,
-}
+use crate::geometry::TriMesh;
+use crate::sim::spec::{ARM_PREFIX, HAND_PREFIX, OBJECT_PREFIX, SceneSpec};
 
 /// Errors composing or compiling the model.
 #[derive(Debug, thiserror::Error)]
@@ -86,11 +22,6 @@ pub enum ComposeError {
     /// MuJoCo rejected the model.
     #[error("MuJoCo could not compile the scene: {0}")]
     MuJoCo(String),
-}
-
-/// The default models folder: `models/` of this repository.
-pub fn default_models_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("models")
 }
 
 fn fmt_floats(out: &mut String, values: impl IntoIterator<Item = f64>) {

@@ -1,0 +1,97 @@
+//! Renders a world's live state through a camera: every visual the engine describes
+//! ([`Physics::visuals`]) at its current pose ([`Physics::visual_poses`]), with the CPU
+//! rasterizer. Whatever the engine, the cameras see the same kind of image.
+
+use crate::geometry::Camera;
+use crate::render::raster::{DrawItem, Frame, Lighting, Outputs, rasterize};
+use crate::render::seg;
+use crate::sim::physics::{Physics, Visual};
+
+/// Static render data of a scene, built once; [`SceneRenderer::render`] reads poses per frame.
+#[derive(Clone, Debug)]
+pub struct SceneRenderer {
+    visuals: Vec<Visual>,
+    /// Segmentation labels: (id, name), sorted by id.
+    pub labels: Vec<(u16, String)>,
+}
+
+/// Errors rendering a frame.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    /// The camera name is not in the scene.
+    #[error("unknown camera '{name}' (the scene has: {available})")]
+    UnknownCamera {
+        /// Asked-for name.
+        name: String,
+        /// The scene's cameras.
+        available: String,
+    },
+    /// The camera is unusable.
+    #[error("{0}")]
+    BadCamera(String),
+}
+
+impl SceneRenderer {
+    /// A renderer of the visuals a world describes.
+    pub fn new(world: &dyn Physics) -> Self {
+        Self::from_visuals(world.visuals(), world.labels())
+    }
+
+    /// A renderer of `visuals` (in the order of the world's [`Physics::visual_poses`]).
+    pub fn from_visuals(visuals: Vec<Visual>, labels: Vec<(u16, String)>) -> Self {
+        SceneRenderer { visuals, labels }
+    }
+
+    /// Renders camera `camera` of the world's current state.
+    pub fn render(&self, world: &dyn Physics, camera: usize, outputs: Outputs) -> Result<Frame, RenderError> {
+        let cam = self.camera(world, camera)?;
+        Ok(self.render_with(world, &cam, outputs))
+    }
+
+    /// The OpenCV camera of scene camera `camera`, checked.
+    pub fn camera(&self, world: &dyn Physics, camera: usize) -> Result<Camera, RenderError> {
+        let cameras = &world.spec().cameras;
+        if camera >= cameras.len() {
+            let available = cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ");
+            return Err(RenderError::UnknownCamera { name: format!("#{camera}"), available });
+        }
+        let cam = world.camera(camera);
+        cam.validate().map_err(RenderError::BadCamera)?;
+        Ok(cam)
+    }
+
+    /// Renders the current state through any camera (e.g. one with calibration error).
+    pub fn render_with(&self, world: &dyn Physics, camera: &Camera, outputs: Outputs) -> Frame {
+        let poses = world.visual_poses();
+        let items: Vec<DrawItem> = self
+            .visuals
+            .iter()
+            .zip(poses)
+            .map(|(v, pose)| DrawItem { mesh: &v.mesh, world_from_local: pose, seg_id: v.seg_id, color: v.color })
+            .collect();
+        rasterize(camera, &items, &world.lighting(), outputs)
+    }
+
+    /// Renders object instance `object` alone (no occluders), for full silhouettes
+    /// (BOP's `mask/`).
+    pub fn render_object_only(&self, world: &dyn Physics, camera: &Camera, object: usize) -> Frame {
+        let poses = world.visual_poses();
+        let items: Vec<DrawItem> = self
+            .visuals
+            .iter()
+            .zip(poses)
+            .filter(|(v, _)| v.seg_id == seg::object_id(object) && v.object.is_some())
+            .map(|(v, pose)| DrawItem { mesh: &v.mesh, world_from_local: pose, seg_id: v.seg_id, color: v.color })
+            .collect();
+        rasterize(camera, &items, &Lighting::default(), Outputs::default())
+    }
+
+    /// Looks a camera up by name.
+    pub fn camera_index(world: &dyn Physics, name: &str) -> Result<usize, RenderError> {
+        let cameras = &world.spec().cameras;
+        cameras.iter().position(|c| c.name == name).ok_or_else(|| RenderError::UnknownCamera {
+            name: name.into(),
+            available: cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", "),
+        })
+    }
+}
