@@ -3,12 +3,14 @@
 use std::sync::Arc;
 
 use grasp_testbed::bop;
+use grasp_testbed::sim::Physics;
 use grasp_testbed::experiment::dataset::{PoseMode, write_dataset};
 use grasp_testbed::experiment::scenario::paper_rig;
 use grasp_testbed::geometry::{Camera, Pose, TriMesh};
 use grasp_testbed::models::procedural::cuboid;
 use grasp_testbed::render::raster::{DrawItem, Lighting, Outputs, RenderMesh, rasterize};
-use grasp_testbed::render::{SceneRenderer, seg};
+use grasp_testbed::render::seg;
+use grasp_testbed::sim::SceneRenderer;
 use grasp_testbed::sim::Sim;
 use nalgebra::{Point3, Vector3};
 

@@ -3,10 +3,12 @@
 use std::sync::Arc;
 
 use grasp_testbed::experiment::dataset::image_rng;
+use grasp_testbed::sim::Physics;
 use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::geometry::Pose;
+use grasp_testbed::grasp::strategy::FixedGrasps;
 use grasp_testbed::grasp::{
-    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, GraspPlanner, OrientationMode, annotations_for,
+    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode, annotations_for,
     execute_grasp,
 };
 use grasp_testbed::models::ObjectModel;
@@ -83,7 +85,7 @@ fn a_pose_5_cm_off_sideways_fails_before_lifting() {
         let (mut sim, oracle) = placed(name, seed, 1);
         // "Sideways": along the closing direction of the grasp the oracle pose would get, so
         // one finger comes down on the object or both close beside it.
-        let mut planner = GraspPlanner::new(sim.scene().clone());
+        let mut planner = MotionPlanner::new(&sim);
         let annotations = annotations_for(&sim.scene().spec.objects[0].0);
         let plan = planner.plan(&sim, 0, &oracle, &annotations, &config).expect("the oracle pose plans");
         let closing = plan.candidate.world_from_grasp.rotation * Vector3::y();
@@ -115,7 +117,7 @@ fn the_same_seed_gives_the_same_outcome() {
     }
     // A reused executor gives the same outcome as a fresh one.
     let (mut sim, oracle) = placed("box", 7, 4);
-    let mut exec = GraspExecutor::new(sim.scene().clone());
+    let mut exec = GraspExecutor::new(&sim);
     let mut first = exec.execute(&mut sim, 0, &oracle, &GraspConfig::default());
     let (mut sim, oracle) = placed("box", 7, 4);
     let mut second = exec.execute(&mut sim, 0, &oracle, &GraspConfig::default());
@@ -158,7 +160,7 @@ fn bad_requests_are_outcomes_not_panics() {
 fn fixed_orientation_keeps_the_hand_parallel_to_the_table() {
     let config = GraspConfig { orientation: OrientationMode::Fixed, ..GraspConfig::default() };
     let (mut sim, oracle) = placed("bottle", 11, 2);
-    let home = GraspPlanner::new(sim.scene().clone()).home_palm();
+    let home = MotionPlanner::new(&sim).home_palm();
     let o = execute_grasp(&mut sim, 0, &oracle, &config);
     println!("bottle, fixed: {}", summary(&o));
     assert!(o.success, "{}", summary(&o));
@@ -201,11 +203,12 @@ fn a_user_mesh_gets_a_default_grasp() {
 fn the_trace_and_the_observer_see_every_step() {
     let (mut sim, oracle) = placed("spoon", 2, 0);
     let config = GraspConfig { record: true, hold_s: 0.5, ..GraspConfig::default() };
-    let mut exec = GraspExecutor::new(sim.scene().clone());
+    let exec = GraspExecutor::new(&sim);
     let annotations = annotations_for(&sim.scene().spec.objects[0].0);
     let mut seen = 0usize;
     let mut peak = 0.0f64;
-    let o = exec.execute_with(&mut sim, 0, &oracle, &annotations, &config, &mut |_, s| {
+    let mut exec = exec.with_planner(Box::new(FixedGrasps(annotations)));
+    let o = exec.execute_with(&mut sim, 0, &oracle, &config, &mut |_, s| {
         seen += 1;
         peak = peak.max(s.total_pressure_pa);
     });
@@ -241,7 +244,7 @@ fn oracle_success_sweep() {
     }
     for name in objects.split(',') {
         let scene = paper_scene(name);
-        let mut exec = GraspExecutor::new(scene.clone());
+        let mut exec = GraspExecutor::new(&Sim::new(scene.clone()));
         let (mut ok, mut reasons, mut wall) = (0, std::collections::BTreeMap::<String, usize>::new(), vec![]);
         for i in 0..n {
             let (mut sim, oracle) = placed_in(&scene, seed, i);

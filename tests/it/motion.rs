@@ -3,13 +3,15 @@
 use std::time::Instant;
 
 use grasp_testbed::geometry::Pose;
+use grasp_testbed::sim::Physics;
 use grasp_testbed::geometry::pose::pose_difference;
 use grasp_testbed::grasp::{
     IkError, IkSolver, JointLimits, JointTrajectory, ServoFeedforward, cartesian_line, point_to_point,
     point_to_point_from_velocity,
 };
-use grasp_testbed::sim::Sim;
-use grasp_testbed::sim::scene::ARM_HOME;
+use grasp_testbed::sim::mujoco::MujocoRobot;
+use grasp_testbed::sim::{RobotModel, Scene, Sim};
+use grasp_testbed::sim::spec::ARM_HOME;
 use nalgebra::{Point3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
 
@@ -22,7 +24,7 @@ fn random_q(rng: &mut impl Rng, range: &[[f64; 2]; 7]) -> [f64; 7] {
 #[test]
 fn ik_reaches_random_reachable_targets() {
     let scene = paper_scene("bottle");
-    let mut ik = IkSolver::tcp(scene.clone());
+    let mut ik = IkSolver::tcp(robot(&scene));
     let mut sim = Sim::new(scene.clone());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let range = scene.index.arm_range;
@@ -67,7 +69,7 @@ fn ik_reaches_random_reachable_targets() {
 #[test]
 fn ik_approach_axis_variant_reaches_position_and_axis() {
     let scene = paper_scene("bottle");
-    let mut ik = IkSolver::tcp(scene.clone());
+    let mut ik = IkSolver::tcp(robot(&scene));
     let down = -Vector3::z_axis();
     for (x, y, z) in [(0.0, 0.0, 0.2), (0.15, -0.1, 0.12), (-0.1, 0.12, 0.3)] {
         let p = Point3::new(x, y, z);
@@ -82,7 +84,7 @@ fn ik_approach_axis_variant_reaches_position_and_axis() {
 #[test]
 fn ik_reports_an_unreachable_target() {
     let scene = paper_scene("bottle");
-    let mut ik = IkSolver::tcp(scene.clone());
+    let mut ik = IkSolver::tcp(robot(&scene));
     let home = ik.forward_kinematics(&ARM_HOME);
     let far = Translation3::new(-2.0, 0.0, 0.0) * home;
     let t0 = Instant::now();
@@ -139,7 +141,7 @@ fn check_trajectory(traj: &JointTrajectory, start: &[f64; 7], goal: &[f64; 7], l
 #[test]
 fn ruckig_trajectory_respects_limits_and_end_points() {
     let scene = paper_scene("bottle");
-    let limits = JointLimits::lwr4(&scene);
+    let limits = JointLimits::lwr4(&robot(&scene).arm_limits());
     let dt = scene.model.opt().timestep;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     let mut seconds = vec![];
@@ -208,8 +210,8 @@ fn max_abs(v: &[f64; 7]) -> f64 {
 fn joint_servos_track_planned_motions() {
     let scene = paper_scene("bottle");
     let dt = scene.model.opt().timestep;
-    let mut ik = IkSolver::tcp(scene.clone());
-    let limits = JointLimits::lwr4(&scene);
+    let mut ik = IkSolver::tcp(robot(&scene));
+    let limits = JointLimits::lwr4(&robot(&scene).arm_limits());
     // Above the table's centre, hand pointing down as at home.
     let home = ik.forward_kinematics(&ARM_HOME);
     let above = Pose::from_parts(Translation3::new(0.05, 0.1, 0.25), home.rotation);
@@ -227,7 +229,7 @@ fn joint_servos_track_planned_motions() {
     assert!(end.iter().all(|e| e.abs() < 0.01), "end error {end:?}");
 
     // With the inverse-dynamics feed-forward, from a start that holds still under it.
-    let mut ff = ServoFeedforward::new(scene.clone());
+    let mut ff = ServoFeedforward::new(robot(&scene));
     let mut sim = Sim::new(scene.clone());
     sim.set_arm_target(&ff.command(&ptp, 0).unwrap());
     sim.step(250).unwrap();
@@ -279,4 +281,9 @@ fn joint_servos_track_planned_motions() {
     let q_end = *line.last_position().unwrap();
     let err = cartesian_line(&mut ik, &to, &through, &q_end, 0.1, dt).unwrap_err();
     println!("line through the base: {err}");
+}
+
+/// A MuJoCo robot model of `scene` on scratch data of its own.
+fn robot(scene: &std::sync::Arc<Scene>) -> Box<dyn RobotModel> {
+    Box::new(MujocoRobot::new(scene.clone()))
 }
