@@ -92,6 +92,8 @@ class Scenario:
         """The sweep's grid points, each as an overrides dict; `[{}]` without a sweep."""
     def sweep_grid(self) -> List[Dict[str, Any]]:
         """Grid points as the CLI lays them out: {"label", "dir", "overrides", "override_labels"}."""
+    def write_sweep_index(self, out: Union[str, "os.PathLike[str]"]) -> None:
+        """Write `out/sweep.json`, the index of the grid points that `report` and `compare` read."""
     def source(self) -> str:
         """The scenario file's text (re-read from `path`)."""
 

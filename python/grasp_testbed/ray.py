@@ -198,8 +198,6 @@ def run_sweep(
     Each point's records equal ``grasp_testbed.run(scenario, overrides=point, seed=seed)``.
     ``chunks`` is the number of tasks per point. Other arguments as :func:`run_trials`.
     """
-    import json
-
     base = as_scenario(scenario, overrides)
     grid = base.sweep_grid()
     if not grid:
@@ -252,10 +250,5 @@ def run_sweep(
                 fingers=fingers,
             )
     if out is not None:
-        index = [{"label": g["label"], "dir": g["dir"], "overrides": g["override_labels"]} for g in grid]
-        sweep = {"scenario": base.name, "scenario_file": os.fspath(base.path), "points": index}
-        path = os.path.join(os.fspath(out), "sweep.json")
-        with open(path + ".tmp", "w", encoding="utf-8") as f:
-            json.dump(sweep, f, indent=2)
-        os.replace(path + ".tmp", path)
+        base.write_sweep_index(os.fspath(out))
     return results

@@ -90,11 +90,7 @@ impl PyModel {
 }
 
 pub fn parse_method(method: &str) -> PyResult<Method> {
-    match method {
-        "refined" => Ok(Method::Refined),
-        "paper" => Ok(Method::Paper),
-        other => Err(PyValueError::new_err(format!("method '{other}': expected 'refined' or 'paper'"))),
-    }
+    crate::run::named(method)
 }
 
 fn parse_symmetry(symmetry: Option<&str>, center: nalgebra::Point3<f64>) -> PyResult<Symmetries> {
@@ -460,9 +456,6 @@ impl PyEstimator {
     /// "refined" or "paper".
     #[getter]
     fn method(&self) -> &'static str {
-        match self.inner.config.method {
-            Method::Refined => "refined",
-            Method::Paper => "paper",
-        }
+        grasp_testbed::names::Named::name(self.inner.config.method)
     }
 }

@@ -9,6 +9,7 @@ use std::time::Duration;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
+use grasp_testbed::names::Named;
 use grasp_testbed::experiment::results::{self, Existing};
 use grasp_testbed::experiment::run::{RunOptions, run_selected, summarize as rs_summarize};
 use grasp_testbed::experiment::trial::{self, PerceptionMode, TrialRecord};
@@ -23,7 +24,7 @@ use crate::scenario::PyScenario;
 /// The default template cache: `.cache/templates` beside the models folder (the repository's,
 /// where the CLI run from the repository keeps it).
 pub fn default_cache() -> PathBuf {
-    let models = grasp_testbed::sim::compose::default_models_dir();
+    let models = grasp_testbed::sim::spec::default_models_dir();
     models.parent().map(|p| p.to_path_buf()).unwrap_or(models).join(".cache").join("templates")
 }
 
@@ -32,7 +33,7 @@ pub fn default_cache() -> PathBuf {
 /// The robot and scene model folder the CLI uses by default (this build's `models/`).
 #[pyfunction]
 pub fn default_models_dir() -> PathBuf {
-    grasp_testbed::sim::compose::default_models_dir()
+    grasp_testbed::sim::spec::default_models_dir()
 }
 
 /// default_cache_dir() -> str
@@ -51,12 +52,13 @@ pub fn trial_seed(seed: u64, trial: usize) -> u64 {
     trial::trial_seed(seed, trial)
 }
 
+/// A library choice enum from its name, with the library's own mapping and message.
+pub fn named<T: Named>(name: &str) -> PyResult<T> {
+    T::from_name(name).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
 fn perception_mode(p: &str) -> PyResult<PerceptionMode> {
-    match p {
-        "estimated" => Ok(PerceptionMode::Estimated),
-        "oracle" => Ok(PerceptionMode::Oracle),
-        other => Err(PyValueError::new_err(format!("perception '{other}': expected 'estimated' or 'oracle'"))),
-    }
+    named(p)
 }
 
 /// Run options exactly as the CLI's `run` builds them from its flags.
@@ -70,16 +72,8 @@ fn options(
     fingers: &str,
     cache_dir: Option<PathBuf>,
 ) -> PyResult<RunOptions> {
-    let orientation = match orientation {
-        "estimated" => OrientationMode::Estimated,
-        "fixed" => OrientationMode::Fixed,
-        other => return Err(PyValueError::new_err(format!("orientation '{other}': expected 'estimated' or 'fixed'"))),
-    };
-    let fingers = match fingers {
-        "two" => FingerSet::Two,
-        "three" => FingerSet::Three,
-        other => return Err(PyValueError::new_err(format!("fingers '{other}': expected 'two' or 'three'"))),
-    };
+    let orientation: OrientationMode = named(orientation)?;
+    let fingers: FingerSet = named(fingers)?;
     if threads == Some(0) {
         return Err(PyValueError::new_err("threads: at least 1 (None = all cores)"));
     }
@@ -182,7 +176,7 @@ pub fn run<'py>(
         return Err(PyValueError::new_err("resume and overwrite exclude each other"));
     }
     let scenario = &scenario.inner;
-    let models = models.unwrap_or_else(grasp_testbed::sim::compose::default_models_dir);
+    let models = models.unwrap_or_else(grasp_testbed::sim::spec::default_models_dir);
     let existing = if resume {
         Existing::Resume
     } else if overwrite {

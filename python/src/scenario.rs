@@ -10,7 +10,7 @@ use grasp_testbed::experiment::Scenario;
 use grasp_testbed::experiment::scenario::Override;
 
 use crate::convert::json_loads;
-use crate::errors::{ScenarioError, msg, scenario_error};
+use crate::errors::{RunError, ScenarioError, err, msg, scenario_error};
 
 /// A scenario: one experiment, read from a TOML file and checked strictly.
 ///
@@ -187,6 +187,15 @@ impl PyScenario {
         Ok(d)
     }
 
+    /// write_sweep_index(out)
+    ///
+    /// Writes `out/sweep.json`, the index of this scenario's grid points that `report` and
+    /// `compare` read (the CLI's layout).
+    fn write_sweep_index(&self, out: PathBuf) -> PyResult<()> {
+        use grasp_testbed::experiment::sweep::{SweepIndex, plan};
+        SweepIndex::new(&self.inner, &plan(&self.inner)).write(&out).map_err(|e| err::<RunError>(&e))
+    }
+
     /// The `[sweep]` grid: a list of (dotted key, values), first key slowest.
     #[getter]
     fn sweep<'py>(&self, py: Python<'py>) -> PyResult<Vec<(String, Vec<Bound<'py, PyAny>>)>> {
@@ -221,26 +230,17 @@ impl PyScenario {
     /// (`key=value,...`), "dir" (its sub-folder name), "overrides" (dict) and
     /// "override_labels" (list of `key=value`). Empty when the scenario has no sweep.
     fn sweep_grid<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        if self.inner.sweep.is_empty() {
-            return Ok(Vec::new());
-        }
-        self.inner
-            .sweep_points()
-            .iter()
+        grasp_testbed::experiment::sweep::plan(&self.inner)
+            .into_iter()
             .map(|point| {
-                let labels: Vec<String> = point.iter().map(Override::label).collect();
-                let label = labels.join(",");
-                let dir: String = label
-                    .chars()
-                    .map(|c| if c.is_ascii_alphanumeric() || "._=,-".contains(c) { c } else { '_' })
-                    .collect();
+                let labels: Vec<String> = point.overrides.iter().map(Override::label).collect();
                 let overrides = PyDict::new(py);
-                for o in point {
+                for o in &point.overrides {
                     overrides.set_item(&o.key, toml_to_py(py, &o.value)?)?;
                 }
                 let d = PyDict::new(py);
-                d.set_item("label", label)?;
-                d.set_item("dir", dir)?;
+                d.set_item("label", point.label)?;
+                d.set_item("dir", point.dir)?;
                 d.set_item("overrides", overrides)?;
                 d.set_item("override_labels", labels)?;
                 Ok(d)

@@ -14,7 +14,8 @@ use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::geometry::Camera;
 use grasp_testbed::models::ObjectModel;
-use grasp_testbed::render::{Outputs, SceneRenderer, seg};
+use grasp_testbed::render::{Outputs, seg};
+use grasp_testbed::sim::{Physics, SceneRenderer};
 use grasp_testbed::sim::{Scene, Sim};
 
 use crate::convert::{array, mat3_from_py, mat3_to_py, pose_from_py, pose_to_py};
@@ -192,7 +193,7 @@ impl PySim {
                 scenario.objects.len()
             )));
         }
-        let models = models.unwrap_or_else(grasp_testbed::sim::compose::default_models_dir);
+        let models = models.unwrap_or_else(grasp_testbed::sim::spec::default_models_dir);
         let seed = seed.unwrap_or(scenario.seed);
         let built = py.detach(|| -> Result<_, PyErr> {
             let mut one = scenario.clone();

@@ -26,5 +26,5 @@ def small_scenario():
 def cli():
     path = Path(os.environ.get("GRASP_TESTBED_CLI", ROOT / "target" / "release" / "grasp-testbed"))
     if not path.exists():
-        pytest.fail(f"{path}: the CLI is needed (cargo build --release, or cargo xtask test builds it)")
+        pytest.skip(f"{path} is missing: the tests that compare with the CLI need it (cargo build --release, or cargo xtask test builds it)")
     return path

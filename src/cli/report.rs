@@ -7,6 +7,7 @@ use clap::Args;
 
 use grasp_testbed::experiment::report::{REPORT_JSON, REPORT_PNG, format_report, report_dir};
 use grasp_testbed::experiment::results;
+use grasp_testbed::experiment::sweep::SweepIndex;
 
 /// Pose accuracy against grasp outcome for a results folder: success per object and by
 /// ADD-S / diameter, a logistic fit with the error at which success drops to 50 %, and the
@@ -50,12 +51,11 @@ pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
 
 /// `dir` itself, or the grid points of a sweep folder.
 pub fn result_dirs(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let sweep = dir.join("sweep.json");
-    if dir.join(results::MANIFEST).exists() || !sweep.exists() {
+    if dir.join(results::MANIFEST).exists() {
         return Ok(vec![dir.to_path_buf()]);
     }
-    let text = std::fs::read_to_string(&sweep).map_err(|e| anyhow::anyhow!("{}: {e}", sweep.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", sweep.display()))?;
-    let points = v["points"].as_array().ok_or_else(|| anyhow::anyhow!("{}: no `points` list", sweep.display()))?;
-    Ok(points.iter().filter_map(|p| p["dir"].as_str()).map(|d| dir.join(d)).collect())
+    Ok(match SweepIndex::read(dir)? {
+        Some(index) => index.point_dirs(dir),
+        None => vec![dir.to_path_buf()],
+    })
 }

@@ -12,6 +12,7 @@ use grasp_testbed::experiment::Scenario;
 use grasp_testbed::experiment::results::{self, Existing, RunError};
 use grasp_testbed::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run_observed, run_selected, summarize};
 use grasp_testbed::experiment::scenario::Override;
+use grasp_testbed::experiment::sweep::{self, SweepIndex};
 use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
 use grasp_testbed::grasp::hand::FingerSet;
@@ -111,28 +112,17 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         (None, Some(url)) => Some(RerunLog::connect((!url.is_empty()).then_some(url.as_str()), &objects)?),
         (None, None) => None,
     };
-    let points = scenario.sweep_points();
+    let points = sweep::plan(&scenario);
     let mut interrupted = false;
-    if scenario.sweep.is_empty() {
+    if points.is_empty() {
         interrupted |= !run_point(&scenario, models, &opts, &dir, existing, log.as_ref(), &args)?;
     } else {
         // The index comes first, so `report DIR` finds the points of an interrupted sweep.
-        let labels: Vec<String> =
-            points.iter().map(|p| p.iter().map(Override::label).collect::<Vec<_>>().join(",")).collect();
-        let index: Vec<serde_json::Value> = points
-            .iter()
-            .zip(&labels)
-            .map(|(p, label)| {
-                serde_json::json!({"label": label, "dir": folder_name(label), "overrides": p.iter().map(Override::label).collect::<Vec<_>>()})
-            })
-            .collect();
-        let sweep = serde_json::json!({"scenario": scenario.name, "scenario_file": scenario.path, "points": index});
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| anyhow::anyhow!("{}: cannot create the output folder: {e}", dir.display()))?;
-        results::write_atomic(&dir.join("sweep.json"), serde_json::to_string_pretty(&sweep)?.as_bytes())?;
-        for (k, (point, label)) in points.iter().zip(&labels).enumerate() {
-            let sub = dir.join(folder_name(label));
-            let all: Vec<Override> = overrides.iter().cloned().chain(point.iter().cloned()).collect();
+        SweepIndex::new(&scenario, &points).write(&dir)?;
+        for (k, point) in points.iter().enumerate() {
+            let label = &point.label;
+            let sub = dir.join(&point.dir);
+            let all: Vec<Override> = overrides.iter().cloned().chain(point.overrides.iter().cloned()).collect();
             let point_scenario = Scenario::load_with(&args.scenario, &all)?;
             eprintln!("sweep point {label} -> {}", sub.display());
             let mode = match existing {
@@ -155,11 +145,6 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(if interrupted { ExitCode::from(130) } else { ExitCode::SUCCESS })
-}
-
-/// A folder name for a sweep point label.
-fn folder_name(label: &str) -> String {
-    label.chars().map(|c| if c.is_ascii_alphanumeric() || "._=,-".contains(c) { c } else { '_' }).collect()
 }
 
 /// Runs one scenario into `dir`; false when it was interrupted.

@@ -10,6 +10,7 @@ pub mod run;
 pub mod scenario;
 pub mod setup;
 pub mod streams;
+pub mod sweep;
 pub mod trial;
 
 pub use scenario::{Scenario, ScenarioError};
