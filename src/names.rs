@@ -66,31 +66,3 @@ macro_rules! named_enum {
     };
 }
 pub(crate) use named_enum;
-
-#[cfg(test)]
-mod tests {
-    use super::Named;
-    use crate::estimator::Method;
-    use crate::experiment::dataset::PoseMode;
-    use crate::experiment::trial::PerceptionMode;
-    use crate::grasp::{FingerSet, OrientationMode};
-
-    fn round_trips<T: Named + PartialEq + std::fmt::Debug + serde::Serialize>() {
-        for &v in T::ALL {
-            assert_eq!(T::from_name(v.name()), Ok(v));
-            // The serde name is the same name, so files and flags agree.
-            assert_eq!(serde_json::to_value(v).unwrap(), serde_json::Value::String(v.name().into()));
-        }
-        let e = T::from_name("nonsense").unwrap_err().to_string();
-        assert!(e.contains(T::KIND) && e.contains(T::ALL[0].name()), "{e}");
-    }
-
-    #[test]
-    fn names_round_trip_and_match_serde() {
-        round_trips::<Method>();
-        round_trips::<PerceptionMode>();
-        round_trips::<PoseMode>();
-        round_trips::<OrientationMode>();
-        round_trips::<FingerSet>();
-    }
-}

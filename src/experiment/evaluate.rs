@@ -297,10 +297,10 @@ pub fn synthetic_samples(
                 sim.set_object_pose(object, &pose);
                 sim.forward();
                 let mut masks = Vec::new();
-                for cam in &cameras {
+                for (c, cam) in cameras.iter().enumerate() {
                     let frame = renderer.render_with(sim, cam, Outputs::default());
                     let mask = segmenter
-                        .segment(&FrameInput::from_frame(&frame), object + 1, &mut rng)
+                        .segment(&FrameInput::from_frame(&frame, c), object + 1, &mut rng)
                         .and_then(|mut found| found.swap_remove(object))
                         .map_or_else(|_| Mask::empty(frame.width, frame.height), |d| d.mask);
                     masks.push(mask);

@@ -281,7 +281,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                 let cam = world.camera(c);
                 let frame = renderer.render_with(world, &cam, outputs);
                 let found = segmenter
-                    .segment(&FrameInput::from_frame(&frame), 1, &mut segmentation_rng)
+                    .segment(&FrameInput::from_frame(&frame, c), 1, &mut segmentation_rng)
                     .and_then(|mut instances| instances.swap_remove(0));
                 let mask = found.map(|d| d.mask);
                 observer.camera(world, c, &cam, &frame, mask.as_ref().ok());

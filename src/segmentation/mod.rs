@@ -75,6 +75,8 @@ fn not_visible_reason(erased_by_noise: &bool) -> &'static str {
 /// pixels (RGB: 3 bytes each).
 #[derive(Clone, Copy, Debug)]
 pub struct FrameInput<'a> {
+    /// Which camera of the scene took it (scene order).
+    pub camera: usize,
     /// Width, pixels.
     pub width: usize,
     /// Height, pixels.
@@ -88,9 +90,10 @@ pub struct FrameInput<'a> {
 }
 
 impl<'a> FrameInput<'a> {
-    /// Every channel of a rendered frame.
-    pub fn from_frame(frame: &'a crate::render::Frame) -> Self {
+    /// Every channel of a frame rendered by camera `camera`.
+    pub fn from_frame(frame: &'a crate::render::Frame, camera: usize) -> Self {
         FrameInput {
+            camera,
             width: frame.width,
             height: frame.height,
             rgb: frame.rgb.as_deref(),

@@ -10,4 +10,5 @@ mod gl;
 mod grasping;
 mod motion;
 mod scenario_errors;
+mod seams;
 mod trials;
