@@ -9,12 +9,12 @@ use std::time::Duration;
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use grasp_testbed::names::Named;
 use grasp_testbed::experiment::results::{self, Existing};
 use grasp_testbed::experiment::run::{RunOptions, run_selected, summarize as rs_summarize};
 use grasp_testbed::experiment::trial::{self, PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
 use grasp_testbed::grasp::hand::FingerSet;
+use grasp_testbed::names::Named;
 
 use crate::convert::{json_loads, py_to_json};
 use crate::errors::{RunError, SetupError, err, msg};

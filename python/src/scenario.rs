@@ -81,7 +81,7 @@ pub fn overrides_from_py(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<Overrid
         let text: String = item?
             .extract()
             .map_err(|_| PyTypeError::new_err("overrides: a dict {key: value} or a list of \"key=value\" strings"))?;
-        out.push(Override::parse(&text).map_err(msg::<ScenarioError>)?);
+        out.push(Override::parse(&text).map_err(|e| msg::<ScenarioError>(e.to_string()))?);
     }
     Ok(out)
 }

@@ -231,7 +231,7 @@ fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
     use grasp_testbed::segmentation::NoiseModel;
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let scene = Arc::new(setup::build_scene(scenario, setup::build_objects(scenario)?, models)?);
-    let samples = synthetic_samples(&scene, 10, 7, &NoiseModel::perfect()).map_err(anyhow::Error::msg)?;
+    let samples = synthetic_samples(&scene, 10, 7, &NoiseModel::perfect())?;
     println!(
         "bench estimate: 1024×736 masks, 200 templates, median over 10 free poses per object (template build: median of 3, no cache)"
     );

@@ -88,13 +88,11 @@ pub fn run(args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
         ..Default::default()
     };
     let (samples, objects) = if let Some(dir) = &args.dataset {
-        evaluate::load_bop(dir, args.cameras as usize, None, !args.full_masks, &noise, args.seed)
-            .map_err(anyhow::Error::msg)?
+        evaluate::load_bop(dir, args.cameras as usize, None, !args.full_masks, &noise, args.seed)?
     } else if args.synthetic {
         let scenario = Scenario::load(&args.scenario)?;
         let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
-        let samples =
-            evaluate::synthetic_samples(&scene, args.scenes, args.seed, &noise).map_err(anyhow::Error::msg)?;
+        let samples = evaluate::synthetic_samples(&scene, args.scenes, args.seed, &noise)?;
         (samples, evaluate::scene_objects(&scene))
     } else {
         anyhow::bail!("give --dataset DIR or --synthetic");

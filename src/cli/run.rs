@@ -85,11 +85,7 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         .collect::<Result<_, _>>()
         .map_err(|e| anyhow::anyhow!("--set {e}"))?;
     let scenario = Scenario::load_with(&args.scenario, &overrides)?;
-    let grasp = GraspConfig {
-        orientation: args.orientation,
-        fingers: args.fingers,
-        ..Default::default()
-    };
+    let grasp = GraspConfig { orientation: args.orientation, fingers: args.fingers, ..Default::default() };
     let stop = Arc::new(AtomicBool::new(false));
     install_interrupt_handler(stop.clone());
     let opts = RunOptions {

@@ -247,7 +247,7 @@ impl Estimator {
         config: EstimatorConfig,
         cache_dir: Option<&Path>,
     ) -> Result<Estimator, EstimateError> {
-        camera1.validate().map_err(|reason| EstimateError::BadCamera { camera: 0, reason })?;
+        camera1.validate().map_err(|e| EstimateError::BadCamera { camera: 0, reason: e.to_string() })?;
         let (templates, templates_cached) = TemplateSet::load_or_build(&model, camera1, config.templates, cache_dir);
         if templates.templates.is_empty() {
             return Err(EstimateError::NoTemplates);
@@ -273,7 +273,7 @@ impl Estimator {
             });
         }
         for (i, v) in views.iter().enumerate() {
-            v.camera.validate().map_err(|reason| EstimateError::BadCamera { camera: i, reason })?;
+            v.camera.validate().map_err(|e| EstimateError::BadCamera { camera: i, reason: e.to_string() })?;
         }
         let samples = self.templates.params.samples;
         let obs = views

@@ -121,7 +121,9 @@ pub fn write_dataset(
         .par_iter()
         .map_init(
             || Sim::new(scene.clone()),
-            |sim, &(im_id, object)| write_image(scenario, sim, &renderer, im_id, object, mode, seed, &split),
+            |sim, &(im_id, object)| {
+                ImageWriter { scenario, renderer: &renderer, mode, seed, split: &split }.write(sim, im_id, object)
+            },
         )
         .collect::<Result<_, _>>()?;
     let mut empty = 0;
@@ -171,60 +173,70 @@ pub fn write_dataset(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn write_image(
-    scenario: &Scenario,
-    sim: &mut Sim,
-    renderer: &SceneRenderer,
-    im_id: u32,
-    object: usize,
+/// What every image of one dataset is written with.
+struct ImageWriter<'a> {
+    scenario: &'a Scenario,
+    renderer: &'a SceneRenderer,
     mode: PoseMode,
     seed: u64,
-    split: &Path,
-) -> Result<ImageRecord, DatasetError> {
-    let mut rng = image_rng(seed, im_id);
-    sim.reset();
-    sim.park_objects_except(Some(object));
-    let model = &sim.scene().spec.objects[object].0;
-    let cameras: Vec<_> = (0..sim.scene().cameras().len()).map(|c| sim.camera(c)).collect();
-    match mode {
-        PoseMode::Free => {
-            let pose = free_pose(model, &cameras, 4.0, &mut rng)
-                .ok_or_else(|| DatasetError::NoFreePose { object: model.name.clone() })?;
-            sim.set_object_pose(object, &pose);
-            sim.forward();
+    /// The split folder (`test/`).
+    split: &'a Path,
+}
+
+impl ImageWriter<'_> {
+    /// Poses object `object` for image `im_id`, renders every camera and writes its files.
+    fn write(&self, sim: &mut Sim, im_id: u32, object: usize) -> Result<ImageRecord, DatasetError> {
+        let ImageWriter { scenario, renderer, mode, seed, split } = *self;
+        let mut rng = image_rng(seed, im_id);
+        sim.reset();
+        sim.park_objects_except(Some(object));
+        let model = &sim.scene().spec.objects[object].0;
+        let cameras: Vec<_> = (0..sim.scene().cameras().len()).map(|c| sim.camera(c)).collect();
+        match mode {
+            PoseMode::Free => {
+                let pose = free_pose(model, &cameras, 4.0, &mut rng)
+                    .ok_or_else(|| DatasetError::NoFreePose { object: model.name.clone() })?;
+                sim.set_object_pose(object, &pose);
+                sim.forward();
+            }
+            PoseMode::Table => {
+                let pose = table_pose(model, &scenario.placement, &mut rng);
+                sim.set_object_pose(object, &pose);
+                sim.forward();
+                sim.settle(scenario.placement.settle_s.max(0.5), 2e-3)
+                    .map_err(|source| DatasetError::Sim { im_id, source })?;
+            }
         }
-        PoseMode::Table => {
-            let pose = table_pose(model, &scenario.placement, &mut rng);
-            sim.set_object_pose(object, &pose);
-            sim.forward();
-            sim.settle(scenario.placement.settle_s.max(0.5), 2e-3)
-                .map_err(|source| DatasetError::Sim { im_id, source })?;
+        let id = seg::object_id(object);
+        let mut per_cam = Vec::new();
+        for (c, cam) in cameras.iter().enumerate() {
+            let dir = split.join(format!("{:06}", c + 1));
+            let frame = renderer.render_with(sim, cam, Outputs { rgb: true });
+            let full = renderer.render_object_only(sim, cam, object);
+            io::write_rgb(&frame, &dir.join("rgb").join(format!("{im_id:06}.png")))?;
+            io::write_depth_mm(&frame, &dir.join("depth").join(format!("{im_id:06}.png")))?;
+            let visib = frame.mask(id);
+            let all = full.mask(id);
+            io::write_mask(&all, frame.width, frame.height, &dir.join("mask").join(bop::mask_file_name(im_id, 0)))?;
+            io::write_mask(
+                &visib,
+                frame.width,
+                frame.height,
+                &dir.join("mask_visib").join(bop::mask_file_name(im_id, 0)),
+            )?;
+            let (r_w2c, t_w2c) = bop::pose_to_bop(&cam.camera_from_world);
+            let (r_m2c, t_m2c) = bop::pose_to_bop(&(cam.camera_from_world * sim.object_pose(object)));
+            let camera = SceneCamera {
+                cam_K: bop::k_to_bop(&cam.k),
+                depth_scale: 1.0,
+                cam_R_w2c: Some(r_w2c),
+                cam_t_w2c: Some(t_w2c),
+            };
+            let gt = GtPose { obj_id: object as u32 + 1, cam_R_m2c: r_m2c, cam_t_m2c: t_m2c };
+            per_cam.push((camera, gt, gt_info(&all, &visib, &frame)));
         }
+        Ok(ImageRecord { im_id, cameras: per_cam })
     }
-    let id = seg::object_id(object);
-    let mut per_cam = Vec::new();
-    for (c, cam) in cameras.iter().enumerate() {
-        let dir = split.join(format!("{:06}", c + 1));
-        let frame = renderer.render_with(sim, cam, Outputs { rgb: true });
-        let full = renderer.render_object_only(sim, cam, object);
-        io::write_rgb(&frame, &dir.join("rgb").join(format!("{im_id:06}.png")))?;
-        io::write_depth_mm(&frame, &dir.join("depth").join(format!("{im_id:06}.png")))?;
-        let visib = frame.mask(id);
-        let all = full.mask(id);
-        io::write_mask(&all, frame.width, frame.height, &dir.join("mask").join(bop::mask_file_name(im_id, 0)))?;
-        io::write_mask(&visib, frame.width, frame.height, &dir.join("mask_visib").join(bop::mask_file_name(im_id, 0)))?;
-        let (r_w2c, t_w2c) = bop::pose_to_bop(&cam.camera_from_world);
-        let (r_m2c, t_m2c) = bop::pose_to_bop(&(cam.camera_from_world * sim.object_pose(object)));
-        let camera = SceneCamera {
-            cam_K: bop::k_to_bop(&cam.k),
-            depth_scale: 1.0,
-            cam_R_w2c: Some(r_w2c),
-            cam_t_w2c: Some(t_w2c),
-        };
-        let gt = GtPose { obj_id: object as u32 + 1, cam_R_m2c: r_m2c, cam_t_m2c: t_m2c };
-        per_cam.push((camera, gt, gt_info(&all, &visib, &frame)));
-    }
-    Ok(ImageRecord { im_id, cameras: per_cam })
 }
 
 /// Bounding box (x, y, w, h) of a mask; -1s when empty.

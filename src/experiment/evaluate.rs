@@ -21,6 +21,26 @@ use crate::render::Outputs;
 use crate::segmentation::{FrameInput, GroundTruthSegmenter, Mask, NoiseModel, Segmenter};
 use crate::sim::{Physics, Scene, Sim};
 
+/// Why an evaluation could not be set up or a sample not estimated.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A BOP file is missing or malformed.
+    #[error(transparent)]
+    Bop(#[from] bop::BopError),
+    /// A model mesh could not be loaded.
+    #[error(transparent)]
+    Mesh(#[from] crate::geometry::mesh::MeshError),
+    /// A mask image could not be read.
+    #[error(transparent)]
+    Image(#[from] crate::render::io::ImageError),
+    /// The estimator could not be set up or could not estimate.
+    #[error(transparent)]
+    Estimate(#[from] crate::estimator::EstimateError),
+    /// The dataset is not laid out as the evaluation needs (the message names the file).
+    #[error("{0}")]
+    Dataset(String),
+}
+
 /// One image to estimate: ground truth and the masks of each camera (camera 1 first).
 pub struct Sample {
     /// BOP scene id (camera 1's scene).
@@ -142,14 +162,14 @@ pub fn evaluate(
             let t = std::time::Instant::now();
             let result = estimators
                 .get(s.obj_id, &obj.model, &s.cameras[0])
-                .and_then(|e| e.estimate(&views).map_err(|e| e.to_string()));
+                .and_then(|e| e.estimate(&views).map_err(EvalError::from));
             let time_s = t.elapsed().as_secs_f64();
             score_sample(s, obj, result, time_s)
         })
         .collect()
 }
 
-fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, String>, time_s: f64) -> SampleResult {
+fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError>, time_s: f64) -> SampleResult {
     let base = SampleResult {
         scene_id: s.scene_id,
         im_id: s.im_id,
@@ -166,7 +186,7 @@ fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, String>, 
         error: None,
     };
     match result {
-        Err(e) => SampleResult { error: Some(e), ..base },
+        Err(e) => SampleResult { error: Some(e.to_string()), ..base },
         Ok(est) => {
             let (e, g) = (&est.camera_from_model, &s.gt_cam1_from_model);
             let pts = &obj.model.points;
@@ -251,7 +271,7 @@ impl EstimatorPool {
     }
 
     /// The estimator for `obj_id` and `camera`'s intrinsics, built on first use.
-    pub fn get(&self, obj_id: u32, model: &EstimatorModel, camera: &Camera) -> Result<Arc<Estimator>, String> {
+    pub fn get(&self, obj_id: u32, model: &EstimatorModel, camera: &Camera) -> Result<Arc<Estimator>, EvalError> {
         let mut key = [0u64; 11];
         for (k, v) in key.iter_mut().zip(camera.k.iter()) {
             *k = v.to_bits();
@@ -262,9 +282,7 @@ impl EstimatorPool {
         if let Some(e) = built.get(&(obj_id, key)) {
             return Ok(e.clone());
         }
-        let e = Arc::new(
-            Estimator::new(model.clone(), camera, self.config, self.cache_dir.as_deref()).map_err(|e| e.to_string())?,
-        );
+        let e = Arc::new(Estimator::new(model.clone(), camera, self.config, self.cache_dir.as_deref())?);
         built.insert((obj_id, key), e.clone());
         Ok(e)
     }
@@ -277,7 +295,7 @@ pub fn synthetic_samples(
     scenes: usize,
     seed: u64,
     noise: &NoiseModel,
-) -> Result<Vec<Sample>, String> {
+) -> Result<Vec<Sample>, EvalError> {
     let renderer = scene.renderer();
     let n_obj = scene.spec.objects.len();
     let jobs: Vec<(u32, usize)> =
@@ -293,7 +311,7 @@ pub fn synthetic_samples(
                 let model = &sim.scene().spec.objects[object].0;
                 let cameras: Vec<Camera> = (0..sim.scene().cameras().len()).map(|c| sim.camera(c)).collect();
                 let pose = free_pose(model, &cameras, 4.0, &mut rng)
-                    .ok_or_else(|| format!("object '{}': no free pose in view", model.name))?;
+                    .ok_or_else(|| EvalError::Dataset(format!("object '{}': no free pose in view", model.name)))?;
                 sim.set_object_pose(object, &pose);
                 sim.forward();
                 let mut masks = Vec::new();
@@ -337,9 +355,9 @@ pub fn load_bop(
     use_visib: bool,
     noise: &NoiseModel,
     seed: u64,
-) -> Result<(Vec<Sample>, BTreeMap<u32, EvalObject>), String> {
+) -> Result<(Vec<Sample>, BTreeMap<u32, EvalObject>), EvalError> {
     let models_dir = dir.join("models");
-    let infos: bop::ModelsInfoFile = bop::load_json(&models_dir.join("models_info.json")).map_err(|e| e.to_string())?;
+    let infos: bop::ModelsInfoFile = bop::load_json(&models_dir.join("models_info.json"))?;
     let names: BTreeMap<u32, String> = bop::load_json::<serde_json::Value>(&dir.join("dataset_info.json"))
         .ok()
         .and_then(|v| v.get("objects").cloned())
@@ -348,7 +366,7 @@ pub fn load_bop(
     let mut objects = BTreeMap::new();
     for (id, info) in &infos {
         let path = models_dir.join(bop::model_file_name(*id));
-        let (mesh, _) = TriMesh::load(&path, 0.001).map_err(|e| e.to_string())?;
+        let (mesh, _) = TriMesh::load(&path, 0.001)?;
         let points = if mesh.vertices.len() >= 500 {
             subsample(&mesh.vertices, 3000)
         } else {
@@ -365,9 +383,9 @@ pub fn load_bop(
         .map(|s| dir.join(s))
         .find(|p| split.is_none() && p.is_dir())
         .or_else(|| split.map(|s| dir.join(s)))
-        .ok_or_else(|| format!("{}: no test/ (or val/, train/) split folder", dir.display()))?;
+        .ok_or_else(|| EvalError::Dataset(format!("{}: no test/ (or val/, train/) split folder", dir.display())))?;
     let mut scene_ids: Vec<u32> = std::fs::read_dir(&split_dir)
-        .map_err(|e| format!("{}: {e}", split_dir.display()))?
+        .map_err(|e| EvalError::Dataset(format!("{}: {e}", split_dir.display())))?
         .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
         .collect();
     scene_ids.sort();
@@ -379,12 +397,9 @@ pub fn load_bop(
     let mut samples = Vec::new();
     let segmenter = GroundTruthSegmenter { noise: noise.clone() };
     for group in groups {
-        let load = |sid: u32| -> Result<(bop::SceneCameraFile, bop::SceneGtFile), String> {
+        let load = |sid: u32| -> Result<(bop::SceneCameraFile, bop::SceneGtFile), EvalError> {
             let sdir = split_dir.join(format!("{sid:06}"));
-            Ok((
-                bop::load_json(&sdir.join("scene_camera.json")).map_err(|e| e.to_string())?,
-                bop::load_json(&sdir.join("scene_gt.json")).map_err(|e| e.to_string())?,
-            ))
+            Ok((bop::load_json(&sdir.join("scene_camera.json"))?, bop::load_json(&sdir.join("scene_gt.json"))?))
         };
         let scenes: Vec<_> = group.iter().map(|&s| load(s)).collect::<Result<_, _>>()?;
         let (_, gts1) = &scenes[0];
@@ -393,12 +408,13 @@ pub fn load_bop(
                 let mut cams = Vec::new();
                 let mut masks = Vec::new();
                 for (k, (camfile, _)) in scenes.iter().enumerate() {
-                    let sc =
-                        camfile.get(im_id).ok_or_else(|| format!("scene {}: no camera for image {im_id}", group[k]))?;
+                    let sc = camfile.get(im_id).ok_or_else(|| {
+                        EvalError::Dataset(format!("scene {}: no camera for image {im_id}", group[k]))
+                    })?;
                     let sub = if use_visib { "mask_visib" } else { "mask" };
                     let path =
                         split_dir.join(format!("{:06}", group[k])).join(sub).join(bop::mask_file_name(*im_id, gt_id));
-                    let (data, w, h) = crate::render::io::read_mask(&path).map_err(|e| e.to_string())?;
+                    let (data, w, h) = crate::render::io::read_mask(&path)?;
                     let camera_from_world = match sc.camera_from_world() {
                         Some(p) => p,
                         None if k == 0 => {
@@ -406,10 +422,10 @@ pub fn load_bop(
                             Pose::identity()
                         }
                         None => {
-                            return Err(format!(
+                            return Err(EvalError::Dataset(format!(
                                 "scene {}: image {im_id} lacks cam_R_w2c/cam_t_w2c needed for two cameras",
                                 group[k]
-                            ));
+                            )));
                         }
                     };
                     cams.push(Camera {

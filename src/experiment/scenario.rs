@@ -123,13 +123,13 @@ impl Override {
 
     /// Parses `key=value`; the value is a TOML literal (`2`, `0.5`, `[0.6, 1.0]`, `"x"`) or,
     /// failing that, a bare string (`realistic`).
-    pub fn parse(text: &str) -> Result<Override, String> {
-        let (key, value) = text
-            .split_once('=')
-            .ok_or_else(|| format!("`{text}`: expected key=value, e.g. perception.noise=realistic"))?;
+    pub fn parse(text: &str) -> Result<Override, OverrideError> {
+        let bad = |reason: &str| OverrideError { text: text.to_string(), reason: reason.to_string() };
+        let (key, value) =
+            text.split_once('=').ok_or_else(|| bad("expected key=value, e.g. perception.noise=realistic"))?;
         let key = key.trim();
         if key.is_empty() || key.split('.').any(|p| p.trim().is_empty()) {
-            return Err(format!("`{text}`: the key must be a dotted name such as perception.views"));
+            return Err(bad("the key must be a dotted name such as perception.views"));
         }
         let value = value.trim();
         let parsed = toml::from_str::<toml::Table>(&format!("v = {value}")).ok().and_then(|mut t| t.remove("v"));
@@ -144,19 +144,37 @@ impl Override {
         }
     }
 
-    fn apply(&self, table: &mut toml::Table) -> Result<(), String> {
+    fn apply(&self, table: &mut toml::Table) -> Result<(), NotATable> {
         let parts: Vec<&str> = self.key.split('.').map(str::trim).collect();
         let (leaf, path) = parts.split_last().expect("keys are non-empty");
         let mut t = table;
         for (depth, part) in path.iter().enumerate() {
             let entry = t.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            t = entry.as_table_mut().ok_or_else(|| {
-                format!("`{}` is not a table, so `{}` cannot be set", parts[..=depth].join("."), self.key)
-            })?;
+            t = entry
+                .as_table_mut()
+                .ok_or_else(|| NotATable { prefix: parts[..=depth].join("."), key: self.key.clone() })?;
         }
         t.insert(leaf.to_string(), self.value.clone());
         Ok(())
     }
+}
+
+/// A `--set` text that is not `key=value`.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("`{text}`: {reason}")]
+pub struct OverrideError {
+    /// What was given.
+    pub text: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+/// An override that would set a key below a value that is not a table.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("`{prefix}` is not a table, so `{key}` cannot be set")]
+struct NotATable {
+    prefix: String,
+    key: String,
 }
 
 /// Camera calibration error: the estimator sees cameras perturbed by zero-mean Gaussian noise
@@ -468,7 +486,7 @@ impl Scenario {
             };
             let mut table: toml::Table = toml::from_str(text).map_err(|e| set_err(e.message().to_string()))?;
             for o in overrides {
-                o.apply(&mut table).map_err(set_err)?;
+                o.apply(&mut table).map_err(|e| set_err(e.to_string()))?;
             }
             let sweep = std::mem::take(&mut raw.sweep);
             raw = RawScenario::deserialize(toml::Value::Table(table)).map_err(|e| set_err(e.message().to_string()))?;
@@ -497,173 +515,18 @@ impl Scenario {
         if let Some((key, _)) = raw.sweep.iter().find(|(_, v)| v.is_empty()) {
             return Err(err(&format!("sweep.{key}"), "give at least one value".into()));
         }
-        let base_dir = path.parent().unwrap_or(Path::new("."));
         if raw.name.trim().is_empty() {
             return Err(err("name", "must not be empty".into()));
         }
         if raw.trials_per_object == 0 || raw.trials_per_object > 100_000 {
             return Err(err("trials_per_object", format!("{} is outside 1..=100000", raw.trials_per_object)));
         }
-        let mut objects = Vec::new();
-        for name in &raw.objects {
-            let obj = PaperObject::from_name(name).ok_or_else(|| {
-                err(
-                    "objects",
-                    format!(
-                        "unknown object '{name}' (allowed: box, spoon, bottle, cup, plate; or add a [[mesh_object]])"
-                    ),
-                )
-            })?;
-            objects.push(ObjectSpec::paper(obj));
-        }
-        for (i, m) in raw.mesh_object.iter().enumerate() {
-            let key = |k: &str| format!("mesh_object[{i}].{k}");
-            let mesh_path = if m.path.is_absolute() { m.path.clone() } else { base_dir.join(&m.path) };
-            if !mesh_path.is_file() {
-                return Err(err(&key("path"), format!("mesh file {} does not exist", mesh_path.display())));
-            }
-            if !(m.scale.is_finite() && m.scale > 0.0) {
-                return Err(err(
-                    &key("scale"),
-                    format!("{} must be a positive number (1 for metres, 0.001 for millimetres)", m.scale),
-                ));
-            }
-            if !(m.density.is_finite() && (1.0..=25_000.0).contains(&m.density)) {
-                return Err(err(&key("density"), format!("{} kg/m³ is outside 1..=25000", m.density)));
-            }
-            let symmetries = match m.symmetry.as_str() {
-                "none" => Symmetries::none(),
-                "revolution_z" => Symmetries::revolution_z(nalgebra::Point3::origin()),
-                "box" => Symmetries::box_like(nalgebra::Point3::origin()),
-                other => {
-                    return Err(err(
-                        &key("symmetry"),
-                        format!("unknown symmetry '{other}' (allowed: none, revolution_z, box)"),
-                    ));
-                }
-            };
-            objects.push(ObjectSpec {
-                name: m.name.clone(),
-                source: ObjectSource::File { path: mesh_path, scale: m.scale },
-                density: m.density,
-                symmetries: Some(symmetries),
-                collision: m.collision,
-                rgba: m.rgba,
-            });
-        }
-        if objects.is_empty() {
-            return Err(err(
-                "objects",
-                "no objects: list paper objects in `objects` or add [[mesh_object]] tables".into(),
-            ));
-        }
-        let mut seen = std::collections::BTreeSet::new();
-        for o in &objects {
-            if !seen.insert(o.name.clone()) {
-                return Err(err("objects", format!("object name '{}' appears twice; names must be unique", o.name)));
-            }
-        }
-        let p = &raw.placement;
-        check_range(&err, "placement.x", p.x, -TABLE_HALF[0], TABLE_HALF[0], "m (the table top)")?;
-        check_range(&err, "placement.y", p.y, -TABLE_HALF[1], TABLE_HALF[1], "m (the table top)")?;
-        check_range(&err, "placement.yaw_deg", p.yaw_deg, -360.0, 360.0, "degrees")?;
-        if !(0.0..=30.0).contains(&p.settle_s) {
-            return Err(err("placement.settle_s", format!("{} s is outside 0..=30", p.settle_s)));
-        }
-        let placement = Placement {
-            x: p.x,
-            y: p.y,
-            yaw: [p.yaw_deg[0].to_radians(), p.yaw_deg[1].to_radians()],
-            rest: p.rest,
-            settle_s: p.settle_s,
-        };
-        let cameras = if raw.cameras.camera.is_empty() {
-            match raw.cameras.rig.as_str() {
-                "paper" => paper_rig(),
-                other => {
-                    return Err(err(
-                        "cameras.rig",
-                        format!("unknown rig '{other}' (allowed: paper; or list [[cameras.camera]] tables)"),
-                    ));
-                }
-            }
-        } else {
-            let mut cams = Vec::new();
-            for (i, c) in raw.cameras.camera.iter().enumerate() {
-                let key = |k: &str| format!("cameras.camera[{i}].{k}");
-                if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
-                    return Err(err(
-                        &key("width"),
-                        format!("resolution {}×{} is outside 1..=8192 per side", c.width, c.height),
-                    ));
-                }
-                if !(c.focal_mm > 0.0 && c.sensor_width_mm > 0.0) {
-                    return Err(err(&key("focal_mm"), "focal_mm and sensor_width_mm must be positive".into()));
-                }
-                let e = c.blender_euler_deg;
-                let q = rotation_from_blender_euler_xyz(e[0].to_radians(), e[1].to_radians(), e[2].to_radians());
-                cams.push(CameraSpec::from_lens(
-                    &c.name,
-                    Vector3::from(c.position),
-                    q,
-                    c.width,
-                    c.height,
-                    c.focal_mm,
-                    c.sensor_width_mm,
-                ));
-            }
-            cams
-        };
+        let objects = objects_of(&raw, path, &err)?;
+        let placement = placement_of(&raw.placement, &err)?;
+        let cameras = cameras_of(&raw.cameras, &err)?;
         let ph = &raw.physics;
-        if !(0.0002..=0.01).contains(&ph.timestep) {
-            return Err(err("physics.timestep", format!("{} s is outside 0.0002..=0.01", ph.timestep)));
-        }
-        if ph.noslip_iterations > 100 {
-            return Err(err("physics.noslip_iterations", format!("{} is outside 0..=100", ph.noslip_iterations)));
-        }
-        check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
-        check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
-        let pc = &raw.perception;
-        if !(1..=2).contains(&pc.cameras) || pc.cameras > cameras.len() {
-            return Err(err(
-                "perception.cameras",
-                format!("{} is not allowed: 1 or 2, at most the rig's {} cameras", pc.cameras, cameras.len()),
-            ));
-        }
-        if !(20..=5000).contains(&pc.views) {
-            return Err(err("perception.views", format!("{} is outside 20..=5000", pc.views)));
-        }
-        let noise = crate::segmentation::NoiseModel::from_name(&pc.noise).ok_or_else(|| {
-            err("perception.noise", format!("unknown noise preset '{}' (allowed: perfect, realistic)", pc.noise))
-        })?;
-        if !(pc.noise_scale.is_finite() && (0.0..=10.0).contains(&pc.noise_scale)) {
-            return Err(err("perception.noise_scale", format!("{} is outside 0..=10", pc.noise_scale)));
-        }
-        let cal = &pc.calibration;
-        for (key, v, hi) in [
-            ("perception.calibration.rotation_deg", cal.rotation_deg, 10.0),
-            ("perception.calibration.translation_m", cal.translation_m, 0.1),
-            ("perception.calibration.focal_rel", cal.focal_rel, 0.2),
-            ("perception.calibration.principal_px", cal.principal_px, 100.0),
-        ] {
-            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
-                return Err(err(key, format!("{v} is outside 0..={hi} (a standard deviation)")));
-            }
-        }
-        let perception = Perception {
-            method: pc.method,
-            cameras: pc.cameras,
-            views: pc.views,
-            noise_name: pc.noise.clone(),
-            noise: noise.scaled(pc.noise_scale),
-            calibration: CalibrationError {
-                rotation_rad: cal.rotation_deg.to_radians(),
-                translation_m: cal.translation_m,
-                focal_rel: cal.focal_rel,
-                principal_px: cal.principal_px,
-            },
-            upright_prior: pc.upright_prior && placement.rest == RestMode::Upright,
-        };
+        check_physics(ph, &err)?;
+        let perception = perception_of(&raw.perception, cameras.len(), placement.rest, &err)?;
         let config = serde_json::to_value(&raw).expect("scenario settings serialize");
         let sweep = raw.sweep.into_iter().collect();
         Ok(Scenario {
@@ -689,14 +552,190 @@ impl Scenario {
     }
 }
 
-fn check_range(
-    err: &impl Fn(&str, String) -> ScenarioError,
-    key: &str,
-    r: [f64; 2],
-    lo: f64,
-    hi: f64,
-    unit: &str,
-) -> Result<(), ScenarioError> {
+/// Builds a [`ScenarioError`] for a key (its line found in the file, or the override named).
+type KeyError<'a> = dyn Fn(&str, String) -> ScenarioError + 'a;
+
+/// The paper objects and mesh objects, checked.
+fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<ObjectSpec>, ScenarioError> {
+    let base_dir = path.parent().unwrap_or(Path::new("."));
+    let mut objects = Vec::new();
+    for name in &raw.objects {
+        let obj = PaperObject::from_name(name).ok_or_else(|| {
+            err(
+                "objects",
+                format!("unknown object '{name}' (allowed: box, spoon, bottle, cup, plate; or add a [[mesh_object]])"),
+            )
+        })?;
+        objects.push(ObjectSpec::paper(obj));
+    }
+    for (i, m) in raw.mesh_object.iter().enumerate() {
+        let key = |k: &str| format!("mesh_object[{i}].{k}");
+        let mesh_path = if m.path.is_absolute() { m.path.clone() } else { base_dir.join(&m.path) };
+        if !mesh_path.is_file() {
+            return Err(err(&key("path"), format!("mesh file {} does not exist", mesh_path.display())));
+        }
+        if !(m.scale.is_finite() && m.scale > 0.0) {
+            return Err(err(
+                &key("scale"),
+                format!("{} must be a positive number (1 for metres, 0.001 for millimetres)", m.scale),
+            ));
+        }
+        if !(m.density.is_finite() && (1.0..=25_000.0).contains(&m.density)) {
+            return Err(err(&key("density"), format!("{} kg/m³ is outside 1..=25000", m.density)));
+        }
+        let symmetries = match m.symmetry.as_str() {
+            "none" => Symmetries::none(),
+            "revolution_z" => Symmetries::revolution_z(nalgebra::Point3::origin()),
+            "box" => Symmetries::box_like(nalgebra::Point3::origin()),
+            other => {
+                return Err(err(
+                    &key("symmetry"),
+                    format!("unknown symmetry '{other}' (allowed: none, revolution_z, box)"),
+                ));
+            }
+        };
+        objects.push(ObjectSpec {
+            name: m.name.clone(),
+            source: ObjectSource::File { path: mesh_path, scale: m.scale },
+            density: m.density,
+            symmetries: Some(symmetries),
+            collision: m.collision,
+            rgba: m.rgba,
+        });
+    }
+    if objects.is_empty() {
+        return Err(err("objects", "no objects: list paper objects in `objects` or add [[mesh_object]] tables".into()));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for o in &objects {
+        if !seen.insert(o.name.clone()) {
+            return Err(err("objects", format!("object name '{}' appears twice; names must be unique", o.name)));
+        }
+    }
+    Ok(objects)
+}
+
+/// The placement distribution, checked.
+fn placement_of(p: &RawPlacement, err: &KeyError<'_>) -> Result<Placement, ScenarioError> {
+    check_range(&err, "placement.x", p.x, -TABLE_HALF[0], TABLE_HALF[0], "m (the table top)")?;
+    check_range(&err, "placement.y", p.y, -TABLE_HALF[1], TABLE_HALF[1], "m (the table top)")?;
+    check_range(&err, "placement.yaw_deg", p.yaw_deg, -360.0, 360.0, "degrees")?;
+    if !(0.0..=30.0).contains(&p.settle_s) {
+        return Err(err("placement.settle_s", format!("{} s is outside 0..=30", p.settle_s)));
+    }
+    Ok(Placement {
+        x: p.x,
+        y: p.y,
+        yaw: [p.yaw_deg[0].to_radians(), p.yaw_deg[1].to_radians()],
+        rest: p.rest,
+        settle_s: p.settle_s,
+    })
+}
+
+/// The cameras: the paper's rig or the listed ones, checked.
+fn cameras_of(raw: &RawCameras, err: &KeyError<'_>) -> Result<Vec<CameraSpec>, ScenarioError> {
+    Ok(if raw.camera.is_empty() {
+        match raw.rig.as_str() {
+            "paper" => paper_rig(),
+            other => {
+                return Err(err(
+                    "cameras.rig",
+                    format!("unknown rig '{other}' (allowed: paper; or list [[cameras.camera]] tables)"),
+                ));
+            }
+        }
+    } else {
+        let mut cams = Vec::new();
+        for (i, c) in raw.camera.iter().enumerate() {
+            let key = |k: &str| format!("cameras.camera[{i}].{k}");
+            if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+                return Err(err(
+                    &key("width"),
+                    format!("resolution {}×{} is outside 1..=8192 per side", c.width, c.height),
+                ));
+            }
+            if !(c.focal_mm > 0.0 && c.sensor_width_mm > 0.0) {
+                return Err(err(&key("focal_mm"), "focal_mm and sensor_width_mm must be positive".into()));
+            }
+            let e = c.blender_euler_deg;
+            let q = rotation_from_blender_euler_xyz(e[0].to_radians(), e[1].to_radians(), e[2].to_radians());
+            cams.push(CameraSpec::from_lens(
+                &c.name,
+                Vector3::from(c.position),
+                q,
+                c.width,
+                c.height,
+                c.focal_mm,
+                c.sensor_width_mm,
+            ));
+        }
+        cams
+    })
+}
+
+/// The physics settings' ranges.
+fn check_physics(ph: &RawPhysics, err: &KeyError<'_>) -> Result<(), ScenarioError> {
+    if !(0.0002..=0.01).contains(&ph.timestep) {
+        return Err(err("physics.timestep", format!("{} s is outside 0.0002..=0.01", ph.timestep)));
+    }
+    if ph.noslip_iterations > 100 {
+        return Err(err("physics.noslip_iterations", format!("{} is outside 0..=100", ph.noslip_iterations)));
+    }
+    check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
+    check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
+    Ok(())
+}
+
+/// The perception settings, checked against the rig's camera count.
+fn perception_of(
+    pc: &RawPerception,
+    n_cameras: usize,
+    rest: RestMode,
+    err: &KeyError<'_>,
+) -> Result<Perception, ScenarioError> {
+    if !(1..=2).contains(&pc.cameras) || pc.cameras > n_cameras {
+        return Err(err(
+            "perception.cameras",
+            format!("{} is not allowed: 1 or 2, at most the rig's {} cameras", pc.cameras, n_cameras),
+        ));
+    }
+    if !(20..=5000).contains(&pc.views) {
+        return Err(err("perception.views", format!("{} is outside 20..=5000", pc.views)));
+    }
+    let noise = crate::segmentation::NoiseModel::from_name(&pc.noise).ok_or_else(|| {
+        err("perception.noise", format!("unknown noise preset '{}' (allowed: perfect, realistic)", pc.noise))
+    })?;
+    if !(pc.noise_scale.is_finite() && (0.0..=10.0).contains(&pc.noise_scale)) {
+        return Err(err("perception.noise_scale", format!("{} is outside 0..=10", pc.noise_scale)));
+    }
+    let cal = &pc.calibration;
+    for (key, v, hi) in [
+        ("perception.calibration.rotation_deg", cal.rotation_deg, 10.0),
+        ("perception.calibration.translation_m", cal.translation_m, 0.1),
+        ("perception.calibration.focal_rel", cal.focal_rel, 0.2),
+        ("perception.calibration.principal_px", cal.principal_px, 100.0),
+    ] {
+        if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+            return Err(err(key, format!("{v} is outside 0..={hi} (a standard deviation)")));
+        }
+    }
+    Ok(Perception {
+        method: pc.method,
+        cameras: pc.cameras,
+        views: pc.views,
+        noise_name: pc.noise.clone(),
+        noise: noise.scaled(pc.noise_scale),
+        calibration: CalibrationError {
+            rotation_rad: cal.rotation_deg.to_radians(),
+            translation_m: cal.translation_m,
+            focal_rel: cal.focal_rel,
+            principal_px: cal.principal_px,
+        },
+        upright_prior: pc.upright_prior && rest == RestMode::Upright,
+    })
+}
+
+fn check_range(err: &KeyError<'_>, key: &str, r: [f64; 2], lo: f64, hi: f64, unit: &str) -> Result<(), ScenarioError> {
     if r.iter().all(|v| v.is_finite()) && lo <= r[0] && r[0] <= r[1] && r[1] <= hi {
         Ok(())
     } else {

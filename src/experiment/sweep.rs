@@ -102,9 +102,11 @@ impl SweepIndex {
         }
         let text = std::fs::read_to_string(&path)
             .map_err(|e| RunError::Io { path: path.clone(), message: format!("cannot read: {e}") })?;
-        serde_json::from_str(&text)
-            .map(Some)
-            .map_err(|e| RunError::Corrupt { path, line: Some(e.line()), message: format!("not a sweep index: {e}") })
+        serde_json::from_str(&text).map(Some).map_err(|e| RunError::Corrupt {
+            path,
+            line: Some(e.line()),
+            message: format!("not a sweep index: {e}"),
+        })
     }
 
     /// The results folder of every point, inside the sweep folder `dir`.
@@ -119,8 +121,10 @@ mod tests {
 
     #[test]
     fn folder_names_keep_only_safe_characters() {
-        assert_eq!(folder_name("perception.noise=realistic,physics.friction=[0.4, 0.8]"),
-            "perception.noise=realistic,physics.friction=_0.4,_0.8_");
+        assert_eq!(
+            folder_name("perception.noise=realistic,physics.friction=[0.4, 0.8]"),
+            "perception.noise=realistic,physics.friction=_0.4,_0.8_"
+        );
     }
 
     #[test]

@@ -109,7 +109,12 @@ impl TrialWorker {
     /// A worker over any engine's world of a one-object scene.
     pub fn new(world: Box<dyn Physics>) -> Self {
         let nn = NearestNeighbours::new(&world.spec().objects[0].0.points);
-        TrialWorker { renderer: SceneRenderer::new(world.as_ref()), executor: GraspExecutor::new(world.as_ref()), world, nn }
+        TrialWorker {
+            renderer: SceneRenderer::new(world.as_ref()),
+            executor: GraspExecutor::new(world.as_ref()),
+            world,
+            nn,
+        }
     }
 
     /// A MuJoCo worker with its own copy of the compiled scene's model.

@@ -94,12 +94,9 @@ impl Camera {
     }
 
     /// Checks that K and the resolution describe a usable camera.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), CameraError> {
         if self.width == 0 || self.height == 0 || self.width > 16384 || self.height > 16384 {
-            return Err(format!(
-                "camera '{}': resolution {}×{} is outside 1..=16384",
-                self.name, self.width, self.height
-            ));
+            return Err(CameraError::Resolution { name: self.name.clone(), width: self.width, height: self.height });
         }
         let k = &self.k;
         let finite = k.iter().all(|v| v.is_finite());
@@ -111,10 +108,31 @@ impl Camera {
             || k[(2, 0)] != 0.0
             || k[(2, 1)] != 0.0
         {
-            return Err(format!("camera '{}': K must be [[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0", self.name));
+            return Err(CameraError::Intrinsics { name: self.name.clone() });
         }
         Ok(())
     }
+}
+
+/// Why a camera is unusable.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CameraError {
+    /// The image size is zero or absurd.
+    #[error("camera '{name}': resolution {width}×{height} is outside 1..=16384")]
+    Resolution {
+        /// Camera name.
+        name: String,
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+    },
+    /// K is not an upper-triangular pinhole matrix with positive, finite focal lengths.
+    #[error("camera '{name}': K must be [[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0")]
+    Intrinsics {
+        /// Camera name.
+        name: String,
+    },
 }
 
 /// Pinhole projection `K · p / p.z`, the single definition used everywhere.

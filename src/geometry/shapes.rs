@@ -80,4 +80,3 @@ pub fn lathe(profile: &[(f64, f64)], segments: usize) -> TriMesh {
     orient_outward(&mut m);
     m
 }
-

@@ -116,9 +116,19 @@ impl Default for GraspConfig {
     }
 }
 
+/// A grasp setting that cannot be used.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{reason}")]
+pub struct ConfigError {
+    /// The setting.
+    pub key: &'static str,
+    /// Why not, naming it and its value.
+    pub reason: String,
+}
+
 impl GraspConfig {
-    /// Checks that every setting is usable; the message names the first that is not.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks that every setting is usable; the error names the first that is not.
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let positive = [
             ("grasp_pressure_pa", self.grasp_pressure_pa),
             ("finger_gain_rad_s_per_n", self.finger_gain_rad_s_per_n),
@@ -131,7 +141,7 @@ impl GraspConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v} must be positive"));
+                return Err(ConfigError { key: name, reason: format!("{name} = {v} must be positive") });
             }
         }
         let non_negative = [
@@ -147,14 +157,18 @@ impl GraspConfig {
         ];
         for (name, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} = {v} must be zero or positive"));
+                return Err(ConfigError { key: name, reason: format!("{name} = {v} must be zero or positive") });
             }
         }
         if self.reach_speed_fraction > 1.0 {
-            return Err(format!("reach_speed_fraction = {} must be at most 1", self.reach_speed_fraction));
+            return Err(ConfigError {
+                key: "reach_speed_fraction",
+                reason: format!("reach_speed_fraction = {} must be at most 1", self.reach_speed_fraction),
+            });
         }
         if self.symmetry_steps == 0 || self.max_ik_candidates == 0 {
-            return Err("symmetry_steps and max_ik_candidates must be at least 1".into());
+            let key = if self.symmetry_steps == 0 { "symmetry_steps" } else { "max_ik_candidates" };
+            return Err(ConfigError { key, reason: "symmetry_steps and max_ik_candidates must be at least 1".into() });
         }
         Ok(())
     }

@@ -288,8 +288,7 @@ impl HandModel {
                 finger: g.finger,
             })
             .collect();
-        let pad_width_axis =
-            std::array::from_fn(|f| in_palm(RobotFrame::Pad(distal_pad(f))).rotation * Vector3::y());
+        let pad_width_axis = std::array::from_fn(|f| in_palm(RobotFrame::Pad(distal_pad(f))).rotation * Vector3::y());
         let distal_pad_half_length = robot.pad_half_size(1).z;
         let pad_faces = std::array::from_fn(|p| {
             let pose = in_palm(RobotFrame::Pad(p));

@@ -49,8 +49,8 @@ pub use config::{GraspConfig, OrientationMode};
 pub use hand::{FingerSet, Preshape};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
 pub use planner::{GraspPlan, MotionPlanner, PlanError};
-pub use strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest, PrincipalAxesGrasps, RankedGrasps};
 pub use servo::ServoFeedforward;
+pub use strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest, PrincipalAxesGrasps, RankedGrasps};
 pub use trajectory::{
     DEFAULT_ACCELERATION, DEFAULT_JERK, JointLimits, JointTrajectory, TrajectoryError, point_to_point,
     point_to_point_from_velocity,

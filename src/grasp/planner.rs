@@ -19,11 +19,11 @@
 use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use super::annotation::{ApproachPath, GraspAnnotation, flip};
-use super::strategy::RankedGrasps;
 use super::cartesian::cartesian_line;
 use super::config::{GraspConfig, OrientationMode};
 use super::hand::{FingerSet, HandGeom, HandModel, HandShape, Preshape};
 use super::ik::IkSolver;
+use super::strategy::RankedGrasps;
 use super::trajectory::{JointLimits, JointTrajectory, point_to_point};
 use crate::geometry::Pose;
 use crate::models::ObjectModel;
@@ -92,6 +92,32 @@ pub struct GraspPlan {
     pub approach: JointTrajectory,
     /// Candidates considered.
     pub candidates: usize,
+}
+
+/// What every candidate of one request is planned against.
+struct Setting<'a> {
+    annotations: &'a [GraspAnnotation],
+    /// The believed object's points in the world.
+    points: Vec<Point3<f64>>,
+    table_top: f64,
+    q_start: [f64; 7],
+    dt: f64,
+    config: &'a GraspConfig,
+}
+
+/// Why one candidate was not planned.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+enum Rejection {
+    #[error(
+        "at no opening do the fingers keep {:.0} mm from the object (it is too wide for the hand, or the open \
+         fingers would lie across it)",
+        1e3 * clearance_m
+    )]
+    NoOpening { clearance_m: f64 },
+    #[error("the open hand would overlap the object {:.0} mm before the grasp (at {:.3?})", 1e3 * before_m, at.coords.as_slice())]
+    Overlap { before_m: f64, at: Point3<f64> },
+    #[error("{stage}: {error}")]
+    Motion { stage: &'static str, error: String },
 }
 
 /// Plans grasps in one scene; owns its IK solver and hand model (scratch data of their own).
@@ -220,14 +246,18 @@ impl MotionPlanner {
                 ),
             });
         }
-        let points: Vec<Point3<f64>> = model.points.iter().map(|p| world_from_model * p).collect();
-        let table_top = world.table_top_z();
-        let q_start = world.arm_q();
-        let dt = world.timestep();
+        let setting = Setting {
+            annotations,
+            points: model.points.iter().map(|p| world_from_model * p).collect(),
+            table_top: world.table_top_z(),
+            q_start: world.arm_q(),
+            dt: world.timestep(),
+            config,
+        };
         let mut first_reason: Option<String> = None;
         let mut ik_tries = 0;
         for cand in candidates {
-            let result = self.try_candidate(cand, annotations, &points, table_top, &q_start, dt, config, &mut ik_tries);
+            let result = self.try_candidate(cand, &setting, &mut ik_tries);
             match result {
                 Ok(mut plan) => {
                     plan.candidates = candidates.len();
@@ -246,18 +276,13 @@ impl MotionPlanner {
         Err(PlanError::Unreachable { candidates: candidates.len(), reason: first_reason.unwrap_or_default() })
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn try_candidate(
         &mut self,
         cand: &Candidate,
-        annotations: &[GraspAnnotation],
-        points: &[Point3<f64>],
-        table_top: f64,
-        q_start: &[f64; 7],
-        dt: f64,
-        config: &GraspConfig,
+        setting: &Setting<'_>,
         ik_tries: &mut usize,
-    ) -> Result<GraspPlan, String> {
+    ) -> Result<GraspPlan, Rejection> {
+        let Setting { annotations, ref points, table_top, ref q_start, dt, config } = *setting;
         let ann = &annotations[cand.annotation];
         let fingers = cand.fingers;
         // 1. The opening: the narrowest at which every link of the grasping fingers keeps the
@@ -282,11 +307,7 @@ impl MotionPlanner {
             })
         };
         let Some((mut preshape, shape)) = self.hand.narrowest_preshape(fingers, ann.splay_rad, fits) else {
-            return Err(format!(
-                "at no opening do the fingers keep {:.0} mm from the object (it is too wide for the hand, or the \
-                 open fingers would lie across it)",
-                1e3 * clearance
-            ));
+            return Err(Rejection::NoOpening { clearance_m: clearance });
         };
         preshape.distal_only = ann.distal_only;
         let opening = shape.half_opening_at(shape.tip_z - ann.tip_depth_m);
@@ -309,11 +330,7 @@ impl MotionPlanner {
             let pose = Translation3::from(cand.retreat.into_inner() * s) * world_from_palm;
             let inv = pose.inverse();
             if let Some(p) = points.iter().find(|p| shape.contains(&(inv * **p), HAND_MARGIN)) {
-                return Err(format!(
-                    "the open hand would overlap the object {:.0} mm before the grasp (at {:.3?})",
-                    1e3 * s,
-                    p.coords.as_slice()
-                ));
+                return Err(Rejection::Overlap { before_m: s, at: *p });
             }
         }
         // 4. IK and trajectories.
@@ -321,14 +338,17 @@ impl MotionPlanner {
         let pre_tcp = Translation3::from(cand.retreat.into_inner() * approach_m) * grasp_tcp;
         let lift_tcp = Translation3::new(0.0, 0.0, config.lift_m) * grasp_tcp;
         *ik_tries += 1;
-        let q_pre = self.ik.solve(&pre_tcp, q_start).map_err(|e| format!("pre-grasp: {e}"))?.q;
+        let motion =
+            |stage: &'static str| move |e: &dyn std::fmt::Display| Rejection::Motion { stage, error: e.to_string() };
+        let q_pre = self.ik.solve(&pre_tcp, q_start).map_err(|e| motion("pre-grasp")(&e))?.q;
         let approach = cartesian_line(&mut self.ik, &pre_tcp, &grasp_tcp, &q_pre, config.approach_speed_m_s, dt)
-            .map_err(|e| format!("approach line: {e}"))?;
+            .map_err(|e| motion("approach line")(&e))?;
         let q_grasp = *approach.last_position().unwrap_or(&q_pre);
         cartesian_line(&mut self.ik, &grasp_tcp, &lift_tcp, &q_grasp, config.lift_speed_m_s, dt)
-            .map_err(|e| format!("lift line: {e}"))?;
-        let limits = JointLimits::lwr4(self.ik.limits()).with_speed_fraction(config.reach_speed_fraction.clamp(0.01, 1.0));
-        let reach = point_to_point(q_start, &q_pre, &limits, dt).map_err(|e| format!("reach: {e}"))?;
+            .map_err(|e| motion("lift line")(&e))?;
+        let limits =
+            JointLimits::lwr4(self.ik.limits()).with_speed_fraction(config.reach_speed_fraction.clamp(0.01, 1.0));
+        let reach = point_to_point(q_start, &q_pre, &limits, dt).map_err(|e| motion("reach")(&e))?;
         Ok(GraspPlan {
             candidate: cand.clone(),
             name: ann.name.clone(),
@@ -390,8 +410,7 @@ pub fn rank_candidates(
                     }
                     OrientationMode::Fixed => {
                         let fixed = if flipped {
-                            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
-                                * home_palm
+                            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI) * home_palm
                         } else {
                             home_palm
                         };

@@ -599,7 +599,9 @@ impl<'a> PhaseRun<'a> {
         let gain = self.world.object_pose(self.object).translation.z - rest_z;
         let pads = self.pads_touching();
         let slip = match self.slip {
-            Some((phase, t)) => format!("; it began to lag the hand in the {phase} phase at t = {t:.2} s").to_lowercase(),
+            Some((phase, t)) => {
+                format!("; it began to lag the hand in the {phase} phase at t = {t:.2} s").to_lowercase()
+            }
             None => String::new(),
         };
         let (success, reason, detail, failed_in) = match result {

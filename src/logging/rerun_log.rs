@@ -59,7 +59,9 @@ impl Warnings {
             let mut seen = self.0.lock().unwrap_or_else(|p| p.into_inner());
             let count = seen.entry(what).or_insert(0);
             if *count == 0 {
-                eprintln!("warning: rerun: cannot log {what}: {e} (later failures of this kind are counted, not shown)");
+                eprintln!(
+                    "warning: rerun: cannot log {what}: {e} (later failures of this kind are counted, not shown)"
+                );
             }
             *count += 1;
         }
@@ -132,12 +134,13 @@ impl RerunLog {
         classes.push((seg::object_id(0), "object", rgba(40, 200, 90)).into());
         self.warnings.check("the scene context", self.rec.log_static("/", &rerun::AnnotationContext::new(classes)));
         self.warnings.check("the scene context", self.rec.log_static("/", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP()));
-        self.warnings.check("the scene context", self.rec
-            .log_static(
+        self.warnings.check(
+            "the scene context",
+            self.rec.log_static(
                 "summary/objects",
                 &rerun::TextDocument::new(format!("bars, in order: {}", self.objects.join(", "))),
-            )
-            );
+            ),
+        );
     }
 
     /// The same recording for grid point `index` of a sweep: its trials and totals under
@@ -145,7 +148,10 @@ impl RerunLog {
     /// indices do not overwrite each other.
     pub fn for_sweep_point(&self, index: usize, label: &str) -> RerunLog {
         let prefix = format!("sweep/{index:02}/");
-        self.warnings.check("sweep labels", self.rec.log_static(format!("{prefix}point"), &rerun::TextDocument::new(label.to_string())));
+        self.warnings.check(
+            "sweep labels",
+            self.rec.log_static(format!("{prefix}point"), &rerun::TextDocument::new(label.to_string())),
+        );
         RerunLog { prefix, totals: Default::default(), ..self.clone() }
     }
 
@@ -178,19 +184,23 @@ impl RerunLog {
             .map(|o| t.per_object.get(o).map_or(0.0, |&(n, s)| s as f64 / n.max(1) as f64))
             .collect();
         self.rec.set_time_sequence("trials_done", done as i64);
-        self.warnings.check("summary views", self.rec.log(format!("{}summary/success_rate", self.prefix), &rerun::BarChart::new(rates)));
+        self.warnings.check(
+            "summary views",
+            self.rec.log(format!("{}summary/success_rate", self.prefix), &rerun::BarChart::new(rates)),
+        );
         let points: Vec<[f32; 2]> = t.adds.iter().map(|&(a, s)| [a as f32, s as u8 as f32]).collect();
         let colors: Vec<rerun::Color> = t
             .adds
             .iter()
             .map(|&(_, s)| if s { rerun::Color::from_rgb(40, 200, 90) } else { rerun::Color::from_rgb(220, 50, 40) })
             .collect();
-        self.warnings.check("summary views", self.rec
-            .log(
+        self.warnings.check(
+            "summary views",
+            self.rec.log(
                 format!("{}summary/adds_vs_outcome", self.prefix),
                 &rerun::Points2D::new(points).with_colors(colors).with_radii([0.004]),
-            )
-            );
+            ),
+        );
         self.rec.reset_time();
     }
 
@@ -299,12 +309,15 @@ impl TrialLogger {
                     Primitive::Sphere(r) => (
                         self.rec.log_static(
                             path.as_str(),
-                            &rerun::Ellipsoids3D::from_radii([f(r)]).with_colors([color]).with_fill_mode(rerun::FillMode::Solid),
+                            &rerun::Ellipsoids3D::from_radii([f(r)])
+                                .with_colors([color])
+                                .with_fill_mode(rerun::FillMode::Solid),
                         ),
                         0.0,
                     ),
                 };
-                self.warnings.check("robot geometry", logged.and_then(|_| self.rec.log_static(path.as_str(), &placed(shift))));
+                self.warnings
+                    .check("robot geometry", logged.and_then(|_| self.rec.log_static(path.as_str(), &placed(shift))));
             }
         }
     }
@@ -336,7 +349,11 @@ impl TrialLogger {
                 .columns_of_unit_batches()
         };
         for (link, series) in self.bodies.iter().zip(s.bodies) {
-            self.rec.send_columns(self.path(&format!("robot/{}", link.name)), poses(&s.pose_times), transforms(series)?)?;
+            self.rec.send_columns(
+                self.path(&format!("robot/{}", link.name)),
+                poses(&s.pose_times),
+                transforms(series)?,
+            )?;
         }
         self.rec.send_columns(self.path("object/truth"), poses(&s.pose_times), transforms(s.object)?)?;
         let n = s.step_times.len();
@@ -378,15 +395,19 @@ impl TrialObserver for TrialLogger {
         self.bodies = world.robot_links();
         self.log_robot_geometry();
         let model = &world.spec().objects[0].0;
-        self.warnings.check("object points", self.rec
-            .log_static(
+        self.warnings.check(
+            "object points",
+            self.rec.log_static(
                 self.path("object/truth/points"),
                 &rerun::Points3D::new(points(&model.points))
                     .with_colors([rerun::Color::from_rgb(40, 200, 90)])
                     .with_radii([0.0015]),
-            )
-            );
-        self.warnings.check("object points", self.rec.log_static(self.path("object/name"), &rerun::TextDocument::new(object.to_string())));
+            ),
+        );
+        self.warnings.check(
+            "object points",
+            self.rec.log_static(self.path("object/name"), &rerun::TextDocument::new(object.to_string())),
+        );
     }
 
     fn camera(&mut self, world: &dyn Physics, index: usize, camera: &Camera, frame: &Frame, mask: Option<&Mask>) {
@@ -407,47 +428,51 @@ impl TrialObserver for TrialLogger {
             let encoded =
                 jpeg_encoder::Encoder::new(&mut jpeg, 85).encode(rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb);
             if encoded.is_ok() {
-                self.warnings.check("camera images", self.rec
-                    .log(
+                self.warnings.check(
+                    "camera images",
+                    self.rec.log(
                         format!("{cam}/rgb"),
                         &rerun::EncodedImage::from_file_contents(jpeg).with_media_type("image/jpeg"),
-                    )
-                    );
+                    ),
+                );
             }
         }
-        self.warnings.check("camera images", self.rec
-            .log(
+        self.warnings.check(
+            "camera images",
+            self.rec.log(
                 format!("{cam}/seg"),
                 &rerun::SegmentationImage::new(
                     bytemuck_u16(&frame.seg),
                     rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U16),
                 ),
-            )
-            );
+            ),
+        );
         // What the estimator was given: the segmenter's mask (with its noise), as object ids.
         if let Some(m) = mask {
             let ids: Vec<u8> = m.data.iter().map(|&on| if on { seg::object_id(0) as u8 } else { 0 }).collect();
-            self.warnings.check("camera images", self.rec
-                .log(
+            self.warnings.check(
+                "camera images",
+                self.rec.log(
                     format!("{cam}/mask"),
                     &rerun::SegmentationImage::new(
                         ids,
                         rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U8),
                     ),
-                )
-                );
+                ),
+            );
         }
         let depth_mm: Vec<u16> = frame.depth.iter().map(|&d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
-        self.warnings.check("camera images", self.rec
-            .log(
+        self.warnings.check(
+            "camera images",
+            self.rec.log(
                 format!("{cam}/depth"),
                 &rerun::DepthImage::new(
                     bytemuck_u16(&depth_mm),
                     rerun::ImageFormat::depth([w, h], rerun::ChannelDatatype::U16),
                 )
                 .with_meter(1000.0),
-            )
-            );
+            ),
+        );
     }
 
     fn poses(&mut self, world: &dyn Physics, _truth: &Pose, believed: Option<&Pose>) {
@@ -456,14 +481,15 @@ impl TrialObserver for TrialLogger {
         if let Some(b) = believed {
             let model = &world.spec().objects[0].0;
             self.warnings.check("the estimate", self.rec.log(self.path("object/estimate"), &transform(b)));
-            self.warnings.check("the estimate", self.rec
-                .log_static(
+            self.warnings.check(
+                "the estimate",
+                self.rec.log_static(
                     self.path("object/estimate/points"),
                     &rerun::Points3D::new(points(&model.points))
                         .with_colors([rerun::Color::from_rgb(220, 50, 40)])
                         .with_radii([0.0015]),
-                )
-                );
+                ),
+            );
         }
     }
 

@@ -8,8 +8,8 @@ use std::f64::consts::{PI, TAU};
 use nalgebra::{Point3, Vector3};
 
 use crate::geometry::TriMesh;
-pub use crate::geometry::shapes::{cuboid, lathe};
 use crate::geometry::shapes::orient_outward;
+pub use crate::geometry::shapes::{cuboid, lathe};
 
 /// Angular resolution of surfaces of revolution.
 const SEGMENTS: usize = 64;

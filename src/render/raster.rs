@@ -140,12 +140,11 @@ pub fn rasterize(camera: &Camera, items: &[DrawItem], lighting: &Lighting, outpu
         None => (0..n_bands).map(|_| None).collect(),
     };
     inv_z.par_chunks_mut(band_px).zip(seg.par_chunks_mut(band_px)).zip(rgb_chunks).enumerate().for_each(
-        |(band, ((zbuf, sbuf), cbuf))| {
+        |(band, ((inv_z, seg), rgb))| {
             let y0 = band * BAND_ROWS;
-            let y1 = (y0 + BAND_ROWS).min(h) - 1;
-            let mut cbuf = cbuf;
+            let mut target = Band { width: w, y0, y1: (y0 + BAND_ROWS).min(h) - 1, inv_z, seg, rgb };
             for &ti in &bins[band] {
-                draw(&tris[ti as usize], items, w, y0, y1, zbuf, sbuf, cbuf.as_deref_mut());
+                draw(&tris[ti as usize], items, &mut target);
             }
         },
     );
@@ -259,16 +258,19 @@ fn clip_near(tri: [Corner; 3]) -> Vec<[Corner; 3]> {
 
 /// Draws one triangle into rows `y0..=y1` of a band.
 #[allow(clippy::too_many_arguments)]
-fn draw(
-    t: &ScreenTri,
-    items: &[DrawItem],
-    w: usize,
+/// The rows `y0..=y1` of the image that one worker draws into.
+struct Band<'a> {
+    width: usize,
     y0: usize,
     y1: usize,
-    zbuf: &mut [f32],
-    sbuf: &mut [u16],
-    mut cbuf: Option<&mut [u8]>,
-) {
+    /// 1/z per pixel (0: nothing drawn).
+    inv_z: &'a mut [f32],
+    seg: &'a mut [u16],
+    rgb: Option<&'a mut [u8]>,
+}
+
+fn draw(t: &ScreenTri, items: &[DrawItem], band: &mut Band<'_>) {
+    let Band { width: w, y0, y1, inv_z: ref mut zbuf, seg: ref mut sbuf, rgb: ref mut cbuf } = *band;
     let [a, b, c] = t.p;
     let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
     if area.abs() < 1e-12 {

@@ -43,10 +43,9 @@ impl Segmenter for BackgroundDifference {
         _rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Result<Vec<InstanceResult>, SegmentationError> {
         let rgb = frame.rgb_checked()?;
-        let background = self
-            .backgrounds
-            .get(frame.camera)
-            .ok_or(SegmentationError::MissingChannel { channel: "background (no image of this camera's empty scene)" })?;
+        let background = self.backgrounds.get(frame.camera).ok_or(SegmentationError::MissingChannel {
+            channel: "background (no image of this camera's empty scene)",
+        })?;
         if (frame.width, frame.height) != (self.width, self.height) || background.len() != rgb.len() {
             return Err(SegmentationError::SizeMismatch {
                 what: "background",
@@ -60,7 +59,10 @@ impl Segmenter for BackgroundDifference {
         let blob = largest_component(&foreground).filter(|b| b.area() > 0);
         let mut out: Vec<InstanceResult> = (0..instances)
             .map(|i| {
-                Err(SegmentationError::NotVisible { object_id: crate::render::seg::object_id(i), erased_by_noise: false })
+                Err(SegmentationError::NotVisible {
+                    object_id: crate::render::seg::object_id(i),
+                    erased_by_noise: false,
+                })
             })
             .collect();
         if let (Some(first), Some(blob)) = (out.first_mut(), blob) {

@@ -25,10 +25,10 @@ mod distance;
 pub mod mask;
 pub mod noise;
 
+pub use background::BackgroundDifference;
 pub use components::{Component, Labeling, components, label_components, largest_component};
 pub use contour::{outer_contour, polar_signature};
 pub use mask::Mask;
-pub use background::BackgroundDifference;
 pub use noise::NoiseModel;
 
 /// Errors of the segmentation front end.

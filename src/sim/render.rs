@@ -27,8 +27,8 @@ pub enum RenderError {
         available: String,
     },
     /// The camera is unusable.
-    #[error("{0}")]
-    BadCamera(String),
+    #[error(transparent)]
+    BadCamera(#[from] crate::geometry::camera::CameraError),
 }
 
 impl SceneRenderer {

@@ -99,4 +99,3 @@ pub const ARM_HOME: [f64; 7] = [0.0, 0.3, 0.0, 1.9, 0.0, -1.54, 0.0];
 pub fn default_models_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("models")
 }
-

@@ -3,13 +3,13 @@
 use std::sync::Arc;
 
 use grasp_testbed::bop;
-use grasp_testbed::sim::Physics;
 use grasp_testbed::experiment::dataset::{PoseMode, write_dataset};
 use grasp_testbed::experiment::scenario::paper_rig;
 use grasp_testbed::geometry::{Camera, Pose, TriMesh};
 use grasp_testbed::models::procedural::cuboid;
 use grasp_testbed::render::raster::{DrawItem, Lighting, Outputs, RenderMesh, rasterize};
 use grasp_testbed::render::seg;
+use grasp_testbed::sim::Physics;
 use grasp_testbed::sim::SceneRenderer;
 use grasp_testbed::sim::Sim;
 use nalgebra::{Point3, Vector3};
@@ -137,7 +137,7 @@ fn unknown_camera_and_bad_resolution_are_errors() {
     assert!(r.render(&sim, 5, Outputs::default()).is_err());
     let mut cam = cam2();
     cam.width = 0;
-    assert!(cam.validate().unwrap_err().contains("resolution"));
+    assert!(cam.validate().unwrap_err().to_string().contains("resolution"));
     cam.width = 100_000;
     assert!(cam.validate().is_err());
     let text = "name = \"t\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"box\"]\n[[cameras.camera]]\nname = \"c\"\nposition = [0, 0, 1]\nblender_euler_deg = [0, 0, 0]\nwidth = 0\n";

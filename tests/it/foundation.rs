@@ -3,9 +3,9 @@
 use std::sync::Arc;
 
 use grasp_testbed::geometry::{Pose, TriMesh};
-use grasp_testbed::sim::Physics;
 use grasp_testbed::models::ObjectModel;
 use grasp_testbed::models::procedural::cuboid;
+use grasp_testbed::sim::Physics;
 use grasp_testbed::sim::spec::{ARM_HOME, PADS};
 use grasp_testbed::sim::tactile::{COLS, ROWS};
 use grasp_testbed::sim::{Scene, Sim};

@@ -3,10 +3,10 @@
 //! context can be made.
 
 use grasp_testbed::experiment::dataset::image_rng;
-use grasp_testbed::sim::Physics;
 use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::render::mujoco_gl::{GlRenderError, MujocoGlRenderer};
 use grasp_testbed::render::{Frame, Outputs, SceneRenderer, seg};
+use grasp_testbed::sim::Physics;
 use grasp_testbed::sim::Sim;
 
 use crate::common::*;

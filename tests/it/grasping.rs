@@ -3,16 +3,16 @@
 use std::sync::Arc;
 
 use grasp_testbed::experiment::dataset::image_rng;
-use grasp_testbed::sim::Physics;
 use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::geometry::Pose;
 use grasp_testbed::grasp::strategy::FixedGrasps;
 use grasp_testbed::grasp::{
-    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode, annotations_for,
-    execute_grasp,
+    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode,
+    annotations_for, execute_grasp,
 };
 use grasp_testbed::models::ObjectModel;
 use grasp_testbed::models::procedural::lathe;
+use grasp_testbed::sim::Physics;
 use grasp_testbed::sim::{Scene, Sim};
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 

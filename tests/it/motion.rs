@@ -3,15 +3,15 @@
 use std::time::Instant;
 
 use grasp_testbed::geometry::Pose;
-use grasp_testbed::sim::Physics;
 use grasp_testbed::geometry::pose::pose_difference;
 use grasp_testbed::grasp::{
     IkError, IkSolver, JointLimits, JointTrajectory, ServoFeedforward, cartesian_line, point_to_point,
     point_to_point_from_velocity,
 };
+use grasp_testbed::sim::Physics;
 use grasp_testbed::sim::mujoco::MujocoRobot;
-use grasp_testbed::sim::{RobotModel, Scene, Sim};
 use grasp_testbed::sim::spec::ARM_HOME;
+use grasp_testbed::sim::{RobotModel, Scene, Sim};
 use nalgebra::{Point3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
 

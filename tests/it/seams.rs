@@ -7,12 +7,12 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use grasp_testbed::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
+use grasp_testbed::experiment::Scenario;
 use grasp_testbed::experiment::run::{RunOptions, run};
 use grasp_testbed::experiment::setup::SetupError;
 use grasp_testbed::experiment::trial::{
     NoObserver, PerceptionMode, TrialContext, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed,
 };
-use grasp_testbed::experiment::Scenario;
 use grasp_testbed::geometry::Camera;
 use grasp_testbed::grasp::{
     AnnotatedGrasps, FailureReason, GraspConfig, GraspPlanner, GraspRequest, Phase, PhaseRun, PrincipalAxesGrasps,
@@ -26,8 +26,7 @@ use crate::common::*;
 
 /// The `crate::` modules a source file's code names (comments are prose, not dependencies).
 fn crate_refs(text: &str) -> BTreeSet<String> {
-    let code: String =
-        text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
+    let code: String = text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
     let text = code.as_str();
     let mut out = BTreeSet::new();
     for (i, _) in text.match_indices("crate::") {
@@ -203,7 +202,8 @@ fn a_background_difference_segmenter_plugs_into_a_trial() {
     let segmenter = BackgroundDifference { backgrounds, width, height, threshold: 12 };
     let estimator = estimator_for(worker.world.as_ref());
     let mut spy = MaskSpy::default();
-    let learned = trial_with(&scenario, &mut worker, &segmenter, Some(&estimator), PerceptionMode::Estimated, &mut spy, 0);
+    let learned =
+        trial_with(&scenario, &mut worker, &segmenter, Some(&estimator), PerceptionMode::Estimated, &mut spy, 0);
     let mut truth_spy = MaskSpy::default();
     let truth = trial_with(
         &scenario,

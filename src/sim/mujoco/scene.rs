@@ -6,8 +6,10 @@ use mujoco_rs::prelude::*;
 
 use super::compose::{self, ComposeError};
 use super::visuals::{self, SceneVisuals};
-use crate::sim::spec::{ARM_JOINTS, ARM_PREFIX, CameraSpec, HAND_ACTUATORS, HAND_JOINTS, HAND_PREFIX, OBJECT_PREFIX, PADS, SceneSpec};
 use crate::models::ObjectModel;
+use crate::sim::spec::{
+    ARM_JOINTS, ARM_PREFIX, CameraSpec, HAND_ACTUATORS, HAND_JOINTS, HAND_PREFIX, OBJECT_PREFIX, PADS, SceneSpec,
+};
 
 /// Model indices, resolved once by name.
 #[derive(Clone, Debug)]

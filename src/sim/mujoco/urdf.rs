@@ -156,8 +156,24 @@ fn actuator_effort(m: &MjModel, j: usize) -> f64 {
     (0..m.ffi().nu as usize).find(|&a| trn[a][0] as usize == j).map(|a| range[a][1]).unwrap_or(0.0)
 }
 
+/// The URDF could not be made or written.
+#[derive(Debug, thiserror::Error)]
+pub enum UrdfError {
+    /// urdf-rs could not serialise the robot.
+    #[error("cannot write the robot as URDF: {0}")]
+    Serialize(#[from] urdf_rs::UrdfError),
+    /// The file could not be written.
+    #[error("{}: cannot write: {source}", path.display())]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+}
+
 /// Writes the URDF text.
-pub fn write(scene: &Scene, path: &std::path::Path) -> Result<(), String> {
-    let text = urdf_rs::write_to_string(&robot(scene)).map_err(|e| e.to_string())?;
-    std::fs::write(path, text).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+pub fn write(scene: &Scene, path: &std::path::Path) -> Result<(), UrdfError> {
+    let text = urdf_rs::write_to_string(&robot(scene))?;
+    std::fs::write(path, text).map_err(|source| UrdfError::Io { path: path.to_path_buf(), source })
 }
