@@ -1,9 +1,12 @@
 //! grasp-testbed: simulated grasp experiments with 6D pose from 2D silhouettes.
 //!
-//! The pipeline, in data-flow order (see `ARCHITECTURE.md`):
-//! [`sim`] composes and steps the MuJoCo scene, [`render`] turns its state into camera
-//! images, and [`experiment`] holds the scenarios that drive everything. [`geometry`] and
-//! [`models`] are shared by all stages and know nothing of MuJoCo.
+//! The pipeline, in data-flow order (see `ARCHITECTURE.md`): [`sim`] holds the physics seam
+//! ([`sim::Physics`]) and its MuJoCo engine, and renders a world's state into camera images
+//! with the engine-free [`render`] core; [`segmentation`] turns images into masks;
+//! [`estimator`] turns masks into poses; [`grasp`] plans and executes grasps through the
+//! seam; [`experiment`] runs scenarios and reports on them; [`logging`] (feature `rerun`)
+//! records runs. [`geometry`], [`models`], [`metrics`], [`bop`] and [`names`] are shared by all
+//! stages and know nothing of MuJoCo. The command line lives in the binary, not here.
 #![warn(missing_docs)]
 
 pub mod bop;
