@@ -1,10 +1,47 @@
 """Type stubs of grasp_testbed._native (the Rust extension). Import `grasp_testbed` instead."""
 
 import os
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "GraspTestbedError",
+    "ScenarioError",
+    "SetupError",
+    "SimulationError",
+    "RenderError",
+    "EstimateError",
+    "BopError",
+    "RunError",
+    "Scenario",
+    "Camera",
+    "Sim",
+    "Model",
+    "Estimator",
+    "Estimate",
+    "estimate",
+    "run",
+    "write_records",
+    "summarize",
+    "trial_seed",
+    "default_models_dir",
+    "default_cache_dir",
+    "add",
+    "adds",
+    "mssd",
+    "mspd",
+    "rotation_error",
+    "translation_error",
+    "load_results_csv",
+    "save_results_csv",
+    "load_scene_gt",
+    "load_scene_camera",
+    "load_models_info",
+    "load_model",
+    "__version__",
+]
 
 _PathLike = Union[str, os.PathLike[str]]
 _Pose = npt.ArrayLike  # (4, 4)
@@ -45,6 +82,7 @@ class BopError(GraspTestbedError):
 class RunError(GraspTestbedError):
     """A run could not be set up or its results written."""
 
+@final
 class Scenario:
     """A scenario: one experiment, read from a TOML file and checked strictly."""
 
@@ -53,9 +91,9 @@ class Scenario:
         """Read and check a scenario file; overrides use the keys of the CLI's `--set`."""
     @staticmethod
     def parse(
-        text: str, path: _PathLike = "<string>", overrides: Union[Mapping[str, Any], Sequence[str], None] = None
+        text: str, path: _PathLike = ..., overrides: Union[Mapping[str, Any], Sequence[str], None] = None
     ) -> Scenario:
-        """Parse scenario TOML text; `path` names it in errors and anchors relative mesh paths."""
+        """Parse scenario TOML text; `path` (default "<string>") names it in errors and anchors relative mesh paths."""
     def with_overrides(self, overrides: Union[Mapping[str, Any], Sequence[str]]) -> Scenario:
         """The same file re-read with more overrides applied after this scenario's own."""
     @property
@@ -97,17 +135,18 @@ class Scenario:
     def source(self) -> str:
         """The scenario file's text (re-read from `path`)."""
 
+@final
 class Camera:
     """A calibrated pinhole camera (OpenCV convention: x right, y down, z forward)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         K: npt.ArrayLike,
         width: int,
         height: int,
         camera_from_world: Optional[_Pose] = None,
-        name: str = "camera",
-    ) -> None: ...
+        name: str = ...,  # "camera"
+    ) -> Camera: ...
     @property
     def name(self) -> str:
         """Name."""
@@ -130,16 +169,17 @@ class Camera:
     def shape(self) -> Tuple[int, int]:
         """(height, width)."""
 
+@final
 class Sim:
     """A simulation of one object of a scenario on the testbed's table."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         scenario: Scenario,
         seed: Optional[int] = None,
         object: Union[str, int, None] = None,
         models: Optional[_PathLike] = None,
-    ) -> None: ...
+    ) -> Sim: ...
     def reset(self, seed: Optional[int] = None, settle: bool = True) -> None:
         """Reset, place the object on the table (placement drawn from `seed`), let it settle."""
     def step(self, n: int = 1) -> None:
@@ -194,6 +234,7 @@ class Sim:
     def object(self) -> str:
         """The simulated object's name."""
 
+@final
 class Model:
     """An object model for the estimator and the metrics."""
 
@@ -226,6 +267,7 @@ class Model:
     def symmetry_transforms(self, steps: int = 36) -> npt.NDArray[np.float64]:
         """Every symmetry transform including the identity, (K, 4, 4)."""
 
+@final
 class Estimate:
     """The result of `estimate()`."""
 
@@ -257,18 +299,19 @@ class Estimate:
     def templates_cached(self) -> bool:
         """Whether the templates came from the disk cache."""
 
+@final
 class Estimator:
     """An estimator bound to one model, camera-1 intrinsics and method."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         model: Model,
         camera: Camera,
         method: str = "refined",
         views: Optional[int] = None,
         cache: Union[None, bool, _PathLike] = None,
         up: Optional[Tuple[float, float, float]] = None,
-    ) -> None: ...
+    ) -> Estimator: ...
     def estimate(self, masks: Union[npt.ArrayLike, Sequence[npt.ArrayLike]], cameras: Union[Camera, Sequence[Camera]]) -> Estimate:
         """As `estimate()`, with this estimator."""
     @property

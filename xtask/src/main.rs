@@ -179,8 +179,9 @@ fn run_tests(extra: &[String]) -> Result<(), String> {
     run_python_tests()
 }
 
-/// The Python tools the Python tests need, pinned (all have CPython 3.9–3.13 wheels).
-const PYTHON_TEST_DEPS: [&str; 4] = ["maturin==1.16.0", "pytest==9.0.3", "numpy==2.3.5", "ray==2.61.0"];
+/// The Python tools the Python tests need, pinned (all have CPython 3.9–3.13 wheels); mypy
+/// checks the type stubs against the extension (stubtest).
+const PYTHON_TEST_DEPS: [&str; 5] = ["maturin==1.16.0", "pytest==9.0.3", "numpy==2.3.5", "ray==2.61.0", "mypy==1.19.0"];
 
 /// The Python package's tests: a venv at `.venv` (reused), the pinned tools, `pip install
 /// ./python` (maturin reuses the release artifacts `cargo test --release` just built, so only
