@@ -4,7 +4,6 @@
 
 use crate::geometry::Camera;
 use crate::render::raster::{DrawItem, Frame, Lighting, Outputs, rasterize};
-use crate::render::seg;
 use crate::sim::physics::{Physics, Visual};
 
 /// Static render data of a scene, built once; [`SceneRenderer::render`] reads poses per frame.
@@ -62,27 +61,23 @@ impl SceneRenderer {
 
     /// Renders the current state through any camera (e.g. one with calibration error).
     pub fn render_with(&self, world: &dyn Physics, camera: &Camera, outputs: Outputs) -> Frame {
-        let poses = world.visual_poses();
-        let items: Vec<DrawItem> = self
-            .visuals
+        rasterize(camera, &self.items(world, |_| true), &world.lighting(), outputs)
+    }
+
+    /// The visuals `keep` accepts, at their current poses.
+    fn items(&self, world: &dyn Physics, keep: impl Fn(&Visual) -> bool) -> Vec<DrawItem<'_>> {
+        self.visuals
             .iter()
-            .zip(poses)
+            .zip(world.visual_poses())
+            .filter(|(v, _)| keep(v))
             .map(|(v, pose)| DrawItem { mesh: &v.mesh, world_from_local: pose, seg_id: v.seg_id, color: v.color })
-            .collect();
-        rasterize(camera, &items, &world.lighting(), outputs)
+            .collect()
     }
 
     /// Renders object instance `object` alone (no occluders), for full silhouettes
     /// (BOP's `mask/`).
     pub fn render_object_only(&self, world: &dyn Physics, camera: &Camera, object: usize) -> Frame {
-        let poses = world.visual_poses();
-        let items: Vec<DrawItem> = self
-            .visuals
-            .iter()
-            .zip(poses)
-            .filter(|(v, _)| v.seg_id == seg::object_id(object) && v.object.is_some())
-            .map(|(v, pose)| DrawItem { mesh: &v.mesh, world_from_local: pose, seg_id: v.seg_id, color: v.color })
-            .collect();
+        let items = self.items(world, |v| v.object == Some(object));
         rasterize(camera, &items, &Lighting::default(), Outputs::default())
     }
 
