@@ -21,13 +21,13 @@ pub struct BenchArgs {
     #[arg(value_enum)]
     pub which: Vec<BenchKind>,
     /// Scenario providing the scene.
-    #[arg(long, default_value = "scenarios/paper.toml")]
+    #[arg(long, default_value_os_t = super::default_scenario())]
     pub scenario: PathBuf,
     /// Simulated seconds per object for `sim`.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::number_in(0.01, 3600.0))]
     pub seconds: f64,
     /// Trials per object for `run` (the paper scenario's 5 objects: 50 trials by default).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = super::count_in(1, super::MAX_TRIALS))]
     pub trials: usize,
 }
 

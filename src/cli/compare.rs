@@ -20,7 +20,7 @@ pub struct CompareArgs {
     /// New results folder.
     pub new: PathBuf,
     /// Largest allowed growth of mean ADD-S / diameter, in percent of the diameter.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = super::number_in(0.0, 100.0))]
     pub adds_margin_pct: f64,
     /// Print the comparison as JSON.
     #[arg(long)]
@@ -29,9 +29,6 @@ pub struct CompareArgs {
 
 /// Runs the subcommand.
 pub fn run(args: CompareArgs, _models: &Path) -> anyhow::Result<ExitCode> {
-    if !(args.adds_margin_pct.is_finite() && args.adds_margin_pct >= 0.0) {
-        anyhow::bail!("--adds-margin-pct {} must be a non-negative number", args.adds_margin_pct);
-    }
     let opts = CompareOptions { adds_margin: args.adds_margin_pct / 100.0 };
     let c = match compare_dirs(&args.baseline, &args.new, &opts) {
         Ok(c) => c,

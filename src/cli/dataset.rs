@@ -3,10 +3,11 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use clap::Args;
 
-use grasp_testbed::experiment::dataset::{PoseMode, write_dataset};
+use grasp_testbed::experiment::dataset::{DatasetOptions, PoseMode, write_dataset};
 use grasp_testbed::experiment::{Scenario, setup};
 
 /// Write a BOP-format dataset of the scenario's objects seen by both cameras.
@@ -24,7 +25,7 @@ pub struct DatasetArgs {
     #[arg(long)]
     pub scenario: PathBuf,
     /// Images per object.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = super::count_in(1, 100_000))]
     pub scenes: usize,
     /// How poses are drawn.
     #[arg(long, default_value = "free", value_parser = super::named::<PoseMode>())]
@@ -35,17 +36,26 @@ pub struct DatasetArgs {
     /// Output dataset folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace a dataset already in the folder (its images are removed first).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Runs the subcommand.
 pub fn run(args: DatasetArgs, models: &Path) -> anyhow::Result<ExitCode> {
     let scenario = Scenario::load(&args.scenario)?;
-    if args.scenes == 0 {
-        anyhow::bail!("--scenes must be at least 1");
-    }
     let objects = setup::build_objects(&scenario)?;
     let scene = Arc::new(setup::build_scene(&scenario, objects, models)?);
-    let summary = write_dataset(&scenario, scene, args.scenes, args.pose_mode, args.seed, &args.out)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    super::on_interrupt(stop.clone(), "finishing the images being written, then writing the JSON files for them");
+    let options = DatasetOptions {
+        scenes_per_object: args.scenes,
+        mode: args.pose_mode,
+        seed: args.seed,
+        overwrite: args.overwrite,
+        stop: Some(stop),
+    };
+    let summary = write_dataset(&scenario, scene, &options, &args.out)?;
     println!(
         "wrote {} images per camera of {} objects to {} ({} camera views with the object out of view)",
         summary.images,
@@ -53,5 +63,12 @@ pub fn run(args: DatasetArgs, models: &Path) -> anyhow::Result<ExitCode> {
         summary.path.display(),
         summary.empty_masks
     );
+    if summary.interrupted {
+        eprintln!(
+            "interrupted: {} images per camera were written, and the JSON files describe exactly those",
+            summary.images
+        );
+        return Ok(ExitCode::from(130));
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -29,10 +29,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub synthetic: bool,
     /// Scenario for `--synthetic` (objects and cameras).
-    #[arg(long, default_value = "scenarios/paper.toml")]
+    #[arg(long, default_value_os_t = super::default_scenario())]
     pub scenario: PathBuf,
     /// Images per object for `--synthetic`.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = super::count_in(1, 100_000))]
     pub scenes: usize,
     /// Seed for `--synthetic` and the noise model.
     #[arg(long, default_value_t = 0)]
@@ -47,13 +47,13 @@ pub struct EvalArgs {
     #[arg(long, default_value = "perfect")]
     pub noise: String,
     /// Template views on the sphere.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = super::count_in(20, 5000))]
     pub views: usize,
     /// Refined: template views kept as hypotheses.
-    #[arg(long, default_value_t = EstimatorConfig::default().top_views)]
+    #[arg(long, default_value_t = EstimatorConfig::default().top_views, value_parser = super::count_in(1, 5000))]
     pub top_views: usize,
     /// Refined: hypotheses refined in 6 DoF.
-    #[arg(long, default_value_t = EstimatorConfig::default().refine_hypotheses)]
+    #[arg(long, default_value_t = EstimatorConfig::default().refine_hypotheses, value_parser = super::count_in(1, 5000))]
     pub refine_hypotheses: usize,
     /// Refined: refinement iterations.
     #[arg(long, default_value_t = EstimatorConfig::default().refine_iterations)]
@@ -97,6 +97,14 @@ pub fn run(args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
     } else {
         anyhow::bail!("give --dataset DIR or --synthetic");
     };
+    if samples.is_empty() {
+        anyhow::bail!(
+            "nothing to evaluate: no image holds an object to estimate (with --cameras 2, scenes are taken in pairs; \
+             a one-camera dataset needs --cameras 1)"
+        );
+    }
+    // What the data allows: a one-camera dataset evaluates with one camera, whatever was asked.
+    let cameras = samples.iter().map(|s| s.cameras.len()).min().unwrap_or(1).min(args.cameras as usize);
     let pool = EstimatorPool::new(config, Some(&args.cache));
     let results = evaluate::evaluate(&samples, &objects, &pool, args.cameras as usize);
     let report = evaluate::summarize(&results, &objects);
@@ -133,30 +141,37 @@ pub fn run(args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print_table(&report, &args);
+        print_table(&report, &args, cameras);
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_table(r: &Report, args: &EvalArgs) {
-    println!("method {:?}, {} camera(s), noise {}, {} views", args.method, args.cameras, args.noise, args.views);
+fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
+    println!("method {:?}, {} camera(s), noise {}, {} views", args.method, cameras, args.noise, args.views);
+    let width = r.objects.keys().map(|n| n.chars().count()).max().unwrap_or(0).max(10);
     println!(
-        "{:<10} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>7}",
+        "{:<width$} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>7}",
         "object", "n", "ADD-S mm", "<10%D", "<15%D", "<20%D", "MSSD<10%", "te mm", "re °", "refused"
     );
+    let width = r.objects.keys().map(|n| n.chars().count()).max().unwrap_or(0).max(10);
     let row = |name: &str, s: &grasp_testbed::experiment::evaluate::ObjectSummary| {
+        // No estimate at all is shown as refused, never as a perfect 0.0.
+        let adds = match (s.adds_mean_m, s.adds_std_m) {
+            (Some(m), Some(sd)) => format!("{:>9.1} ± {:>6.1}", m * 1e3, sd * 1e3),
+            _ => format!("{:>18}", "all refused"),
+        };
+        let or_dash =
+            |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".into(), |v| format!("{:.*}", prec, v * scale));
         println!(
-            "{:<10} {:>5} {:>9.1} ± {:>6.1} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>8.1} {:>8.2} {:>7}",
+            "{:<width$} {:>5} {adds} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>8} {:>8} {:>7}",
             name,
             s.n,
-            s.adds_mean_m * 1e3,
-            s.adds_std_m * 1e3,
             100.0 * s.success_10,
             100.0 * s.success_15,
             100.0 * s.success_20,
             100.0 * s.mssd_success_10,
-            s.median_te_m * 1e3,
-            s.median_re_deg,
+            or_dash(s.median_te_m, 1e3, 1),
+            or_dash(s.median_re_deg, 1.0, 2),
             s.refused
         )
     };

@@ -55,6 +55,48 @@ pub fn named<T: grasp_testbed::names::Named + Send + Sync>() -> impl clap::build
         .map(|s| T::from_name(&s).expect("clap accepted only the listed names"))
 }
 
+/// Arguments that make no sense together or with the data: exit code 2, like clap's own.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// A whole number in `lo..=hi`, for counts on the command line (zero trials, scenes or views
+/// are refused instead of printing a figure for nothing).
+pub fn count_in(lo: usize, hi: usize) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let n: usize = s.trim().parse().map_err(|_| format!("'{s}' is not a whole number (allowed: {lo}..={hi})"))?;
+        if (lo..=hi).contains(&n) { Ok(n) } else { Err(format!("{n} is outside {lo}..={hi}")) }
+    }
+}
+
+/// A finite number in `lo..=hi`.
+pub fn number_in(lo: f64, hi: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let v: f64 = s.trim().parse().map_err(|_| format!("'{s}' is not a number (allowed: {lo}..={hi})"))?;
+        if v.is_finite() && (lo..=hi).contains(&v) { Ok(v) } else { Err(format!("{v} is outside {lo}..={hi}")) }
+    }
+}
+
+/// Most trials per object a run takes, as in scenario files.
+pub const MAX_TRIALS: usize = grasp_testbed::experiment::scenario::MAX_TRIALS_PER_OBJECT;
+
+/// The repository's paper scenario, wherever the command runs from (as `--models` defaults
+/// to the repository's `models/`).
+pub fn default_scenario() -> PathBuf {
+    grasp_testbed::sim::spec::default_models_dir().with_file_name("scenarios").join("paper.toml")
+}
+
+/// Sets `stop` at the first Ctrl-C (saying `what` happens now); a second one exits at once.
+pub fn on_interrupt(stop: std::sync::Arc<std::sync::atomic::AtomicBool>, what: &'static str) {
+    use std::sync::atomic::Ordering;
+    let _ = ctrlc::set_handler(move || {
+        if stop.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupted: {what} (Ctrl-C again to quit now)");
+    });
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let models = cli.models.unwrap_or_else(grasp_testbed::sim::spec::default_models_dir);

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::Args;
 
 use grasp_testbed::experiment::report::{REPORT_JSON, REPORT_PNG, format_report, report_dir};
-use grasp_testbed::experiment::results;
+use grasp_testbed::experiment::results::{self, RunError};
 use grasp_testbed::experiment::sweep::SweepIndex;
 
 /// Pose accuracy against grasp outcome for a results folder: success per object and by
@@ -27,12 +27,20 @@ pub struct ReportArgs {
 /// Runs the subcommand.
 pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
     let dirs = result_dirs(&args.dir)?;
+    let mut reported = 0;
     for dir in &dirs {
         if dirs.len() > 1 && !dir.join(results::MANIFEST).exists() {
             eprintln!("{}: not run yet, skipped", dir.display());
             continue;
         }
-        let (report, dropped) = report_dir(dir)?;
+        let (report, dropped) = match report_dir(dir) {
+            Err(e @ RunError::NothingToReport { .. }) if dirs.len() > 1 => {
+                eprintln!("{e}; skipped");
+                continue;
+            }
+            r => r?,
+        };
+        reported += 1;
         if let Some(d) = dropped {
             eprintln!("warning: {d}");
         }
@@ -45,6 +53,9 @@ pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
             print!("{}", format_report(&report));
             eprintln!("wrote {} and {}", dir.join(REPORT_JSON).display(), dir.join(REPORT_PNG).display());
         }
+    }
+    if reported == 0 {
+        anyhow::bail!("{}: nothing to report: no grid point has a finished trial", args.dir.display());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -10,7 +10,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use grasp_testbed::experiment::Scenario;
 use grasp_testbed::experiment::results::{self, Existing, RunError};
-use grasp_testbed::experiment::run::{PAPER_RATES, RunOptions, RunSummary, run_observed, run_selected, summarize};
+use grasp_testbed::experiment::run::{
+    MAX_THREADS_PER_CORE, PAPER_RATES, RunOptions, RunSummary, capped_threads, run_observed, run_selected, summarize,
+};
 use grasp_testbed::experiment::scenario::Override;
 use grasp_testbed::experiment::sweep::{self, SweepIndex};
 use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
@@ -32,8 +34,8 @@ pub struct RunArgs {
     /// Override a scenario key, e.g. `--set perception.cameras=1` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Trials per object (default: the scenario's).
-    #[arg(long)]
+    /// Trials per object, 1 to 100000 (default: the scenario's).
+    #[arg(long, value_parser = super::count_in(1, super::MAX_TRIALS))]
     pub trials: Option<usize>,
     /// Where the grasp's object pose comes from.
     #[arg(long, default_value = "estimated", value_parser = super::named::<PerceptionMode>())]
@@ -59,8 +61,9 @@ pub struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    /// Worker threads, at least 1 (default: all cores; more than 8 per core are capped).
+    /// Results do not depend on it.
+    #[arg(long, value_parser = super::count_in(1, usize::MAX))]
     pub threads: Option<usize>,
     /// Template cache folder.
     #[arg(long, default_value = ".cache/templates")]
@@ -94,7 +97,13 @@ pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         grasp,
         cache_dir: Some(args.cache.clone()),
-        threads: args.threads,
+        threads: args.threads.map(|n| {
+            let (used, capped) = capped_threads(n);
+            if capped {
+                eprintln!("warning: --threads {n} is more than {MAX_THREADS_PER_CORE} per core; using {used}");
+            }
+            used
+        }),
         stop: Some(stop),
     };
     let (dir, existing) = match (&args.resume, args.overwrite) {
@@ -206,12 +215,7 @@ fn run_point(
 /// First Ctrl-C: finish running trials, start no new ones. Second: exit at once (finished
 /// trials are already on disk).
 fn install_interrupt_handler(stop: Arc<AtomicBool>) {
-    let _ = ctrlc::set_handler(move || {
-        if stop.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        eprintln!("\ninterrupted: finishing the running trials (Ctrl-C again to quit now)");
-    });
+    super::on_interrupt(stop, "finishing the running trials");
 }
 
 fn print_table(s: &RunSummary, args: &RunArgs, scenario: &Scenario) {
@@ -219,8 +223,10 @@ fn print_table(s: &RunSummary, args: &RunArgs, scenario: &Scenario) {
         "scenario {}, perception {:?}, orientation {:?}, fingers {:?}",
         scenario.name, args.perception, args.orientation, args.fingers
     );
+    // Names as long as YCB's (`021_bleach_cleanser`) keep the columns aligned.
+    let width = s.objects.keys().map(|n| n.chars().count()).max().unwrap_or(0).max(8);
     println!(
-        "{:<8} {:>7} {:>9} {:>17} {:>7} {:>7} {:>10}  failures",
+        "{:<width$} {:>7} {:>9} {:>17} {:>7} {:>7} {:>10}  failures",
         "object", "trials", "success", "95 % CI", "paper", "DOPE", "ADD-S/D"
     );
     for (name, o) in &s.objects {
@@ -232,7 +238,7 @@ fn print_table(s: &RunSummary, args: &RunArgs, scenario: &Scenario) {
         let reasons = o.reasons.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", ");
         let adds = o.mean_adds_over_diameter.map(|a| format!("{:.1}%", a * 100.0)).unwrap_or_else(|| "-".into());
         println!(
-            "{:<8} {:>7} {:>8.1}% {:>7.1}–{:>5.1}% {:>7} {:>7} {:>10}  {}",
+            "{:<width$} {:>7} {:>8.1}% {:>7.1}–{:>5.1}% {:>7} {:>7} {:>10}  {}",
             name,
             o.trials,
             o.rate * 100.0,

@@ -138,7 +138,9 @@ impl TemplateSet {
     }
 
     /// Loads the templates from `cache_dir` or builds and stores them there. Returns the set
-    /// and whether it came from the cache. A corrupt cache file is rebuilt, not trusted.
+    /// and whether it came from the cache. A corrupt cache file is rebuilt, not trusted; a
+    /// cache folder that cannot be written is reported once and costs only time; an empty set
+    /// is never stored.
     pub fn load_or_build(
         model: &EstimatorModel,
         camera: &Camera,
@@ -154,15 +156,26 @@ impl TemplateSet {
             }
         }
         let set = Self::build(model, camera, params);
-        // A cache that cannot be written only costs time on the next run.
-        let _ = std::fs::create_dir_all(dir)
-            .and_then(|_| set.write(&path).map_err(|e| std::io::Error::other(e.to_string())));
+        // An empty set is an error for the caller, never something to find again next time.
+        if set.templates.is_empty() {
+            return (set, false);
+        }
+        let written = std::fs::create_dir_all(dir)
+            .map_err(|e| TemplateCacheError { path: dir.into(), reason: e.to_string() })
+            .and_then(|_| set.write(&path));
+        if let Err(e) = written {
+            warn_unwritable_cache(dir, &e);
+        }
         (set, false)
     }
 
     /// Writes the set to a file (written to a temporary name, then renamed: never half a file).
+    /// An empty set is refused.
     pub fn write(&self, path: &Path) -> Result<(), TemplateCacheError> {
         let err = |e: std::io::Error| TemplateCacheError { path: path.into(), reason: e.to_string() };
+        if self.templates.is_empty() {
+            return Err(TemplateCacheError { path: path.into(), reason: "an empty template set is not cached".into() });
+        }
         let mut b: Vec<u8> = Vec::new();
         b.extend(MAGIC);
         b.extend(self.model_hash.to_le_bytes());
@@ -282,5 +295,15 @@ impl Reader<'_> {
     }
     fn f64(&mut self) -> Option<f64> {
         Some(f64::from_le_bytes(self.take(8)?.try_into().ok()?))
+    }
+}
+/// Says once per folder that the template cache cannot be written (every later estimator
+/// for it rebuilds its templates).
+fn warn_unwritable_cache(dir: &Path, e: &TemplateCacheError) {
+    static WARNED: std::sync::Mutex<Vec<std::path::PathBuf>> = std::sync::Mutex::new(Vec::new());
+    let mut warned = WARNED.lock().unwrap_or_else(|p| p.into_inner());
+    if !warned.iter().any(|d| d == dir) {
+        warned.push(dir.to_path_buf());
+        eprintln!("warning: template cache {} is not writable ({e}); templates are rebuilt every run", dir.display());
     }
 }

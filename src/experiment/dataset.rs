@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -15,11 +16,12 @@ use crate::render::{Outputs, io, seg};
 use crate::sim::{Physics, Scene, SceneRenderer, Sim, SimError};
 
 /// How object poses are drawn.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PoseMode {
     /// Uniformly random orientation, anywhere in both views, not touching the table (the
     /// paper's synthetic evaluation).
+    #[default]
     Free,
     /// Resting on the table after physics settles it (the grasp trials' start).
     Table,
@@ -41,16 +43,22 @@ pub enum DatasetError {
     /// An image could not be written.
     #[error(transparent)]
     Image(#[from] io::ImageError),
+    /// The folder already holds a dataset.
+    #[error("{}: already holds a dataset; pass --overwrite to replace it (its images are removed first), or another --out", path.display())]
+    Exists {
+        /// The folder.
+        path: PathBuf,
+    },
     /// A BOP file could not be written.
     #[error(transparent)]
     Bop(#[from] bop::BopError),
     /// The simulation failed while settling an object.
-    #[error("image {im_id}: {source}")]
+    #[error("image {im_id}: {cause}")]
     Sim {
         /// Image id.
         im_id: u32,
         /// Cause.
-        source: SimError,
+        cause: SimError,
     },
     /// No free pose fits in both views.
     #[error("object '{object}': no pose found with the whole object inside every camera's image")]
@@ -83,18 +91,47 @@ pub struct DatasetSummary {
     pub objects: Vec<String>,
     /// Per object, how many images had it fully out of some camera's view.
     pub empty_masks: usize,
+    /// The images asked for were not all written (stopped): the files describe those that were.
+    pub interrupted: bool,
 }
 
-/// Writes `scenes_per_object` images per object and camera.
+/// What [`write_dataset`] writes.
+#[derive(Clone, Debug, Default)]
+pub struct DatasetOptions {
+    /// Images per object (and camera).
+    pub scenes_per_object: usize,
+    /// How poses are drawn.
+    pub mode: PoseMode,
+    /// The dataset's seed.
+    pub seed: u64,
+    /// Replace a dataset already in the folder (its images are removed first).
+    pub overwrite: bool,
+    /// Set to stop: images being written finish, no new one starts, and the JSON files describe
+    /// what was written.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+/// Writes `scenes_per_object` images per object and camera into `out`.
 pub fn write_dataset(
     scenario: &Scenario,
     scene: Arc<Scene>,
-    scenes_per_object: usize,
-    mode: PoseMode,
-    seed: u64,
+    options: &DatasetOptions,
     out: &Path,
 ) -> Result<DatasetSummary, DatasetError> {
+    let DatasetOptions { scenes_per_object, mode, seed, overwrite, ref stop } = *options;
     let split = out.join("test");
+    let holds_dataset = ["models", "test", "dataset_info.json", "camera.json"].iter().any(|f| out.join(f).exists());
+    if holds_dataset {
+        if !overwrite {
+            return Err(DatasetError::Exists { path: out.into() });
+        }
+        for stale in ["models", "test"] {
+            let d = out.join(stale);
+            if d.exists() {
+                std::fs::remove_dir_all(&d).map_err(|e| io_err(&d, e))?;
+            }
+        }
+    }
     let n_cams = scene.cameras().len();
     std::fs::create_dir_all(out.join("models")).map_err(|e| io_err(&out.join("models"), e))?;
     for c in 0..n_cams {
@@ -117,15 +154,23 @@ pub fn write_dataset(
     let jobs: Vec<(u32, usize)> = (0..n_objects)
         .flat_map(|o| (0..scenes_per_object).map(move |s| ((o * scenes_per_object + s) as u32, o)))
         .collect();
-    let records: Vec<ImageRecord> = jobs
+    let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
+    let records: Vec<Option<ImageRecord>> = jobs
         .par_iter()
         .map_init(
             || Sim::new(scene.clone()),
             |sim, &(im_id, object)| {
-                ImageWriter { scenario, renderer: &renderer, mode, seed, split: &split }.write(sim, im_id, object)
+                if stopped() {
+                    return Ok(None);
+                }
+                ImageWriter { scenario, renderer: &renderer, mode, seed, split: &split }
+                    .write(sim, im_id, object)
+                    .map(Some)
             },
         )
         .collect::<Result<_, _>>()?;
+    let interrupted = records.iter().any(Option::is_none);
+    let records: Vec<ImageRecord> = records.into_iter().flatten().collect();
     let mut empty = 0;
     for c in 0..n_cams {
         let dir = split.join(format!("{:06}", c + 1));
@@ -169,7 +214,7 @@ pub fn write_dataset(
             "units": "mm (BOP)",
         }),
     )?;
-    Ok(DatasetSummary { path: out.into(), images: records.len(), objects: names, empty_masks: empty })
+    Ok(DatasetSummary { path: out.into(), images: records.len(), objects: names, empty_masks: empty, interrupted })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -204,7 +249,7 @@ impl ImageWriter<'_> {
                 sim.set_object_pose(object, &pose);
                 sim.forward();
                 sim.settle(scenario.placement.settle_s.max(0.5), 2e-3)
-                    .map_err(|source| DatasetError::Sim { im_id, source })?;
+                    .map_err(|cause| DatasetError::Sim { im_id, cause })?;
             }
         }
         let id = seg::object_id(object);

@@ -114,10 +114,11 @@ impl EvalObject {
 pub struct ObjectSummary {
     /// Images.
     pub n: usize,
-    /// Mean ADD-S, metres (refused images excluded).
-    pub adds_mean_m: f64,
-    /// Std of ADD-S, metres.
-    pub adds_std_m: f64,
+    /// Mean ADD-S, metres, over the images with an estimate (`None`: every image refused —
+    /// never a perfect-looking 0).
+    pub adds_mean_m: Option<f64>,
+    /// Std of ADD-S, metres, over the same images.
+    pub adds_std_m: Option<f64>,
     /// ADD-S < 10 % of the diameter (refused images count as failures).
     pub success_10: f64,
     /// ADD-S < 15 % D.
@@ -126,10 +127,10 @@ pub struct ObjectSummary {
     pub success_20: f64,
     /// MSSD < 10 % D.
     pub mssd_success_10: f64,
-    /// Median translation error, metres.
-    pub median_te_m: f64,
-    /// Median rotation error, degrees.
-    pub median_re_deg: f64,
+    /// Median translation error, metres (`None`: no estimate).
+    pub median_te_m: Option<f64>,
+    /// Median rotation error, degrees (`None`: no estimate).
+    pub median_re_deg: Option<f64>,
     /// Images the estimator refused.
     pub refused: usize,
 }
@@ -154,8 +155,9 @@ pub fn evaluate(
 ) -> Vec<SampleResult> {
     samples
         .par_iter()
-        .map(|s| {
-            let obj = &objects[&s.obj_id];
+        .filter_map(|s| {
+            // Datasets are checked at load; samples made by hand may still name no model.
+            let obj = objects.get(&s.obj_id)?;
             let n = cameras_used.min(s.cameras.len());
             let views: Vec<CameraView> =
                 (0..n).map(|c| CameraView { camera: &s.cameras[c], mask: &s.masks[c] }).collect();
@@ -164,7 +166,7 @@ pub fn evaluate(
                 .get(s.obj_id, &obj.model, &s.cameras[0])
                 .and_then(|e| e.estimate(&views).map_err(EvalError::from));
             let time_s = t.elapsed().as_secs_f64();
-            score_sample(s, obj, result, time_s)
+            Some(score_sample(s, obj, result, time_s))
         })
         .collect()
 }
@@ -220,37 +222,43 @@ pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) 
         };
         let adds_all = errs(|r| r.adds_m);
         let adds_ok: Vec<f64> = rs.iter().filter_map(|r| r.adds_m).collect();
-        let st = Stats::new(&adds_ok);
+        let st = (!adds_ok.is_empty()).then(|| Stats::new(&adds_ok));
         let te: Vec<f64> = rs.iter().filter_map(|r| r.te_m).collect();
         let re: Vec<f64> = rs.iter().filter_map(|r| r.re_rad.map(f64::to_degrees)).collect();
+        let median = |v: &[f64]| (!v.is_empty()).then(|| Stats::new(v).median);
         per.insert(
             obj.name.clone(),
             ObjectSummary {
                 n: rs.len(),
-                adds_mean_m: st.mean,
-                adds_std_m: st.std,
+                adds_mean_m: st.as_ref().map(|s| s.mean),
+                adds_std_m: st.as_ref().map(|s| s.std),
                 success_10: success_rate(&adds_all, 0.10 * d),
                 success_15: success_rate(&adds_all, 0.15 * d),
                 success_20: success_rate(&adds_all, 0.20 * d),
                 mssd_success_10: success_rate(&errs(|r| r.mssd_m), 0.10 * d),
-                median_te_m: Stats::new(&te).median,
-                median_re_deg: Stats::new(&re).median,
+                median_te_m: median(&te),
+                median_re_deg: median(&re),
                 refused: rs.iter().filter(|r| r.error.is_some()).count(),
             },
         );
     }
     let k = per.len().max(1) as f64;
     let mean_of = |f: fn(&ObjectSummary) -> f64| per.values().map(f).sum::<f64>() / k;
+    // Over the objects that have a value; none when no object has one.
+    let mean_some = |f: fn(&ObjectSummary) -> Option<f64>| {
+        let v: Vec<f64> = per.values().filter_map(f).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
     let mean = ObjectSummary {
         n: per.values().map(|s| s.n).sum(),
-        adds_mean_m: mean_of(|s| s.adds_mean_m),
-        adds_std_m: mean_of(|s| s.adds_std_m),
+        adds_mean_m: mean_some(|s| s.adds_mean_m),
+        adds_std_m: mean_some(|s| s.adds_std_m),
         success_10: mean_of(|s| s.success_10),
         success_15: mean_of(|s| s.success_15),
         success_20: mean_of(|s| s.success_20),
         mssd_success_10: mean_of(|s| s.mssd_success_10),
-        median_te_m: mean_of(|s| s.median_te_m),
-        median_re_deg: mean_of(|s| s.median_re_deg),
+        median_te_m: mean_some(|s| s.median_te_m),
+        median_re_deg: mean_some(|s| s.median_re_deg),
         refused: per.values().map(|s| s.refused).sum(),
     };
     let time = results.iter().map(|r| r.time_s).sum::<f64>() / results.len().max(1) as f64;
@@ -365,6 +373,13 @@ pub fn load_bop(
         .unwrap_or_default();
     let mut objects = BTreeMap::new();
     for (id, info) in &infos {
+        if !(info.diameter.is_finite() && info.diameter > 0.0) {
+            return Err(EvalError::Dataset(format!(
+                "{}: obj_id {id} has diameter {} mm; it must be a positive number",
+                models_dir.join("models_info.json").display(),
+                info.diameter
+            )));
+        }
         let path = models_dir.join(bop::model_file_name(*id));
         let (mesh, _) = TriMesh::load(&path, 0.001)?;
         let points = if mesh.vertices.len() >= 500 {
@@ -405,6 +420,26 @@ pub fn load_bop(
         let (_, gts1) = &scenes[0];
         for (im_id, gts) in gts1 {
             for (gt_id, gt) in gts.iter().enumerate() {
+                let rotation = nalgebra::Matrix3::from_row_slice(&gt.cam_R_m2c);
+                let orthonormal = (rotation.transpose() * rotation - nalgebra::Matrix3::identity()).amax() < 1e-3
+                    && rotation.determinant() > 0.0;
+                if !orthonormal || !gt.cam_t_m2c.iter().all(|v| v.is_finite()) {
+                    return Err(EvalError::Dataset(format!(
+                        "{}: image {im_id}, instance {gt_id}: cam_R_m2c {:?} is not a rotation (or cam_t_m2c is not finite)",
+                        split_dir.join(format!("{:06}", group[0])).join("scene_gt.json").display(),
+                        gt.cam_R_m2c
+                    )));
+                }
+                if !objects.contains_key(&gt.obj_id) {
+                    let gt_file = split_dir.join(format!("{:06}", group[0])).join("scene_gt.json");
+                    return Err(EvalError::Dataset(format!(
+                        "{}: image {im_id} names obj_id {}, which {} does not list (it has: {})",
+                        gt_file.display(),
+                        gt.obj_id,
+                        models_dir.join("models_info.json").display(),
+                        objects.keys().map(u32::to_string).collect::<Vec<_>>().join(", ")
+                    )));
+                }
                 let mut cams = Vec::new();
                 let mut masks = Vec::new();
                 for (k, (camfile, _)) in scenes.iter().enumerate() {
@@ -415,6 +450,16 @@ pub fn load_bop(
                     let path =
                         split_dir.join(format!("{:06}", group[k])).join(sub).join(bop::mask_file_name(*im_id, gt_id));
                     let (data, w, h) = crate::render::io::read_mask(&path)?;
+                    let k_cam = sc.k();
+                    let (cx, cy) = (k_cam[(0, 2)], k_cam[(1, 2)]);
+                    if !(cx >= 0.0 && cx < w as f64 && cy >= 0.0 && cy < h as f64) {
+                        return Err(EvalError::Dataset(format!(
+                            "{}: the mask is {w}×{h} but {}'s cam_K puts the principal point at ({cx:.1}, {cy:.1}), \
+                             outside it; masks must have the image's size",
+                            path.display(),
+                            split_dir.join(format!("{:06}", group[k])).join("scene_camera.json").display()
+                        )));
+                    }
                     let camera_from_world = match sc.camera_from_world() {
                         Some(p) => p,
                         None if k == 0 => {

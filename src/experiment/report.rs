@@ -134,6 +134,9 @@ pub const REPORT_PNG: &str = "report.png";
 /// notice of a dropped partial line comes back too.
 pub fn report_dir(dir: &Path) -> Result<(Report, Option<String>), RunError> {
     let (manifest, records, dropped) = load_dir(dir)?;
+    if records.is_empty() {
+        return Err(RunError::NothingToReport { dir: dir.to_path_buf() });
+    }
     Ok((write_report(dir, &manifest, &records)?, dropped))
 }
 

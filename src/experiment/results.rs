@@ -133,6 +133,12 @@ pub enum RunError {
         /// What failed.
         message: String,
     },
+    /// A results folder with no finished trial: there is nothing to report on.
+    #[error("{}: nothing to report: {} holds no finished trial", dir.display(), TRIALS)]
+    NothingToReport {
+        /// The folder.
+        dir: PathBuf,
+    },
     /// A results file is not what it should be.
     #[error("{}{}: {message}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
     Corrupt {
@@ -403,9 +409,14 @@ pub fn run_to_dir_with(
             (loaded.records, loaded.valid_len, loaded.dropped)
         }
         Existing::Refuse | Existing::Overwrite => {
+            // A folder whose run failed before its first trial holds nothing to lose.
             if existing == Existing::Refuse && trials_path.exists() {
-                let n = read_records(&trials_path).map(|l| l.records.len()).unwrap_or(0);
-                return Err(RunError::Exists { dir: dir.into(), done: n });
+                match read_records(&trials_path) {
+                    Ok(l) if l.records.is_empty() => {}
+                    other => {
+                        return Err(RunError::Exists { dir: dir.into(), done: other.map_or(0, |l| l.records.len()) });
+                    }
+                }
             }
             std::fs::create_dir_all(dir).map_err(|e| io(dir, "cannot create the output folder", e))?;
             let _ = std::fs::remove_file(dir.join(SUMMARY));

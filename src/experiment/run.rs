@@ -9,16 +9,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::scenario::Scenario;
+use super::scenario::{MAX_TRIALS_PER_OBJECT, Scenario};
 use super::setup::{self, SetupError};
 use super::trial::{
     NoObserver, PerceptionMode, TrialContext, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed,
 };
-use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
+use crate::estimator::Estimator;
 use crate::grasp::config::GraspConfig;
 use crate::metrics::summary::{Z_95, wilson_interval};
 use crate::segmentation::GroundTruthSegmenter;
-use crate::sim::{Physics, Scene, Sim};
+use crate::sim::Scene;
 
 /// The paper's robot success rates (10 grasps each) and DOPE's on comparable YCB objects.
 pub const PAPER_RATES: [(&str, f64, f64); 5] = [
@@ -73,6 +73,17 @@ impl RunOptions {
         self.seed.unwrap_or(scenario.seed)
     }
 
+    /// [`RunOptions::trials_for`], refused outside 1..=[`MAX_TRIALS_PER_OBJECT`] before
+    /// anything is allocated for them.
+    pub fn checked_trials(&self, scenario: &Scenario) -> Result<usize, SetupError> {
+        let n = self.trials_for(scenario);
+        if (1..=MAX_TRIALS_PER_OBJECT).contains(&n) {
+            Ok(n)
+        } else {
+            Err(SetupError::Input(format!("{n} trials per object is outside 1..={MAX_TRIALS_PER_OBJECT}")))
+        }
+    }
+
     fn stopped(&self) -> bool {
         self.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed))
     }
@@ -106,7 +117,7 @@ pub struct RunSummary {
 
 /// Runs every trial (see [`run_selected`]).
 pub fn run(scenario: &Scenario, models: &Path, opts: &RunOptions) -> Result<Vec<TrialRecord>, SetupError> {
-    let all: Vec<usize> = (0..scenario.objects.len() * opts.trials_for(scenario)).collect();
+    let all: Vec<usize> = (0..scenario.objects.len() * opts.checked_trials(scenario)?).collect();
     run_selected(scenario, models, opts, &all, &|_| {})
 }
 
@@ -146,10 +157,21 @@ pub fn run_observed(
 
 /// Runs `f` on a pool of `threads` workers (at least one), or on the current pool for `None`.
 pub fn on_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> T {
-    match threads.map(|n| rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build()) {
+    match threads.map(|n| rayon::ThreadPoolBuilder::new().num_threads(capped_threads(n).0).build()) {
         Some(Ok(pool)) => pool.install(f),
         _ => f(),
     }
+}
+
+/// Worker threads beyond this many per core only cost memory and start-up.
+pub const MAX_THREADS_PER_CORE: usize = 8;
+
+/// `requested` threads (at least 1), capped at [`MAX_THREADS_PER_CORE`] per core; the
+/// second value says whether the cap applied.
+pub fn capped_threads(requested: usize) -> (usize, bool) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cap = MAX_THREADS_PER_CORE * cores;
+    (requested.clamp(1, cap), requested > cap)
 }
 
 fn run_on_current_pool(
@@ -160,7 +182,7 @@ fn run_on_current_pool(
     observer_for: Option<ObserverFactory>,
     on_record: &(dyn Fn(&TrialRecord) + Sync),
 ) -> Result<Vec<TrialRecord>, SetupError> {
-    let n_trials = opts.trials_for(scenario);
+    let n_trials = opts.checked_trials(scenario)?;
     let seed = opts.seed_for(scenario);
     let total = scenario.objects.len() * n_trials;
     if let Some(&bad) = trials.iter().find(|&&t| t >= total) {
@@ -184,19 +206,7 @@ fn run_on_current_pool(
             if opts.perception != PerceptionMode::Estimated {
                 return Ok(None);
             }
-            {
-                let config = EstimatorConfig {
-                    method: scenario.perception.method,
-                    templates: TemplateParams { views: scenario.perception.views, ..Default::default() },
-                    up_prior: scenario.perception.upright_prior.then(nalgebra::Vector3::z),
-                    ..Default::default()
-                };
-                let cam1 = Sim::new(scene.clone()).camera(0);
-                let object = &scene.spec.objects[0].0;
-                Estimator::new(EstimatorModel::from_object(object), &cam1, config, opts.cache_dir.as_deref())
-                    .map(Some)
-                    .map_err(|source| SetupError::Estimator { object: object.name.clone(), source })
-            }
+            setup::build_estimator(scenario, scene, opts.cache_dir.as_deref()).map(Some)
         })
         .collect::<Result<_, _>>()?;
     let segmenter = GroundTruthSegmenter { noise: scenario.perception.noise.clone() };

@@ -159,6 +159,12 @@ impl Override {
     }
 }
 
+/// Smallest image side a camera may have, pixels (a silhouette needs pixels to have a shape).
+pub const MIN_IMAGE_SIDE: u32 = 16;
+
+/// Most trials per object a scenario (or `--trials`) may ask for.
+pub const MAX_TRIALS_PER_OBJECT: usize = 100_000;
+
 /// A `--set` text that is not `key=value`.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("`{text}`: {reason}")]
@@ -472,7 +478,18 @@ impl Scenario {
                     .or(Some(line_at(span.start))),
                 (span, _) => span.map(|s| line_at(s.start)),
             };
-            ScenarioError { file: path.into(), key: String::new(), line, message: e.message().to_string() }
+            // Name the key: the unknown or missing field (with its table), or the key on the
+            // error's line.
+            let missing = e.message().strip_prefix("missing field `").and_then(|m| m.split('`').next());
+            let at = line.and_then(|l| key_at_line(text, l));
+            let on_header = line.and_then(|l| text.lines().nth(l - 1)).is_some_and(|l| l.trim_start().starts_with('['));
+            let key = match (unknown.or(missing), at) {
+                (Some(field), Some(at)) if at.ends_with(field) => at,
+                (Some(field), Some(table)) if on_header => format!("{table}.{field}"),
+                (Some(field), _) => field.to_string(),
+                (None, at) => at.unwrap_or_default(),
+            };
+            ScenarioError { file: path.into(), key, line, message: e.message().to_string() }
         })?;
         let overridden =
             |key: &str| overrides.iter().rev().find(|o| o.key == key || key.starts_with(&format!("{}.", o.key)));
@@ -515,11 +532,19 @@ impl Scenario {
         if let Some((key, _)) = raw.sweep.iter().find(|(_, v)| v.is_empty()) {
             return Err(err(&format!("sweep.{key}"), "give at least one value".into()));
         }
+        for (key, values) in &raw.sweep {
+            if let Some(v) = values.iter().enumerate().find_map(|(i, v)| values[..i].contains(v).then_some(v)) {
+                return Err(err(&format!("sweep.{key}"), format!("the value {v} appears twice; each point runs once")));
+            }
+        }
         if raw.name.trim().is_empty() {
             return Err(err("name", "must not be empty".into()));
         }
-        if raw.trials_per_object == 0 || raw.trials_per_object > 100_000 {
-            return Err(err("trials_per_object", format!("{} is outside 1..=100000", raw.trials_per_object)));
+        if raw.trials_per_object == 0 || raw.trials_per_object > MAX_TRIALS_PER_OBJECT {
+            return Err(err(
+                "trials_per_object",
+                format!("{} is outside 1..={MAX_TRIALS_PER_OBJECT}", raw.trials_per_object),
+            ));
         }
         let objects = objects_of(&raw, path, &err)?;
         let placement = placement_of(&raw.placement, &err)?;
@@ -570,6 +595,7 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
     }
     for (i, m) in raw.mesh_object.iter().enumerate() {
         let key = |k: &str| format!("mesh_object[{i}].{k}");
+        check_file_name(&m.name).map_err(|reason| err(&key("name"), reason))?;
         let mesh_path = if m.path.is_absolute() { m.path.clone() } else { base_dir.join(&m.path) };
         if !mesh_path.is_file() {
             return Err(err(&key("path"), format!("mesh file {} does not exist", mesh_path.display())));
@@ -648,18 +674,28 @@ fn cameras_of(raw: &RawCameras, err: &KeyError<'_>) -> Result<Vec<CameraSpec>, S
         let mut cams = Vec::new();
         for (i, c) in raw.camera.iter().enumerate() {
             let key = |k: &str| format!("cameras.camera[{i}].{k}");
-            if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+            check_file_name(&c.name).map_err(|reason| err(&key("name"), reason))?;
+            if raw.camera[..i].iter().any(|other| other.name == c.name) {
+                return Err(err(&key("name"), format!("camera name '{}' appears twice; names must be unique", c.name)));
+            }
+            if c.width < MIN_IMAGE_SIDE || c.height < MIN_IMAGE_SIDE || c.width > 8192 || c.height > 8192 {
                 return Err(err(
                     &key("width"),
-                    format!("resolution {}×{} is outside 1..=8192 per side", c.width, c.height),
+                    format!("resolution {}×{} is outside {MIN_IMAGE_SIDE}..=8192 per side", c.width, c.height),
                 ));
             }
-            if !(c.focal_mm > 0.0 && c.sensor_width_mm > 0.0) {
-                return Err(err(&key("focal_mm"), "focal_mm and sensor_width_mm must be positive".into()));
+            let lens_ok = |v: f64| v.is_finite() && v > 0.0;
+            if !(lens_ok(c.focal_mm) && lens_ok(c.sensor_width_mm)) {
+                return Err(err(&key("focal_mm"), "focal_mm and sensor_width_mm must be positive and finite".into()));
+            }
+            for (name, v) in [("position", c.position), ("blender_euler_deg", c.blender_euler_deg)] {
+                if !v.iter().all(|x| x.is_finite()) {
+                    return Err(err(&key(name), format!("{v:?} must be finite")));
+                }
             }
             let e = c.blender_euler_deg;
             let q = rotation_from_blender_euler_xyz(e[0].to_radians(), e[1].to_radians(), e[2].to_radians());
-            cams.push(CameraSpec::from_lens(
+            let spec = CameraSpec::from_lens(
                 &c.name,
                 Vector3::from(c.position),
                 q,
@@ -667,7 +703,29 @@ fn cameras_of(raw: &RawCameras, err: &KeyError<'_>) -> Result<Vec<CameraSpec>, S
                 c.height,
                 c.focal_mm,
                 c.sensor_width_mm,
-            ));
+            );
+            // A camera must see the table from above: its centre (the world origin) inside the image.
+            let camera = spec.camera();
+            if c.position[2] <= 0.0 {
+                return Err(err(
+                    &key("position"),
+                    format!(
+                        "camera '{}' at {:?} is under the table top (z = 0): it cannot see the table",
+                        c.name, c.position
+                    ),
+                ));
+            }
+            if !camera.project_world(&nalgebra::Point3::origin()).is_some_and(|px| camera.contains(&px)) {
+                return Err(err(
+                    &key("blender_euler_deg"),
+                    format!(
+                        "camera '{}' at {:?} does not see the table's centre (the world origin): it looks away \
+                         or from under the table",
+                        c.name, c.position
+                    ),
+                ));
+            }
+            cams.push(spec);
         }
         cams
     })
@@ -735,6 +793,18 @@ fn perception_of(
     })
 }
 
+/// Names that become parts of file names (`cam1_rgb.png`, `cam1_mask_cup.png`): never a
+/// path, never empty.
+fn check_file_name(name: &str) -> Result<(), String> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || "_-.".contains(c);
+    if name.is_empty() || name.len() > 64 || name.starts_with('.') || !name.chars().all(ok_char) {
+        return Err(format!(
+            "'{name}' is not allowed: 1 to 64 of A–Z, a–z, 0–9, '_', '-', '.', not starting with '.' (it names files)"
+        ));
+    }
+    Ok(())
+}
+
 fn check_range(err: &KeyError<'_>, key: &str, r: [f64; 2], lo: f64, hi: f64, unit: &str) -> Result<(), ScenarioError> {
     if r.iter().all(|v| v.is_finite()) && lo <= r[0] && r[0] <= r[1] && r[1] <= hi {
         Ok(())
@@ -744,6 +814,28 @@ fn check_range(err: &KeyError<'_>, key: &str, r: [f64; 2], lo: f64, hi: f64, uni
             format!("range [{}, {}] must satisfy {lo} ≤ min ≤ max ≤ {hi} {unit}", r[0], r[1]).trim_end().to_string(),
         ))
     }
+}
+
+/// The dotted key set on 1-based line `line` of TOML text: the line's own key under the last
+/// `[table]` header above it (`perception.views`), or the header itself.
+fn key_at_line(text: &str, line: usize) -> Option<String> {
+    let lines: Vec<&str> = text.lines().collect();
+    let here = lines.get(line.checked_sub(1)?)?.trim();
+    fn header(l: &str) -> Option<&str> {
+        l.strip_prefix('[').and_then(|l| l.trim_start_matches('[').split(']').next()).map(str::trim)
+    }
+    if let Some(h) = header(here) {
+        return Some(h.to_string());
+    }
+    let own = here.split('=').next()?.trim().trim_matches('"');
+    if own.is_empty() {
+        return None;
+    }
+    let table = lines[..line - 1].iter().rev().find_map(|l| header(l.trim()));
+    Some(match table {
+        Some(t) => format!("{t}.{own}"),
+        None => own.to_string(),
+    })
 }
 
 /// Best-effort line of a dotted key (`placement.x`, `mesh_object[1].path`) in TOML text.

@@ -18,25 +18,25 @@ pub enum SetupError {
     #[error("{0}")]
     Input(String),
     /// An object could not be built.
-    #[error("scenario {scenario}: object '{object}': {source}")]
+    #[error("scenario {scenario}: object '{object}': {cause}")]
     Object {
         /// Scenario file.
         scenario: String,
         /// Object name.
         object: String,
         /// Cause.
-        source: ObjectError,
+        cause: ObjectError,
     },
     /// The model did not compile.
     #[error(transparent)]
     Compose(#[from] ComposeError),
     /// The pose estimator could not be set up for an object (templates, camera, cache).
-    #[error("object '{object}': the pose estimator could not be set up: {source}")]
+    #[error("object '{object}': the pose estimator could not be set up: {cause}")]
     Estimator {
         /// Object name.
         object: String,
         /// Cause.
-        source: crate::estimator::EstimateError,
+        cause: crate::estimator::EstimateError,
     },
 }
 
@@ -46,13 +46,65 @@ pub fn build_objects(scenario: &Scenario) -> Result<Vec<ObjectModel>, SetupError
         .objects
         .par_iter()
         .map(|spec| {
-            ObjectModel::build(spec).map_err(|source| SetupError::Object {
+            let what = || format!("building object '{}' (mesh, collision parts, point cloud, diameter)", spec.name);
+            with_notice(what, SLOW_STEP, || ObjectModel::build(spec)).map_err(|cause| SetupError::Object {
                 scenario: scenario.path.display().to_string(),
                 object: spec.name.clone(),
-                source,
+                cause,
             })
         })
         .collect()
+}
+
+/// The pose estimator of a one-object scene's object, configured as the scenario's
+/// `[perception]` says, for camera 1 of the scene; its errors name the object.
+pub fn build_estimator(
+    scenario: &Scenario,
+    scene: &std::sync::Arc<Scene>,
+    cache_dir: Option<&Path>,
+) -> Result<crate::estimator::Estimator, SetupError> {
+    use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
+    use crate::sim::Physics;
+    let config = EstimatorConfig {
+        method: scenario.perception.method,
+        templates: TemplateParams { views: scenario.perception.views, ..Default::default() },
+        up_prior: scenario.perception.upright_prior.then(nalgebra::Vector3::z),
+        ..Default::default()
+    };
+    let cam1 = crate::sim::Sim::new(scene.clone()).camera(0);
+    let object = &scene.spec.objects[0].0;
+    Estimator::new(EstimatorModel::from_object(object), &cam1, config, cache_dir)
+        .map_err(|cause| SetupError::Estimator { object: object.name.clone(), cause })
+}
+
+/// A step that takes longer than this says what it is doing.
+pub const SLOW_STEP: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Runs `work`; if it is still running after `after`, prints `what()` once on stderr (and how
+/// long it took when it ends), so a large mesh is not a silent wait.
+pub fn with_notice<T>(what: impl Fn() -> String + Sync, after: std::time::Duration, work: impl FnOnce() -> T) -> T {
+    use std::sync::{Condvar, Mutex};
+    let done = (Mutex::new(false), Condvar::new());
+    let start = std::time::Instant::now();
+    std::thread::scope(|s| {
+        let watcher = s.spawn(|| {
+            let (lock, cv) = &done;
+            let guard = lock.lock().unwrap_or_else(|p| p.into_inner());
+            let (finished, _) = cv.wait_timeout_while(guard, after, |d| !*d).unwrap_or_else(|p| p.into_inner());
+            let slow = !*finished;
+            if slow {
+                eprintln!("{}…", what());
+            }
+            slow
+        });
+        let out = work();
+        *done.0.lock().unwrap_or_else(|p| p.into_inner()) = true;
+        done.1.notify_all();
+        if watcher.join().unwrap_or(false) {
+            eprintln!("{} took {:.1} s", what(), start.elapsed().as_secs_f64());
+        }
+        out
+    })
 }
 
 /// Compiles the scene holding `objects`, each parked on the floor behind the cameras until
@@ -76,5 +128,7 @@ pub fn build_scene(scenario: &Scenario, objects: Vec<ObjectModel>, models_dir: &
         noslip_iterations: scenario.physics.noslip_iterations,
         object_friction: scenario.physics.friction[0],
     };
-    Ok(Scene::build(spec)?)
+    let faces: usize = spec.objects.iter().map(|(o, _)| o.mesh.triangles.len()).sum();
+    let what = || format!("compiling the MuJoCo scene ({faces} object faces)");
+    Ok(with_notice(what, SLOW_STEP, || Scene::build(spec))?)
 }

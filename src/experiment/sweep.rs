@@ -29,17 +29,21 @@ pub fn plan(scenario: &Scenario) -> Vec<PlannedPoint> {
     if scenario.sweep.is_empty() {
         return Vec::new();
     }
-    scenario
-        .sweep_points()
+    let points = scenario.sweep_points();
+    let width = points.len().saturating_sub(1).to_string().len().max(2);
+    points
         .into_iter()
-        .map(|overrides| {
+        .enumerate()
+        .map(|(k, overrides)| {
             let label = overrides.iter().map(Override::label).collect::<Vec<_>>().join(",");
-            PlannedPoint { dir: folder_name(&label), label, overrides }
+            PlannedPoint { dir: format!("{k:0width$}_{}", folder_name(&label)), label, overrides }
         })
         .collect()
 }
 
-/// A folder name for a point label: anything but ASCII letters, digits and `._=,-` becomes `_`.
+/// The readable part of a point's folder name: anything but ASCII letters, digits and `._=,-`
+/// becomes `_`. Labels that differ only there (`"x y"`, `"x_y"`) still get distinct folders,
+/// since [`plan`] puts the point's index first.
 pub fn folder_name(label: &str) -> String {
     label.chars().map(|c| if c.is_ascii_alphanumeric() || "._=,-".contains(c) { c } else { '_' }).collect()
 }
@@ -125,6 +129,14 @@ mod tests {
             folder_name("perception.noise=realistic,physics.friction=[0.4, 0.8]"),
             "perception.noise=realistic,physics.friction=_0.4,_0.8_"
         );
+    }
+
+    #[test]
+    fn look_alike_labels_get_distinct_folders() {
+        let text = "name = \"s\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"box\"]\n[sweep]\n\"description\" = [\"x y\", \"x_y\"]\n";
+        let s = Scenario::parse(text, std::path::Path::new("s.toml")).unwrap();
+        let dirs: Vec<String> = plan(&s).into_iter().map(|p| p.dir).collect();
+        assert_eq!(dirs, ["00_description=x_y", "01_description=x_y"]);
     }
 
     #[test]

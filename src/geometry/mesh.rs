@@ -30,6 +30,16 @@ pub enum MeshError {
         /// Its extension.
         ext: String,
     },
+    /// A vertex is NaN or infinite.
+    #[error("{path}: {} is ({}, {}, {}): every coordinate must be a finite number", where_.as_deref().unwrap_or("a vertex"), value[0], value[1], value[2])]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// Where in the file (`vertex 17 (line 19)` for OBJ), when known.
+        where_: Option<String>,
+        /// Its coordinates as read.
+        value: [f64; 3],
+    },
     /// The file parsed but holds no usable triangle.
     #[error("{path}: mesh has no usable triangles after repair")]
     Empty {
@@ -91,6 +101,10 @@ impl TriMesh {
                 return Err(MeshError::Format { path: path.into(), ext });
             }
         };
+        if let Some(v) = mesh.vertices.iter().find(|v| !v.coords.iter().all(|c| c.is_finite())) {
+            let where_ = if ext == "obj" { obj_vertex_line(path) } else { None };
+            return Err(MeshError::NonFinite { path: path.into(), where_, value: [v.x, v.y, v.z] });
+        }
         if scale != 1.0 {
             for v in &mut mesh.vertices {
                 *v = Point3::from(v.coords * scale);
@@ -281,16 +295,13 @@ impl TriMesh {
         hull.iter().map(from_parry).collect()
     }
 
-    /// Largest distance between two surface points (BOP's model diameter).
+    /// Largest distance between two surface points (BOP's model diameter): exact over the
+    /// hull's vertices up to [`EXACT_DIAMETER_VERTICES`] of them; above, within
+    /// [`DIAMETER_RELATIVE_BOUND`] of the truth, in time linear in the hull size
+    /// ([`approximate_diameter`]).
     pub fn diameter(&self) -> f64 {
         let hull = self.convex_hull_vertices();
-        let mut best = 0.0f64;
-        for (i, a) in hull.iter().enumerate() {
-            for b in &hull[i + 1..] {
-                best = best.max((a - b).norm_squared());
-            }
-        }
-        best.sqrt()
+        if hull.len() <= EXACT_DIAMETER_VERTICES { exact_diameter(&hull) } else { approximate_diameter(&hull) }
     }
 
     /// Approximate convex decomposition with parry3d's V-HACD. Each part is a hull
@@ -464,6 +475,24 @@ pub fn from_parry(v: &parry3d::math::Vector) -> Point3<f64> {
     Point3::new(v.x as f64, v.y as f64, v.z as f64)
 }
 
+/// The first `v` line of an OBJ file with a non-finite coordinate, as `vertex K (line L)`
+/// (1-based, as OBJ counts); readers reorder vertices, so the file itself is searched.
+fn obj_vertex_line(path: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut vertex = 0;
+    for (k, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() != Some("v") {
+            continue;
+        }
+        vertex += 1;
+        if words.take(3).any(|w| !w.parse::<f64>().is_ok_and(f64::is_finite)) {
+            return Some(format!("vertex {vertex} (line {})", k + 1));
+        }
+    }
+    None
+}
+
 fn load_obj(path: &Path) -> Result<TriMesh, MeshError> {
     let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
     let (models, materials) =
@@ -552,6 +581,59 @@ fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
     Ok(TriMesh::new(vertices, triangles))
 }
 
+/// Hull sizes up to which [`TriMesh::diameter`] compares every pair (≈ 12 M pairs, ~10 ms).
+pub const EXACT_DIAMETER_VERTICES: usize = 5000;
+
+/// Directions of [`approximate_diameter`], spread over a hemisphere (a width is the same
+/// along d and −d).
+const DIAMETER_DIRECTIONS: usize = 1024;
+
+/// Largest relative underestimate of [`approximate_diameter`]: 1 − cos of the angle within
+/// which every direction has a sampled one (0.06 rad for 1024 on the hemisphere).
+pub const DIAMETER_RELATIVE_BOUND: f64 = 2e-3;
+
+fn exact_diameter(points: &[Point3<f64>]) -> f64 {
+    let mut best = 0.0f64;
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            best = best.max((a - b).norm_squared());
+        }
+    }
+    best.sqrt()
+}
+
+/// The diameter of a large point set without comparing every pair: the points extreme along
+/// [`DIAMETER_DIRECTIONS`] directions are the only candidates, and their farthest pair is
+/// exact among them. The true diameter D has a sampled direction within angle θ of its own,
+/// along which the set is at least D·cos θ wide, so the result is at least D·cos θ
+/// (≥ D·(1 − [`DIAMETER_RELATIVE_BOUND`])); in practice the endpoints are among the candidates
+/// and the result is exact.
+pub fn approximate_diameter(points: &[Point3<f64>]) -> f64 {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut candidates: Vec<usize> = Vec::with_capacity(2 * DIAMETER_DIRECTIONS);
+    for k in 0..DIAMETER_DIRECTIONS {
+        let z = (k as f64 + 0.5) / DIAMETER_DIRECTIONS as f64;
+        let r = (1.0 - z * z).sqrt();
+        let a = golden * k as f64;
+        let d = Vector3::new(r * a.cos(), r * a.sin(), z);
+        let (mut lo, mut hi) = ((f64::INFINITY, 0), (f64::NEG_INFINITY, 0));
+        for (i, p) in points.iter().enumerate() {
+            let t = p.coords.dot(&d);
+            if t < lo.0 {
+                lo = (t, i);
+            }
+            if t > hi.0 {
+                hi = (t, i);
+            }
+        }
+        candidates.extend([lo.1, hi.1]);
+    }
+    candidates.sort_unstable();
+    candidates.dedup();
+    let picked: Vec<Point3<f64>> = candidates.into_iter().map(|i| points[i]).collect();
+    exact_diameter(&picked)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -573,5 +655,42 @@ mod tests {
         assert!(m.inertia[(0, 1)].abs() < 1e-12);
         assert_eq!(unit_cube().boundary_edge_count(), 0);
         assert!((unit_cube().diameter() - 3f64.sqrt()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_large_hull_diameter_is_within_its_bound_and_fast() {
+        // A fine sphere of radius 0.1 m: 20 000 points, every one on the hull.
+        let n = 20_000;
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        let points: Vec<Point3<f64>> = (0..n)
+            .map(|k| {
+                let z = 1.0 - 2.0 * (k as f64 + 0.5) / n as f64;
+                let r = (1.0 - z * z).sqrt();
+                let a = golden * k as f64 * 1.618;
+                Point3::new(0.1 * r * a.cos(), 0.1 * r * a.sin(), 0.1 * z)
+            })
+            .collect();
+        let exact = exact_diameter(&points);
+        let approx = approximate_diameter(&points);
+        assert!(approx <= exact + 1e-12 && approx >= exact * (1.0 - DIAMETER_RELATIVE_BOUND), "{approx} vs {exact}");
+        // An elongated cloud: the candidates hold the true endpoints.
+        let rod: Vec<Point3<f64>> = points.iter().map(|p| Point3::new(p.x * 3.0, p.y, p.z * 0.5)).collect();
+        assert!((approximate_diameter(&rod) - exact_diameter(&rod)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_fine_sphere_takes_the_large_hull_path_and_gets_its_diameter() {
+        let r = 0.1;
+        let profile: Vec<(f64, f64)> = (0..=120)
+            .map(|k| {
+                let a = std::f64::consts::PI * k as f64 / 120.0;
+                (r * a.sin(), -r * a.cos())
+            })
+            .collect();
+        let sphere = crate::geometry::shapes::lathe(&profile, 128);
+        assert!(sphere.convex_hull_vertices().len() > EXACT_DIAMETER_VERTICES);
+        let d = sphere.diameter();
+        // The hull comes through parry's f32: a few 1e-8 m of rounding.
+        assert!(d <= 2.0 * r + 1e-6 && d >= 2.0 * r * (1.0 - DIAMETER_RELATIVE_BOUND), "{d}");
     }
 }

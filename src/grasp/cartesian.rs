@@ -107,10 +107,10 @@ pub fn cartesian_line_with(
             start.rotation * UnitQuaternion::from_scaled_axis(turn * s),
         );
         let prev = positions[k - 1];
-        let sol = ik.solve_with(&IkTarget::Pose(pose), &prev, opts).map_err(|source| TrajectoryError::Ik {
+        let sol = ik.solve_with(&IkTarget::Pose(pose), &prev, opts).map_err(|cause| TrajectoryError::Ik {
             sample: k,
             time_s: k as f64 * dt,
-            source,
+            cause,
         })?;
         for (joint, (&now, &before)) in sol.q.iter().zip(&prev).enumerate() {
             let step_rad = (now - before).abs();

@@ -50,14 +50,14 @@ pub enum TrajectoryError {
         rotation_error_rad: f64,
     },
     /// IK failed at one sample of a Cartesian path.
-    #[error("IK failed at sample {sample} (t = {time_s:.3} s) of the Cartesian path: {source}")]
+    #[error("IK failed at sample {sample} (t = {time_s:.3} s) of the Cartesian path: {cause}")]
     Ik {
         /// Sample index.
         sample: usize,
         /// Time of the sample, seconds.
         time_s: f64,
         /// Cause.
-        source: IkError,
+        cause: IkError,
     },
     /// IK jumped between samples (a branch switch or a singularity).
     #[error(

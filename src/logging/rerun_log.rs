@@ -35,6 +35,29 @@ use crate::sim::tactile::{COLS, ROWS};
 #[error("rerun: {0}")]
 pub struct LogError(pub String);
 
+/// rerun's default gRPC address of a local viewer.
+const DEFAULT_VIEWER: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// Whether something listens at the viewer URL's host and port (2 s at most).
+fn check_viewer(url: &str) -> Result<(), LogError> {
+    use std::net::ToSocketAddrs;
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let authority = rest.split('/').next().unwrap_or(rest);
+    let address = if authority.contains(':') { authority.to_string() } else { format!("{authority}:9876") };
+    let unreachable = |why: String| {
+        LogError(format!(
+            "no rerun viewer answers at {url} ({why}); start one with `rerun`, or record to a file with --rrd FILE"
+        ))
+    };
+    let addrs: Vec<_> = address.to_socket_addrs().map_err(|e| unreachable(e.to_string()))?.collect();
+    let timeout = std::time::Duration::from_secs(2);
+    if addrs.iter().any(|a| std::net::TcpStream::connect_timeout(a, timeout).is_ok()) {
+        Ok(())
+    } else {
+        Err(unreachable(format!("nothing listens at {address}")))
+    }
+}
+
 /// Control steps between logged robot and tactile samples (2 ms steps: 50 Hz).
 const STEP_STRIDE: usize = 10;
 
@@ -94,8 +117,10 @@ impl RerunLog {
         Ok(Self::with(rec, objects))
     }
 
-    /// Streams to a running viewer at `url` (default: rerun's local gRPC address).
+    /// Streams to a running viewer at `url` (default: rerun's local gRPC address). A viewer
+    /// that does not answer is an error now, before any trial runs.
     pub fn connect(url: Option<&str>, objects: &[String]) -> Result<RerunLog, LogError> {
+        check_viewer(url.unwrap_or(DEFAULT_VIEWER))?;
         let builder = rerun::RecordingStreamBuilder::new("grasp-testbed");
         let rec = match url {
             Some(u) => builder.connect_grpc_opts(u.to_string()),

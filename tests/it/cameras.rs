@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use grasp_testbed::bop;
-use grasp_testbed::experiment::dataset::{PoseMode, write_dataset};
+use grasp_testbed::experiment::dataset::{DatasetOptions, PoseMode, write_dataset};
 use grasp_testbed::experiment::scenario::paper_rig;
 use grasp_testbed::geometry::{Camera, Pose, TriMesh};
 use grasp_testbed::models::procedural::cuboid;
@@ -142,7 +142,7 @@ fn unknown_camera_and_bad_resolution_are_errors() {
     assert!(cam.validate().is_err());
     let text = "name = \"t\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"box\"]\n[[cameras.camera]]\nname = \"c\"\nposition = [0, 0, 1]\nblender_euler_deg = [0, 0, 0]\nwidth = 0\n";
     let e = grasp_testbed::experiment::Scenario::parse(text, std::path::Path::new("s.toml")).unwrap_err().to_string();
-    assert!(e.contains("cameras.camera[0].width") && e.contains("1..=8192"), "{e}");
+    assert!(e.contains("cameras.camera[0].width") && e.contains("16..=8192"), "{e}");
 }
 
 #[test]
@@ -171,7 +171,7 @@ fn unwritable_output_folder_is_a_clear_error() {
     std::fs::write(&file, b"x").unwrap();
     let scenario = paper_scenario();
     let scene = paper_scene("box");
-    let e = write_dataset(&scenario, scene, 1, PoseMode::Free, 0, &file.join("ds")).unwrap_err().to_string();
+    let e = write_dataset(&scenario, scene, &opts(1, 0), &file.join("ds")).unwrap_err().to_string();
     assert!(e.contains("not_a_folder") && e.contains("cannot write"), "{e}");
 }
 
@@ -182,7 +182,7 @@ fn bop_dataset_round_trip_reprojects_onto_masks() {
     let scene = Arc::new(scene_with(&scenario, objects));
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ds");
-    let summary = write_dataset(&scenario, scene.clone(), 3, PoseMode::Free, 11, &out).unwrap();
+    let summary = write_dataset(&scenario, scene.clone(), &opts(3, 11), &out).unwrap();
     assert_eq!(summary.images, 9);
     let infos: bop::ModelsInfoFile = bop::load_json(&out.join("models/models_info.json")).unwrap();
     assert_eq!(infos.len(), 3);
@@ -233,4 +233,8 @@ fn bop_dataset_round_trip_reprojects_onto_masks() {
             assert!((world.translation.vector - oworld.translation.vector).norm() < 1e-6);
         }
     }
+}
+
+fn opts(scenes_per_object: usize, seed: u64) -> DatasetOptions {
+    DatasetOptions { scenes_per_object, mode: PoseMode::Free, seed, ..Default::default() }
 }

@@ -130,7 +130,8 @@ fn refined_two_cameras_end_to_end_for_each_object() {
     for (name, s) in &report.objects {
         assert_eq!(s.refused, 0, "{name}");
         assert_eq!(s.success_10, 1.0, "{name}: ADD-S < 10 % D in {} of {}", s.success_10, s.n);
-        assert!(s.median_te_m < 0.005, "{name}: median translation error {} m", s.median_te_m);
+        let te = s.median_te_m.expect("estimates");
+        assert!(te < 0.005, "{name}: median translation error {te} m");
     }
     // The handle and the bowl come out the right way round (symmetry-aware MSSD).
     assert!(report.objects["cup"].mssd_success_10 >= 5.0 / 6.0, "cup MSSD {}", report.objects["cup"].mssd_success_10);

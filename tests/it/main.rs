@@ -8,7 +8,9 @@ mod foundation;
 #[cfg(feature = "mujoco-gl")]
 mod gl;
 mod grasping;
+mod hardening;
 mod motion;
 mod scenario_errors;
+mod scenario_fuzz;
 mod seams;
 mod trials;

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 
 use grasp_testbed::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
 use grasp_testbed::experiment::Scenario;
-use grasp_testbed::experiment::run::{RunOptions, run};
+
 use grasp_testbed::experiment::setup::SetupError;
 use grasp_testbed::experiment::trial::{
     NoObserver, PerceptionMode, TrialContext, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed,
@@ -355,19 +355,14 @@ fn an_added_phase_runs_and_is_booked() {
 
 #[test]
 fn estimator_setup_errors_name_the_object() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("bad_camera.toml");
-    // An infinite focal length: MuJoCo takes the camera (fovy 0) but K is not finite.
-    std::fs::write(
-        &path,
-        "name = \"bad\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"cup\"]\n\
-         [[cameras.camera]]\nname = \"cam1\"\nposition = [0.8, -0.6, 0.6]\nblender_euler_deg = [60.0, 0.0, 50.0]\n\
-         width = 320\nheight = 240\nfocal_mm = inf\nsensor_width_mm = 36.0\n[perception]\ncameras = 1\n",
-    )
-    .unwrap();
-    let scenario = Scenario::load(&path).expect("the scenario loads (issue: nonsense cameras are not checked yet)");
-    let e = run(&scenario, &repo().join("models"), &RunOptions { trials_per_object: Some(1), ..Default::default() })
-        .expect_err("no estimator can be set up");
+    // A camera the scenario checks would refuse (fovy 0: K is not finite), put in by hand.
+    let mut scenario = one_object("cup");
+    scenario.cameras[0].fovy = 0.0;
+    let objects = grasp_testbed::experiment::setup::build_objects(&scenario).unwrap();
+    let scene = std::sync::Arc::new(
+        grasp_testbed::experiment::setup::build_scene(&scenario, objects, &repo().join("models")).unwrap(),
+    );
+    let e = grasp_testbed::experiment::setup::build_estimator(&scenario, &scene, None).err().expect("no estimator");
     let text = e.to_string();
     println!("{text}");
     assert!(matches!(e, SetupError::Estimator { ref object, .. } if object == "cup"), "{text}");

@@ -163,17 +163,17 @@ pub enum UrdfError {
     #[error("cannot write the robot as URDF: {0}")]
     Serialize(#[from] urdf_rs::UrdfError),
     /// The file could not be written.
-    #[error("{}: cannot write: {source}", path.display())]
+    #[error("{}: cannot write: {cause}", path.display())]
     Io {
         /// The file.
         path: std::path::PathBuf,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
 /// Writes the URDF text.
 pub fn write(scene: &Scene, path: &std::path::Path) -> Result<(), UrdfError> {
     let text = urdf_rs::write_to_string(&robot(scene))?;
-    std::fs::write(path, text).map_err(|source| UrdfError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, text).map_err(|cause| UrdfError::Io { path: path.to_path_buf(), cause })
 }
