@@ -4,9 +4,9 @@
 //! ([`sim::Physics`]) and its MuJoCo engine, and renders a world's state into camera images
 //! with the engine-free [`render`] core; [`segmentation`] turns images into masks;
 //! [`estimator`] turns masks into poses; [`grasp`] plans and executes grasps through the
-//! seam; [`experiment`] runs scenarios and reports on them; [`logging`] (feature `rerun`)
-//! records runs. [`geometry`], [`models`], [`metrics`], [`bop`] and [`names`] are shared by all
-//! stages and know nothing of MuJoCo. The command line lives in the binary, not here.
+//! seam; [`experiment`] runs scenarios and reports on them. The command line and the rerun
+//! recording of runs are the binary's (`cli/`), not the library's. [`geometry`], [`models`], [`metrics`], [`bop`] and [`names`] are shared by all
+//! stages and know nothing of MuJoCo.
 #![warn(missing_docs)]
 
 pub mod bop;
@@ -14,8 +14,6 @@ pub mod estimator;
 pub mod experiment;
 pub mod geometry;
 pub mod grasp;
-#[cfg(feature = "rerun")]
-pub mod logging;
 pub mod metrics;
 pub mod models;
 pub mod names;

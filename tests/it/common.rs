@@ -59,3 +59,13 @@ pub fn mesh_object(name: &str, path: &Path, scale: f64, density: f64) -> ObjectS
         rgba: [0.5, 0.5, 0.5, 1.0],
     }
 }
+
+/// The `grasp-testbed` binary of this build (the workspace's `cli` package, built beside the
+/// tests by `cargo test` at the root).
+pub fn cli_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test binary's path");
+    let dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps/");
+    let bin = dir.join("grasp-testbed");
+    assert!(bin.is_file(), "{} is missing: build it with `cargo build --release` at the workspace root", bin.display());
+    bin
+}

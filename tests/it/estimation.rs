@@ -262,9 +262,9 @@ fn ycb_mug_scan_estimated_from_two_views() {
 fn eval_cli_on_a_written_dataset_and_synthetic() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dir.path().join("ds");
-    let bin = env!("CARGO_BIN_EXE_grasp-testbed");
+    let bin = crate::common::cli_bin();
     let scenario = repo().join("scenarios/paper.toml");
-    let ok = std::process::Command::new(bin)
+    let ok = std::process::Command::new(&bin)
         .args(["dataset", "--scenes", "2", "--pose-mode", "free", "--seed", "5", "--scenario"])
         .arg(&scenario)
         .arg("--out")
@@ -273,7 +273,7 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
         .unwrap();
     assert!(ok.success());
     let csv = dir.path().join("res.csv");
-    let out = std::process::Command::new(bin)
+    let out = std::process::Command::new(&bin)
         .args(["eval", "--cameras", "2", "--json", "--dataset"])
         .arg(&ds)
         .arg("--results")
@@ -306,7 +306,7 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     assert_eq!(rows.len(), 10);
     assert!(rows.iter().all(|r| r.scene_id == 1 && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0));
     // Single camera, as on LINEMOD-style datasets.
-    let out = std::process::Command::new(bin)
+    let out = std::process::Command::new(&bin)
         .args(["eval", "--cameras", "1", "--method", "paper", "--dataset"])
         .arg(&ds)
         .output()
@@ -314,7 +314,7 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stdout).contains("ADD-S"));
     // A folder that is no dataset: a clear error.
-    let out = std::process::Command::new(bin).args(["eval", "--dataset"]).arg(dir.path()).output().unwrap();
+    let out = std::process::Command::new(&bin).args(["eval", "--dataset"]).arg(dir.path()).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("models_info.json"));
 }

@@ -244,7 +244,7 @@ fn urdf_round_trip_matches_the_mjcf_chain() {
 fn scene_cli_prints_json_and_exports() {
     let dir = tempfile::tempdir().unwrap();
     let xml = dir.path().join("scene.xml");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_grasp-testbed"))
+    let out = std::process::Command::new(crate::common::cli_bin())
         .args(["scene", "--scenario"])
         .arg(repo().join("scenarios/paper.toml"))
         .arg("--json")

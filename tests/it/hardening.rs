@@ -17,7 +17,7 @@ use grasp_testbed::segmentation::NoiseModel;
 use crate::common::*;
 
 fn cli() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_grasp-testbed"))
+    Command::new(crate::common::cli_bin())
 }
 
 fn stderr(o: &Output) -> String {

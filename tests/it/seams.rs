@@ -97,17 +97,19 @@ fn the_rendering_core_depends_on_geometry_alone() {
 }
 
 #[test]
-fn only_the_mujoco_engine_names_mujoco_rs_and_only_the_binary_names_clap() {
+fn only_the_mujoco_engine_names_mujoco_rs_and_only_the_binary_names_clap_and_rerun() {
     let src = repo().join("src");
     let engine = src.join("sim").join("mujoco");
-    let cli = src.join("cli");
-    for f in rust_files(&src) {
-        let text = read(&f);
+    let binary = repo().join("cli").join("src");
+    let library = rust_files(&src);
+    assert!(library.len() > 50 && !rust_files(&binary).is_empty());
+    for f in library.iter().chain(&rust_files(&binary)) {
+        let text = read(f);
         if !f.starts_with(&engine) {
             assert!(!text.contains("mujoco_rs"), "{} names mujoco_rs outside sim/mujoco/", f.display());
         }
-        if !f.starts_with(&cli) && f != src.join("main.rs") {
-            for dep in ["clap", "indicatif", "ctrlc"] {
+        if !f.starts_with(&binary) {
+            for dep in ["clap", "indicatif", "ctrlc", "rerun"] {
                 assert!(!text.contains(&format!("{dep}::")), "{} uses {dep}, which only the binary may", f.display());
             }
         }

@@ -72,7 +72,7 @@ fn same_seed_same_records_whatever_the_thread_count() {
 #[test]
 fn run_cli_writes_jsonl_and_summary() {
     let dir = tempfile::tempdir().unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_grasp-testbed"))
+    let out = std::process::Command::new(crate::common::cli_bin())
         .arg("run")
         .arg(repo().join("scenarios/paper.toml"))
         .args(["--trials", "1", "--perception", "oracle", "--json", "--out"])

@@ -157,6 +157,8 @@ fn run_main_job(extra: &[String]) -> Result<(), String> {
     cmd.args([
         "run",
         "--release",
+        "-p",
+        "grasp-testbed-cli",
         "--bin",
         "grasp-testbed",
         "--",
@@ -224,7 +226,7 @@ fn run_python_tests() -> Result<(), String> {
 
 fn run_bench(extra: &[String]) -> Result<(), String> {
     let mut cmd = cargo();
-    cmd.args(["run", "--release", "--bin", "grasp-testbed", "--", "bench"]);
+    cmd.args(["run", "--release", "-p", "grasp-testbed-cli", "--bin", "grasp-testbed", "--", "bench"]);
     cmd.args(extra);
     check(cmd, "the benchmarks")
 }

@@ -67,7 +67,7 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
 /// `--rrd`. Templates are built (and cached) before timing.
 fn bench_run(scenario: &Scenario, models: &Path, trials: usize) -> anyhow::Result<()> {
     use grasp_testbed::experiment::run::{RunOptions, run_observed, run_selected};
-    use grasp_testbed::logging::RerunLog;
+    use crate::logging::RerunLog;
     let cache = std::env::temp_dir().join("grasp-testbed-bench-templates");
     let opts = |threads| RunOptions {
         trials_per_object: Some(trials),

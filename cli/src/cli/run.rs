@@ -18,7 +18,7 @@ use grasp_testbed::experiment::sweep::{self, SweepIndex};
 use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
 use grasp_testbed::grasp::hand::FingerSet;
-use grasp_testbed::logging::RerunLog;
+use crate::logging::RerunLog;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
 ///

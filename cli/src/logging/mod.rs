@@ -4,4 +4,4 @@
 
 pub mod rerun_log;
 
-pub use rerun_log::{LogError, RerunLog, entity_paths};
+pub use rerun_log::RerunLog;

@@ -21,14 +21,14 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::Point3;
 
-use crate::experiment::trial::{TrialObserver, TrialRecord};
-use crate::geometry::{Camera, Pose};
-use crate::grasp::trial::TraceStep;
-use crate::render::{Frame, seg};
-use crate::segmentation::Mask;
-use crate::sim::Physics;
-use crate::sim::physics::{Primitive, RobotLink};
-use crate::sim::tactile::{COLS, ROWS};
+use grasp_testbed::experiment::trial::{TrialObserver, TrialRecord};
+use grasp_testbed::geometry::{Camera, Pose};
+use grasp_testbed::grasp::trial::TraceStep;
+use grasp_testbed::render::{Frame, seg};
+use grasp_testbed::segmentation::Mask;
+use grasp_testbed::sim::Physics;
+use grasp_testbed::sim::physics::{Primitive, RobotLink};
+use grasp_testbed::sim::tactile::{COLS, ROWS};
 
 /// A rerun sink could not be opened or written.
 #[derive(Debug, thiserror::Error)]
@@ -558,22 +558,4 @@ impl TrialObserver for TrialLogger {
 
 fn bytemuck_u16(v: &[u16]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
-/// Every entity path in an `.rrd` file (read back with rerun's own decoder).
-pub fn entity_paths(path: &Path) -> Result<std::collections::BTreeSet<String>, LogError> {
-    use rerun::external::re_log_encoding::DecoderApp;
-    let file = std::fs::File::open(path).map_err(|e| LogError(format!("{}: {e}", path.display())))?;
-    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file))
-        .map_err(|e| LogError(format!("{}: not a rerun recording: {e}", path.display())))?;
-    let mut paths = std::collections::BTreeSet::new();
-    for msg in decoder {
-        let msg = msg.map_err(|e| LogError(format!("{}: {e}", path.display())))?;
-        if let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg {
-            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow)
-                .map_err(|e| LogError(format!("{}: bad chunk: {e}", path.display())))?;
-            paths.insert(chunk.entity_path().to_string());
-        }
-    }
-    Ok(paths)
 }

@@ -1,10 +1,16 @@
-//! `grasp-testbed`: command-line glue over the library. Parses, runs, prints the error chain once.
+//! `grasp-testbed`: command-line glue over the library (`cli/`, one file per subcommand) and the
+//! rerun recording of runs (`logging/`, feature `rerun`). Parses, runs, prints the error chain once.
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
 mod cli;
+#[cfg(feature = "rerun")]
+mod logging;
+#[cfg(not(feature = "rerun"))]
+#[path = "logging/disabled.rs"]
+mod logging;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();

@@ -1,0 +1,8 @@
+//! Bakes MuJoCo's library folder into every binary's rpath, so the CLI, tests and
+//! benches run without LD_LIBRARY_PATH.
+fn main() {
+    println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    if let Ok(dir) = std::env::var("MUJOCO_DYNAMIC_LINK_DIR") {
+        println!("cargo::rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+}
