@@ -337,4 +337,3 @@ fn compare_flags_an_injected_regression_and_passes_identical_runs() {
     assert!(err.contains("objects differ"), "{err}");
     assert_eq!(cli().arg("compare").arg(&a).arg(&e).status().unwrap().code(), Some(2));
 }
-

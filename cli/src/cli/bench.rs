@@ -66,8 +66,8 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
 /// Whole runs (estimated perception): trials per minute on 1 and 2 threads, without and with
 /// `--rrd`. Templates are built (and cached) before timing.
 fn bench_run(scenario: &Scenario, models: &Path, trials: usize) -> anyhow::Result<()> {
-    use grasp_testbed::experiment::run::{RunOptions, run_observed, run_selected};
     use crate::logging::RerunLog;
+    use grasp_testbed::experiment::run::{RunOptions, run_observed, run_selected};
     let cache = std::env::temp_dir().join("grasp-testbed-bench-templates");
     let opts = |threads| RunOptions {
         trials_per_object: Some(trials),

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::logging::RerunLog;
 use grasp_testbed::experiment::Scenario;
 use grasp_testbed::experiment::results::{self, Existing, RunError};
 use grasp_testbed::experiment::run::{
@@ -18,7 +19,6 @@ use grasp_testbed::experiment::sweep::{self, SweepIndex};
 use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
 use grasp_testbed::grasp::hand::FingerSet;
-use crate::logging::RerunLog;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
 ///
