@@ -8,10 +8,14 @@
 //!   geometry for grasp planning. It never disturbs a running world.
 //!
 //! Both speak plain data in SI units and know nothing of any engine's types. MuJoCo
-//! ([`crate::sim::mujoco`]) implements them today. The shape suits rapier too: its
-//! multibody links give body poses and Jacobians (`Multibody::body_jacobian`), its joint
-//! motors take position and velocity targets, and its narrow phase's contact pairs give the
-//! normal impulses that become pad forces.
+//! ([`crate::sim::mujoco`]) implements them today. The shape was checked against rapier's
+//! API: a `Multibody`'s links give world poses and per-link Jacobians over its reduced
+//! coordinates (the IK's [`RobotModel::jacobian`]); `MultibodyJoint`'s motors take position
+//! targets with stiffness and damping (the arm servos) and velocity targets (the fingers); the
+//! narrow phase's `ContactPair`s hold manifolds whose points carry their normal impulse
+//! (`ContactData::impulse`, divided by the step: a force) and local positions, which is what
+//! [`Physics::tactile`], [`Physics::pad_object_forces`] and [`Physics::robot_collision`] need;
+//! per-collider friction and per-body mass properties cover [`Physics::set_object_physics`].
 
 use nalgebra::{Point3, SMatrix, Vector3};
 
