@@ -4,7 +4,7 @@
 //!
 //! Entry points: [`raster::rasterize`] renders any posed meshes; [`silhouette`] renders the
 //! estimator's windowed silhouettes; ids are in [`seg`]; files in [`io`]. Rendering a live
-//! simulation is [`crate::sim::SceneRenderer`].
+//! simulation is `sim::SceneRenderer`, beside the engines.
 
 pub mod io;
 pub mod raster;
