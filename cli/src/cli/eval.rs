@@ -148,12 +148,11 @@ pub fn run(args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
 
 fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
     println!("method {:?}, {} camera(s), noise {}, {} views", args.method, cameras, args.noise, args.views);
-    let width = r.objects.keys().map(|n| n.chars().count()).max().unwrap_or(0).max(10);
+    let width = super::name_width(r.objects.keys(), 10);
     println!(
         "{:<width$} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>7}",
         "object", "n", "ADD-S mm", "<10%D", "<15%D", "<20%D", "MSSD<10%", "te mm", "re °", "refused"
     );
-    let width = r.objects.keys().map(|n| n.chars().count()).max().unwrap_or(0).max(10);
     let row = |name: &str, s: &grasp_testbed::experiment::evaluate::ObjectSummary| {
         // No estimate at all is shown as refused, never as a perfect 0.0.
         let adds = match (s.adds_mean_m, s.adds_std_m) {

@@ -97,6 +97,12 @@ pub fn on_interrupt(stop: std::sync::Arc<std::sync::atomic::AtomicBool>, what: &
     });
 }
 
+/// Width of a table's name column: the longest name, at least `min` (YCB's
+/// `021_bleach_cleanser` keeps the columns aligned).
+pub fn name_width<'a>(names: impl Iterator<Item = &'a String>, min: usize) -> usize {
+    names.map(|n| n.chars().count()).max().unwrap_or(0).max(min)
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     let models = cli.models.unwrap_or_else(grasp_testbed::sim::spec::default_models_dir);

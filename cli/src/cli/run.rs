@@ -223,8 +223,7 @@ fn print_table(s: &RunSummary, args: &RunArgs, scenario: &Scenario) {
         "scenario {}, perception {:?}, orientation {:?}, fingers {:?}",
         scenario.name, args.perception, args.orientation, args.fingers
     );
-    // Names as long as YCB's (`021_bleach_cleanser`) keep the columns aligned.
-    let width = s.objects.keys().map(|n| n.chars().count()).max().unwrap_or(0).max(8);
+    let width = super::name_width(s.objects.keys(), 8);
     println!(
         "{:<width$} {:>7} {:>9} {:>17} {:>7} {:>7} {:>10}  failures",
         "object", "trials", "success", "95 % CI", "paper", "DOPE", "ADD-S/D"
