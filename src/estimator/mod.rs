@@ -26,7 +26,7 @@ pub mod views;
 use std::path::Path;
 use std::time::Instant;
 
-pub use model::EstimatorModel;
+pub use model::{Detail, EstimatorModel};
 pub use templates::{TemplateParams, TemplateSet};
 
 use crate::geometry::{Camera, Pose};
@@ -57,6 +57,8 @@ pub struct EstimatorConfig {
     pub refine_hypotheses: usize,
     /// Iterations of the contour refinement (refined).
     pub refine_iterations: usize,
+    /// Iterations of the polish on the exact mesh, for models with a search mesh (refined).
+    pub polish_iterations: usize,
     /// Below this silhouette agreement (mean IoU) an estimate is flagged low-confidence.
     pub min_confidence: f64,
     /// World direction the model's +z is known to point (an object standing as modelled on a
@@ -78,6 +80,7 @@ impl Default for EstimatorConfig {
             top_views: 6,
             refine_hypotheses: 4,
             refine_iterations: 15,
+            polish_iterations: 4,
             min_confidence: 0.8,
             up_prior: None,
         }
@@ -255,9 +258,9 @@ impl Estimator {
         let Some(up) = self.config.up_prior.and_then(|u| nalgebra::Unit::try_new(u, 1e-12)) else { return Some(best) };
         let uprightness = |c: &Candidate| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&up);
         if uprightness(&best) < 0.5 {
-            refined.extend(refine::refined_twins(self, cams, obs, &best));
+            refined.extend(refine::refined_twins(self, Detail::Search, cams, obs, &best));
         }
-        let iou = |c: &Candidate| 1.0 - refine::silhouette_cost(self, cams, obs, &c.world_from_model);
+        let iou = |c: &Candidate| 1.0 - refine::silhouette_cost(self, Detail::Search, cams, obs, &c.world_from_model);
         let best_iou = iou(&best);
         refined
             .into_iter()
@@ -348,13 +351,21 @@ impl Estimator {
                     use rayon::prelude::*;
                     hyps.par_iter()
                         .take(self.config.refine_hypotheses)
-                        .map(|h| refine::refine(self, &cams, &obs, h))
+                        .map(|h| refine::refine(self, Detail::Search, &cams, &obs, h))
                         .collect()
                 };
-                (self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?, t_match)
+                let chosen = self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?;
+                // Polished on the exact mesh where the search used a coarser one; the start
+                // is unscored, since its cost was the coarse mesh's.
+                let best = if self.model.has_search_mesh() {
+                    refine::refine(self, Detail::Exact, &cams, &obs, &Candidate { cost: f64::INFINITY, ..chosen })
+                } else {
+                    chosen
+                };
+                (best, t_match)
             }
         };
-        let confidence = 1.0 - refine::silhouette_cost(self, &cams, &obs, &best.world_from_model);
+        let confidence = 1.0 - refine::silhouette_cost(self, Detail::Exact, &cams, &obs, &best.world_from_model);
         let mut low_confidence: Vec<String> = obs.iter().flat_map(|o| o.flags.iter().cloned()).collect();
         if confidence < self.config.min_confidence {
             low_confidence

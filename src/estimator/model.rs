@@ -11,19 +11,51 @@ use crate::render::silhouette::{OutlineMesh, OutlineScratch, Silhouette};
 
 /// Meshes with more triangles than this are decimated for silhouettes.
 pub const SILHOUETTE_TRIANGLES: usize = 4000;
-/// Vertex-clustering cell for silhouette meshes, as a fraction of the diameter (a 150 mm
-/// object: 1.5 mm, under a pixel of the rig's cameras at 1 m).
-pub const SILHOUETTE_CELL: f64 = 0.01;
+/// Largest surface deviation of the exact silhouette mesh, as a fraction of the diameter:
+/// small enough that silhouettes keep an IoU of 0.999 with the full mesh (tested on scans).
+pub const EXACT_SILHOUETTE_ERROR: f64 = 0.0001;
+/// Largest surface deviation of the search mesh, as a fraction of the diameter (a 150 mm
+/// object: 0.9 mm, a fifth of a pixel of the paper rig's cameras): hypotheses and their
+/// refinement need the pose only to within what the exact polish corrects.
+pub const SEARCH_SILHOUETTE_ERROR: f64 = 0.006;
+/// Faces the search mesh is simplified down to, where its error bound allows.
+pub const SEARCH_SILHOUETTE_FACES: usize = 1000;
+
+/// Which of a model's silhouette meshes to render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Detail {
+    /// The coarse mesh: templates, hypotheses and their refinement.
+    Search,
+    /// The exact mesh: the final polish and the confidence.
+    Exact,
+}
+
+/// A surface simplified for silhouettes, and its contour-edge form.
+#[derive(Clone, Debug)]
+pub struct SilhouetteMesh {
+    /// Triangles to rasterize.
+    pub mesh: RenderMesh,
+    /// The same surface prepared for fast silhouettes.
+    pub outline: OutlineMesh,
+}
+
+impl SilhouetteMesh {
+    fn new(mesh: RenderMesh) -> Self {
+        SilhouetteMesh { outline: OutlineMesh::new(&mesh), mesh }
+    }
+}
 
 /// An object model as the estimator uses it (no MuJoCo, no physics).
 #[derive(Clone, Debug)]
 pub struct EstimatorModel {
     /// Name.
     pub name: String,
-    /// Surface used to render silhouettes.
+    /// Surface used to render silhouettes (the exact one, see [`Detail`]).
     pub mesh: RenderMesh,
     /// The same surface prepared for fast silhouettes (contour edges).
     pub outline: OutlineMesh,
+    /// A coarser surface for the search, for meshes dense enough to need one.
+    pub search: Option<SilhouetteMesh>,
     /// Surface point cloud (reconstruction and metrics).
     pub points: Vec<Point3<f64>>,
     /// Centre of the bounding box: the point templates are rendered around.
@@ -71,18 +103,30 @@ impl EstimatorModel {
             .flat_map(|v| [v.x, v.y, v.z])
             .flat_map(|c| c.to_le_bytes())
             .chain(mesh.triangles.iter().flatten().flat_map(|i| i.to_le_bytes()));
-        // Silhouettes need no more detail than a pixel: dense scans are clustered down (and
-        // rendered without back-face culling, as clustering can fold thin parts).
+        // Silhouettes need no more detail than a fraction of a pixel: dense scans are
+        // simplified, unless that would open a closed surface (which loses the fast
+        // contour-edge silhouettes).
         let diameter = mesh.diameter();
-        let render_mesh = if mesh.triangles.len() > SILHOUETTE_TRIANGLES {
-            RenderMesh::from(&mesh.decimated(SILHOUETTE_CELL * diameter))
-        } else {
-            RenderMesh::from(mesh)
+        let dense = mesh.triangles.len() > SILHOUETTE_TRIANGLES;
+        let closed = mesh.is_closed();
+        let simplified = |fraction: f64, faces: usize| {
+            let simple = RenderMesh::from(&mesh.simplified(fraction * diameter, faces));
+            (simple.closed || !closed).then_some(simple)
         };
+        let render_mesh =
+            dense.then(|| simplified(EXACT_SILHOUETTE_ERROR, 0)).flatten().unwrap_or_else(|| RenderMesh::from(mesh));
+        let search = dense
+            .then(|| simplified(SEARCH_SILHOUETTE_ERROR, SEARCH_SILHOUETTE_FACES))
+            .flatten()
+            .map(SilhouetteMesh::new);
+        // The search mesh is what templates are rendered from: its parameters key the cache.
+        let key = [SEARCH_SILHOUETTE_ERROR.to_le_bytes(), (SEARCH_SILHOUETTE_FACES as u64).to_le_bytes()];
+        let bytes = bytes.chain(search.is_some().then_some(key).into_iter().flatten().flatten());
         EstimatorModel {
             name: name.into(),
             outline: OutlineMesh::new(&render_mesh),
             mesh: render_mesh,
+            search,
             diameter,
             points,
             center,
@@ -99,6 +143,27 @@ thread_local! {
 }
 
 impl EstimatorModel {
+    /// Whether the search uses a coarser mesh than the exact one.
+    pub fn has_search_mesh(&self) -> bool {
+        self.search.is_some()
+    }
+
+    /// The contour-edge mesh of that detail (the exact one when there is no search mesh).
+    pub fn outline(&self, detail: Detail) -> &OutlineMesh {
+        match (detail, &self.search) {
+            (Detail::Search, Some(s)) => &s.outline,
+            _ => &self.outline,
+        }
+    }
+
+    /// The triangle mesh of that detail (the exact one when there is no search mesh).
+    pub fn render_mesh(&self, detail: Detail) -> &RenderMesh {
+        match (detail, &self.search) {
+            (Detail::Search, Some(s)) => &s.mesh,
+            _ => &self.mesh,
+        }
+    }
+
     /// The model's silhouette at `camera_from_model` (coverage only, as
     /// [`crate::render::silhouette::silhouette`] renders it), into `out`.
     pub fn silhouette_into(&self, out: &mut Silhouette, camera: &Camera, camera_from_model: &Pose, pad: i32) {

@@ -21,6 +21,7 @@ use rayon::prelude::*;
 
 use super::location::ray_pose;
 use super::matching::match_templates;
+use super::model::Detail;
 use super::observe::{BoundaryIndex, Observation, boundary_points, bytemuck_bools};
 use super::{Candidate, Estimator};
 use crate::geometry::{Camera, Pose};
@@ -105,16 +106,29 @@ pub fn iou(sil: &Silhouette, obs: &Observation) -> f64 {
 }
 
 /// IoU of the model at `world_from_model` with one camera's observation.
-fn camera_iou(est: &Estimator, cam: &Camera, obs: &Observation, world_from_model: &Pose) -> f64 {
+fn camera_iou(est: &Estimator, detail: Detail, cam: &Camera, obs: &Observation, world_from_model: &Pose) -> f64 {
     SCRATCH.with_borrow_mut(|s| {
-        est.model.outline.render(&mut s.outline, &mut s.sil, cam, &(cam.camera_from_world * world_from_model), 1);
+        est.model.outline(detail).render(
+            &mut s.outline,
+            &mut s.sil,
+            cam,
+            &(cam.camera_from_world * world_from_model),
+            1,
+        );
         iou(&s.sil, obs)
     })
 }
 
-/// 1 − mean IoU over the cameras: the hypothesis cost (0 is a perfect fit).
-pub fn silhouette_cost(est: &Estimator, cams: &[&Camera], obs: &[Observation], world_from_model: &Pose) -> f64 {
-    let total: f64 = cams.iter().zip(obs).map(|(cam, o)| camera_iou(est, cam, o, world_from_model)).sum();
+/// 1 − mean IoU over the cameras: the hypothesis cost (0 is a perfect fit), with the
+/// model's silhouette mesh of that `detail`.
+pub fn silhouette_cost(
+    est: &Estimator,
+    detail: Detail,
+    cams: &[&Camera],
+    obs: &[Observation],
+    world_from_model: &Pose,
+) -> f64 {
+    let total: f64 = cams.iter().zip(obs).map(|(cam, o)| camera_iou(est, detail, cam, o, world_from_model)).sum();
     1.0 - total / cams.len() as f64
 }
 
@@ -137,7 +151,7 @@ fn align_to_observation(est: &Estimator, cam: &Camera, obs: &Observation, world_
     let mut cam_from_model = cam.camera_from_world * world_from_model;
     for _ in 0..1 {
         let (area, rx, ry) = SCRATCH.with_borrow_mut(|s| {
-            est.model.outline.render(&mut s.outline, &mut s.sil, cam, &cam_from_model, 1);
+            est.model.outline(Detail::Search).render(&mut s.outline, &mut s.sil, cam, &cam_from_model, 1);
             area_centroid(&s.sil)
         });
         if area < 1.0 {
@@ -176,14 +190,20 @@ fn flips(est: &Estimator) -> Vec<UnitQuaternion<f64>> {
 
 /// `c` turned half a turn about each principal axis the symmetries do not cover, each refined:
 /// the twins an upright prior weighs against `c`.
-pub fn refined_twins(est: &Estimator, cams: &[&Camera], obs: &[Observation], c: &Candidate) -> Vec<Candidate> {
+pub fn refined_twins(
+    est: &Estimator,
+    detail: Detail,
+    cams: &[&Camera],
+    obs: &[Observation],
+    c: &Candidate,
+) -> Vec<Candidate> {
     flips(est)
         .iter()
         .skip(1)
         .map(|q| {
             // Unscored: refinement keeps only what beats the start's cost.
             let twin = Candidate { world_from_model: turned(est, &c.world_from_model, q), cost: f64::INFINITY, ..*c };
-            refine(est, cams, obs, &twin)
+            refine(est, detail, cams, obs, &twin)
         })
         .collect()
 }
@@ -214,7 +234,7 @@ pub fn hypotheses(est: &Estimator, cams: &[&Camera], obs: &[Observation]) -> Vec
             let cam_from_model = ray_pose(&est.model, cam, &set.params, t, theta3, o.shape.area, o.shape.centroid);
             let world = turned(est, &(cam.world_from_camera() * cam_from_model), &flip);
             let world = align_to_observation(est, cam, o, world);
-            (world, camera_iou(est, cam, o, &world))
+            (world, camera_iou(est, Detail::Search, cam, o, &world))
         })
         .collect();
     let n = cams.len() as f64;
@@ -236,7 +256,7 @@ pub fn hypotheses(est: &Estimator, cams: &[&Camera], obs: &[Observation]) -> Vec
             .iter()
             .zip(obs)
             .enumerate()
-            .map(|(k, (cam, o))| if k == c { first[i].1 } else { camera_iou(est, cam, o, &first[i].0) })
+            .map(|(k, (cam, o))| if k == c { first[i].1 } else { camera_iou(est, Detail::Search, cam, o, &first[i].0) })
             .sum();
         scored.push((1.0 - total / n, template, i));
         if scored.len() >= keep {
@@ -283,6 +303,7 @@ fn seeds(est: &Estimator, cams: &[&Camera], obs: &[Observation]) -> Vec<(usize, 
 /// silhouette is (nearly) empty.
 fn contour_terms(
     est: &Estimator,
+    detail: Detail,
     cam: &Camera,
     obs: &Observation,
     world_from_model: &Pose,
@@ -291,7 +312,8 @@ fn contour_terms(
 ) -> Option<(f64, f64)> {
     SCRATCH.with_borrow_mut(|s| {
         let cam_from_model = cam.camera_from_world * world_from_model;
-        est.model.outline.render(&mut s.outline, &mut s.sil, cam, &cam_from_model, 2);
+        let mesh = est.model.outline(detail);
+        mesh.render(&mut s.outline, &mut s.sil, cam, &cam_from_model, 2);
         if s.sil.inside.is_empty() {
             return None;
         }
@@ -302,7 +324,7 @@ fn contour_terms(
         }
         let (forward, backward) = select_residuals(s, obs);
         let Scratch { outline, sil, boundary, wanted, depth, slot, nearest, ends, ties, .. } = s;
-        est.model.outline.depth_at(outline, sil, wanted, depth);
+        mesh.depth_at(outline, sil, wanted, depth);
         // Rendered boundary pixel i on the model surface, in the camera frame.
         let surface = |i: usize| {
             let z = depth[slot[i] as usize] as f64;
@@ -457,12 +479,18 @@ struct Linearisation {
     cost: f64,
 }
 
-fn linearise(est: &Estimator, cams: &[&Camera], obs: &[Observation], pose: &Pose) -> Option<Linearisation> {
+fn linearise(
+    est: &Estimator,
+    detail: Detail,
+    cams: &[&Camera],
+    obs: &[Observation],
+    pose: &Pose,
+) -> Option<Linearisation> {
     let mut h = Matrix6::zeros();
     let mut g = Vector6::zeros();
     let (mut contour, mut overlap, mut used) = (0.0, 0.0, 0);
     for (cam, o) in cams.iter().zip(obs) {
-        if let Some((c, i)) = contour_terms(est, cam, o, pose, &mut h, &mut g) {
+        if let Some((c, i)) = contour_terms(est, detail, cam, o, pose, &mut h, &mut g) {
             contour += c;
             overlap += i;
             used += 1;
@@ -474,16 +502,21 @@ fn linearise(est: &Estimator, cams: &[&Camera], obs: &[Observation], pose: &Pose
 /// Levenberg–Marquardt on the contour residuals of every camera: a step is kept only if it
 /// lowers the contour cost (else the damping grows). Each trial pose is rendered once, and
 /// those renders also measure its silhouette cost; the pose with the lowest one is returned.
-pub fn refine(est: &Estimator, cams: &[&Camera], obs: &[Observation], start: &Candidate) -> Candidate {
+/// Costs are those of the model's silhouette mesh of that `detail`, as `start`'s must be.
+pub fn refine(est: &Estimator, detail: Detail, cams: &[&Camera], obs: &[Observation], start: &Candidate) -> Candidate {
     let mut best = start.clone();
     let mut pose = start.world_from_model;
-    let Some(mut lin) = linearise(est, cams, obs, &pose) else { return best };
+    let Some(mut lin) = linearise(est, detail, cams, obs, &pose) else { return best };
     if lin.cost < best.cost {
         best = Candidate { world_from_model: pose, cost: lin.cost, ..best };
     }
     let mut lambda: f64 = 1e-2;
     let mut rejected = 0;
-    for _ in 0..est.config.refine_iterations {
+    let iterations = match detail {
+        Detail::Search => est.config.refine_iterations,
+        Detail::Exact => est.config.polish_iterations,
+    };
+    for _ in 0..iterations {
         let mut damped = lin.h;
         for i in 0..6 {
             damped[(i, i)] += lambda * (lin.h[(i, i)] + 1e-9);
@@ -495,7 +528,7 @@ pub fn refine(est: &Estimator, cams: &[&Camera], obs: &[Observation], start: &Ca
         let limit = (0.3 / rot.max(1e-12)).min(0.2 * est.model.diameter / trans.max(1e-12)).min(1.0);
         step *= limit;
         let trial = perturb(est, &pose, &step);
-        match linearise(est, cams, obs, &trial) {
+        match linearise(est, detail, cams, obs, &trial) {
             Some(next) if next.contour < lin.contour && next.cost < lin.cost + 0.05 => {
                 pose = trial;
                 lin = next;

@@ -99,7 +99,7 @@ impl TemplateSet {
             .into_par_iter()
             .filter_map(|view| {
                 let pose = template_pose(model, &view, params.distance);
-                let sil = silhouette(&cam, &model.mesh, &pose, false, 2);
+                let sil = silhouette(&cam, model.render_mesh(super::Detail::Search), &pose, false, 2);
                 let mask = Mask { width: sil.width, height: sil.height, data: sil.inside };
                 let shape: Shape = shape_of(&mask, sil.x0, sil.y0, params.samples)?;
                 Some(Template {

@@ -356,7 +356,10 @@ struct RawMeshObject {
     path: PathBuf,
     #[serde(default = "one")]
     scale: f64,
-    density: f64,
+    #[serde(default)]
+    density: Option<f64>,
+    #[serde(default)]
+    mass: Option<f64>,
     #[serde(default = "default_symmetry")]
     symmetry: String,
     #[serde(default)]
@@ -712,9 +715,19 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
                 format!("{} must be a positive number (1 for metres, 0.001 for millimetres)", m.scale),
             ));
         }
-        if !(m.density.is_finite() && (1.0..=25_000.0).contains(&m.density)) {
-            return Err(err(&key("density"), format!("{} kg/m³ is outside 1..=25000", m.density)));
-        }
+        let density = match (m.density, m.mass) {
+            (Some(d), None) if d.is_finite() && (1.0..=25_000.0).contains(&d) => d,
+            (Some(d), None) => return Err(err(&key("density"), format!("{d} kg/m³ is outside 1..=25000"))),
+            // Replaced by mass / volume when the object is built.
+            (None, Some(kg)) if kg.is_finite() && (1e-4..=100.0).contains(&kg) => 1000.0,
+            (None, Some(kg)) => return Err(err(&key("mass"), format!("{kg} kg is outside 0.0001..=100"))),
+            (Some(_), Some(_)) => {
+                return Err(err(&key("mass"), "give `density` (kg/m³) or `mass` (kg), not both".into()));
+            }
+            (None, None) => {
+                return Err(err(&key("density"), "missing: give `density` (kg/m³) or a measured `mass` (kg)".into()));
+            }
+        };
         let symmetries = match m.symmetry.as_str() {
             "none" => Symmetries::none(),
             "revolution_z" => Symmetries::revolution_z(nalgebra::Point3::origin()),
@@ -729,7 +742,8 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
         objects.push(ObjectSpec {
             name: m.name.clone(),
             source: ObjectSource::File { path: mesh_path, scale: m.scale },
-            density: m.density,
+            density,
+            mass: m.mass,
             symmetries: Some(symmetries),
             collision: m.collision,
             rgba: m.rgba,

@@ -194,6 +194,11 @@ impl TriMesh {
         removed
     }
 
+    /// Closed and outward-facing: no boundary edge and a positive enclosed volume.
+    pub fn is_closed(&self) -> bool {
+        self.boundary_edge_count() == 0 && self.mass_properties().volume > 0.0
+    }
+
     /// Number of edges used by exactly one triangle, counted on positions (UV seams do not count).
     pub fn boundary_edge_count(&self) -> usize {
         use std::collections::HashMap;
@@ -347,37 +352,51 @@ impl TriMesh {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// A coarser copy for silhouettes: vertices within one `cell` (metres) of a grid merge
-    /// into their mean (vertex clustering); collapsed and duplicate triangles go. Textures go.
-    pub fn decimated(&self, cell: f64) -> TriMesh {
-        use std::collections::BTreeMap;
-        let mut clusters: BTreeMap<[i64; 3], u32> = BTreeMap::new();
-        let mut sums: Vec<(Vector3<f64>, f64)> = Vec::new();
+    /// A coarser copy, down to `target_faces` faces (0: as far as the error allows) while its
+    /// surface stays within `max_error` (metres) of this one: quadric edge collapses
+    /// (meshoptimizer's `meshopt_simplify`), which keep a closed surface closed. Vertices are
+    /// first welded by position, so texture seams do not become borders. Textures go.
+    pub fn simplified(&self, max_error: f64, target_faces: usize) -> TriMesh {
+        use std::collections::HashMap;
+        let mut ids: HashMap<[u64; 3], u32> = HashMap::new();
+        let mut welded: Vec<[f32; 3]> = Vec::new();
+        let mut positions: Vec<Point3<f64>> = Vec::new();
         let remap: Vec<u32> = self
             .vertices
             .iter()
-            .map(|v| {
-                let key = [(v.x / cell).floor() as i64, (v.y / cell).floor() as i64, (v.z / cell).floor() as i64];
-                let id = *clusters.entry(key).or_insert_with(|| {
-                    sums.push((Vector3::zeros(), 0.0));
-                    sums.len() as u32 - 1
-                });
-                sums[id as usize].0 += v.coords;
-                sums[id as usize].1 += 1.0;
-                id
+            .map(|p| {
+                *ids.entry([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).or_insert_with(|| {
+                    welded.push([p.x as f32, p.y as f32, p.z as f32]);
+                    positions.push(*p);
+                    positions.len() as u32 - 1
+                })
             })
             .collect();
-        let vertices = sums.iter().map(|(s, n)| Point3::from(s / *n)).collect();
-        let mut seen = std::collections::BTreeSet::new();
-        let triangles = self
-            .triangles
-            .iter()
-            .map(|t| [remap[t[0] as usize], remap[t[1] as usize], remap[t[2] as usize]])
-            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-            .filter(|t| {
-                let mut k = *t;
-                k.sort_unstable();
-                seen.insert(k)
+        let indices: Vec<u32> = self.triangles.iter().flat_map(|t| t.map(|i| remap[i as usize])).collect();
+        let bytes: Vec<u8> = welded.iter().flatten().flat_map(|c| c.to_ne_bytes()).collect();
+        let Ok(adapter) = meshopt::VertexDataAdapter::new(&bytes, 12, 0) else {
+            return TriMesh::new(positions, self.triangles.iter().map(|t| t.map(|i| remap[i as usize])).collect());
+        };
+        let kept = meshopt::simplify(
+            &indices,
+            &adapter,
+            3 * target_faces,
+            max_error as f32,
+            meshopt::SimplifyOptions::ErrorAbsolute,
+            None,
+        );
+        // Compact: keep only the vertices the simplified faces use, in first-use order.
+        let mut new_id: HashMap<u32, u32> = HashMap::new();
+        let mut vertices = Vec::new();
+        let triangles = kept
+            .chunks_exact(3)
+            .map(|t| {
+                [0, 1, 2].map(|k| {
+                    *new_id.entry(t[k]).or_insert_with(|| {
+                        vertices.push(positions[t[k] as usize]);
+                        vertices.len() as u32 - 1
+                    })
+                })
             })
             .collect();
         TriMesh::new(vertices, triangles)

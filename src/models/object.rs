@@ -43,8 +43,10 @@ pub struct ObjectSpec {
     pub name: String,
     /// Shape source.
     pub source: ObjectSource,
-    /// Density, kg/m³.
+    /// Density, kg/m³ (ignored when `mass` is given).
     pub density: f64,
+    /// Measured mass, kg: the density becomes mass / volume (uniform, like `density`).
+    pub mass: Option<f64>,
     /// Symmetries; `None` means the source's default (declared for paper objects, none for files).
     pub symmetries: Option<Symmetries>,
     /// Collision representation; `None` picks by shape.
@@ -60,9 +62,24 @@ impl ObjectSpec {
             name: object.name().to_string(),
             source: ObjectSource::Paper(object),
             density: object.density(),
+            mass: None,
             symmetries: None,
             collision: None,
             rgba: default_rgba(object),
+        }
+    }
+
+    /// The spec of a mesh file (`scale` to metres: 1, or 0.001 for millimetres) with no
+    /// declared symmetry, collision chosen by shape and a neutral grey.
+    pub fn file(name: &str, path: &std::path::Path, scale: f64, density: f64) -> Self {
+        ObjectSpec {
+            name: name.into(),
+            source: ObjectSource::File { path: path.into(), scale },
+            density,
+            mass: None,
+            symmetries: None,
+            collision: None,
+            rgba: [0.5, 0.5, 0.5, 1.0],
         }
     }
 }
@@ -161,9 +178,10 @@ impl ObjectModel {
             let hp = hull.mass_properties();
             (hp.volume, hp.center, hp.inertia)
         };
-        let mass = spec.density * volume;
+        let density = spec.mass.map_or(spec.density, |m| m / volume);
+        let mass = density * volume;
         if !(mass.is_finite() && mass > 0.0) {
-            return Err(invalid(format!("mass {mass} kg from density {} kg/m³ is not positive", spec.density)));
+            return Err(invalid(format!("mass {mass} kg from density {density} kg/m³ is not positive")));
         }
         let mode = spec.collision.unwrap_or(if concave { CollisionMode::Decompose } else { CollisionMode::Hull });
         let collision = match mode {
@@ -185,7 +203,7 @@ impl ObjectModel {
             points,
             mass,
             center_of_mass: center,
-            inertia: inertia * spec.density,
+            inertia: inertia * density,
             symmetries: spec.symmetries.clone().unwrap_or(default_symmetry),
             rgba: spec.rgba,
             repairs,

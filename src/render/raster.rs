@@ -41,7 +41,7 @@ impl From<&TriMesh> for RenderMesh {
             triangles: m.triangles.clone(),
             uvs: m.uvs.clone(),
             texture: m.texture.clone(),
-            closed: m.boundary_edge_count() == 0 && m.mass_properties().volume > 0.0,
+            closed: m.is_closed(),
         }
     }
 }

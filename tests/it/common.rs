@@ -5,7 +5,7 @@ use std::sync::{Arc, OnceLock};
 
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::models::ObjectModel;
-use grasp_testbed::models::object::{ObjectSource, ObjectSpec};
+use grasp_testbed::models::object::ObjectSpec;
 use grasp_testbed::sim::Scene;
 
 /// The repository root.
@@ -50,14 +50,7 @@ pub fn scene_with(scenario: &Scenario, objects: Vec<ObjectModel>) -> Scene {
 
 /// An object from a mesh file.
 pub fn mesh_object(name: &str, path: &Path, scale: f64, density: f64) -> ObjectSpec {
-    ObjectSpec {
-        name: name.into(),
-        source: ObjectSource::File { path: path.into(), scale },
-        density,
-        symmetries: None,
-        collision: None,
-        rgba: [0.5, 0.5, 0.5, 1.0],
-    }
+    ObjectSpec::file(name, path, scale, density)
 }
 
 /// The `grasp-testbed` binary of this build (the workspace's `cli` package, built beside the

@@ -7,7 +7,7 @@ use grasp_testbed::estimator::matching::{circular_correlation, match_templates};
 use grasp_testbed::estimator::shape::shape_of;
 use grasp_testbed::estimator::templates::template_pose;
 use grasp_testbed::estimator::{
-    CameraView, EstimateError, Estimator, EstimatorConfig, EstimatorModel, Method, TemplateSet,
+    CameraView, Detail, EstimateError, Estimator, EstimatorConfig, EstimatorModel, Method, TemplateSet,
 };
 use grasp_testbed::experiment::evaluate::{EstimatorPool, evaluate, scene_objects, summarize, synthetic_samples};
 use grasp_testbed::experiment::scenario::paper_rig;
@@ -266,6 +266,88 @@ fn ycb_mug_scan_estimated_from_two_views() {
     assert!(adds < 0.1 * m.diameter, "ADD-S {adds} m, diameter {}", m.diameter);
     assert!(e.confidence > 0.9, "confidence {}", e.confidence);
     let _ = Point3::<f64>::origin();
+}
+
+/// IoU of two silhouettes in image coordinates.
+fn silhouette_iou(
+    a: &grasp_testbed::render::silhouette::Silhouette,
+    b: &grasp_testbed::render::silhouette::Silhouette,
+) -> f64 {
+    let (x0, y0) = (a.x0.min(b.x0), a.y0.min(b.y0));
+    let (x1, y1) =
+        ((a.x0 + a.width as i32).max(b.x0 + b.width as i32), (a.y0 + a.height as i32).max(b.y0 + b.height as i32));
+    let (mut both, mut either) = (0usize, 0usize);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (p, q) = (a.contains(x, y), b.contains(x, y));
+            both += (p && q) as usize;
+            either += (p || q) as usize;
+        }
+    }
+    both as f64 / either.max(1) as f64
+}
+
+#[test]
+fn simplified_scan_silhouettes_match_the_full_mesh() {
+    use grasp_testbed::render::RenderMesh;
+    use rand::{Rng, SeedableRng};
+    let Some(dir) = shared_objects() else { return };
+    let cams: Vec<Camera> = paper_rig().iter().map(|c| c.camera()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
+    let mut folders: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    folders.sort();
+    for folder in folders.iter().filter(|p| p.join("textured.obj").is_file()) {
+        let name = folder.file_name().unwrap().to_string_lossy().into_owned();
+        let (mesh, _) = TriMesh::load(&folder.join("textured.obj"), 1.0).unwrap();
+        let m = EstimatorModel::from_mesh("scan", &mesh, mesh.sample_surface(500, 1), Symmetries::none());
+        let full = RenderMesh::from(&mesh);
+        let search = m.render_mesh(Detail::Search);
+        assert!(full.closed && m.mesh.closed && search.closed, "{name}: simplification keeps the scan closed");
+        assert!(m.mesh.triangles.len() <= mesh.triangles.len());
+        assert!(
+            search.triangles.len() * 8 < mesh.triangles.len(),
+            "{name}: search mesh of {} faces",
+            search.triangles.len()
+        );
+        // (worst, sum) of the IoU with the full mesh: exact mesh, search mesh.
+        let (mut exact, mut coarse, mut n) = ((1.0f64, 0.0), (1.0f64, 0.0), 0);
+        for _ in 0..10 {
+            let t = Translation3::new(
+                rng.random_range(-0.15..0.1),
+                rng.random_range(-0.15..0.15),
+                rng.random_range(0.03..0.2),
+            );
+            let q = UnitQuaternion::from_euler_angles(
+                rng.random_range(-3.1..3.1),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.1..3.1),
+            );
+            let world = Pose::from_parts(t, q);
+            for cam in &cams {
+                let pose = cam.camera_from_world * world;
+                let truth = silhouette(cam, &full, &pose, false, 0);
+                let e = silhouette_iou(&truth, &m.silhouette(cam, &pose, 0));
+                let c = silhouette_iou(&truth, &silhouette(cam, search, &pose, false, 0));
+                exact = (exact.0.min(e), exact.1 + e);
+                coarse = (coarse.0.min(c), coarse.1 + c);
+                n += 1;
+            }
+        }
+        let n = n as f64;
+        println!(
+            "{name}: {} faces; exact {} faces, IoU mean {:.5} worst {:.5}; search {} faces, IoU mean {:.5} worst {:.5}",
+            mesh.triangles.len(),
+            m.mesh.triangles.len(),
+            exact.1 / n,
+            exact.0,
+            search.triangles.len(),
+            coarse.1 / n,
+            coarse.0
+        );
+        assert!(exact.0 >= 0.999, "{name}: worst silhouette IoU of the exact mesh {}", exact.0);
+        // The search mesh only has to lead the polish into the right basin.
+        assert!(coarse.1 / n >= 0.97, "{name}: mean silhouette IoU of the search mesh {}", coarse.1 / n);
+    }
 }
 
 #[test]

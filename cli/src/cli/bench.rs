@@ -11,6 +11,7 @@ use grasp_testbed::experiment::run::on_threads;
 use grasp_testbed::experiment::trial::PerceptionMode;
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::geometry::Pose;
+use grasp_testbed::models::object::ObjectSpec;
 use grasp_testbed::sim::{Physics, Scene, Sim};
 
 /// Benchmarks. Figures depend on the machine; compare ratios within one run.
@@ -30,6 +31,10 @@ pub struct BenchArgs {
     /// Trials per object for `run` (the paper scenario's 5 objects: 50 trials by default).
     #[arg(long, default_value_t = 10, value_parser = super::count_in(1, super::MAX_TRIALS))]
     pub trials: usize,
+    /// Folder of scanned meshes (`NAME/textured.obj`, metres) that `estimate` adds to the
+    /// scenario's objects (default: `../shared/objects` beside the checkout, when present).
+    #[arg(long)]
+    pub scans: Option<PathBuf>,
 }
 
 /// A benchmark.
@@ -57,7 +62,7 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
         match kind {
             BenchKind::Sim => bench_sim(&scenario, models, args.seconds)?,
             BenchKind::Render => bench_render(&scenario, models)?,
-            BenchKind::Estimate => bench_estimate(&scenario, models)?,
+            BenchKind::Estimate => bench_estimate(&scenario, models, args.scans.as_deref())?,
             BenchKind::Run => bench_run(&scenario, models, args.trials)?,
         }
     }
@@ -227,19 +232,55 @@ fn bench_render(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
-    use grasp_testbed::estimator::{CameraView, Estimator, EstimatorConfig, EstimatorModel, Method};
+/// Scanned meshes to bench beside the scenario's objects: every `NAME/textured.obj` under
+/// `dir`, or under `../shared/objects` beside the checkout when no folder is given.
+fn scan_specs(dir: Option<&Path>, models: &Path) -> anyhow::Result<Vec<ObjectSpec>> {
+    let default = models.parent().and_then(Path::parent).map(|p| p.join("shared").join("objects"));
+    let dir = match (dir, default) {
+        (Some(d), _) => d.to_path_buf(),
+        (None, Some(d)) if d.is_dir() => d,
+        (None, d) => {
+            let shown = d.map_or_else(|| "../shared/objects".into(), |d| d.display().to_string());
+            println!("bench estimate: no scans ({shown} is absent; pass --scans DIR)");
+            return Ok(Vec::new());
+        }
+    };
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| anyhow::anyhow!("--scans {}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("textured.obj").is_file())
+        .collect();
+    entries.sort();
+    if entries.is_empty() {
+        anyhow::bail!("--scans {}: no NAME/textured.obj inside", dir.display());
+    }
+    // Density only sets masses, which the estimator never sees.
+    Ok(entries
+        .iter()
+        .map(|p| {
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            ObjectSpec::file(&name, &p.join("textured.obj"), 1.0, 500.0)
+        })
+        .collect())
+}
+
+fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> anyhow::Result<()> {
+    use grasp_testbed::estimator::{CameraView, Detail, Estimator, EstimatorConfig, EstimatorModel, Method};
     use grasp_testbed::experiment::evaluate::synthetic_samples;
     use grasp_testbed::segmentation::NoiseModel;
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let scene = Arc::new(setup::build_scene(scenario, setup::build_objects(scenario)?, models)?);
+    let mut scenario = scenario.clone();
+    scenario.objects.extend(scan_specs(scans, models)?);
+    let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
     let samples = synthetic_samples(&scene, 10, 7, &NoiseModel::perfect())?;
     println!(
         "bench estimate: 1024×736 masks, 200 templates, median over 10 free poses per object (template build: median of 3, no cache)"
     );
     println!(
-        "{:<8} {:>12} {:>14} {:>14} {:>16} {:>16}",
+        "{:<20} {:>7} {:>12} {:>12} {:>14} {:>14} {:>16} {:>16}",
         "object",
+        "faces",
+        "exact/search",
         "build 1 core",
         "paper 1 cam 1c",
         format!("paper 1 cam {cpus}c"),
@@ -273,8 +314,20 @@ fn bench_estimate(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
             }
         }
         println!(
-            "{:<8} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms",
-            obj.name, row[0], row[1], row[2], row[3], row[4]
+            "{:<20} {:>7} {:>12} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms",
+            obj.name,
+            obj.mesh.triangles.len(),
+            format!(
+                "{}/{}{}",
+                model.mesh.triangles.len(),
+                model.render_mesh(Detail::Search).triangles.len(),
+                if model.mesh.closed { "" } else { " open" }
+            ),
+            row[0],
+            row[1],
+            row[2],
+            row[3],
+            row[4]
         );
     }
     Ok(())
