@@ -14,10 +14,14 @@ use super::placement::free_pose;
 use crate::bop::{self, ResultRow};
 use crate::estimator::{CameraView, Estimate, Estimator, EstimatorConfig, EstimatorModel};
 use crate::geometry::{Camera, Pose, TriMesh};
+use crate::metrics::pose_error::{BOP_VSD_DELTA_M, BOP_VSD_TAUS, DepthWindow, vsd};
 use crate::metrics::pose_error::{NearestNeighbours, add, adds, mspd, mssd, rotation_error, translation_error};
-use crate::metrics::summary::{BOP_MSPD_THRESHOLDS, BOP_MSSD_THRESHOLDS, Stats, average_recall, success_rate};
+use crate::metrics::summary::{
+    BOP_MSPD_THRESHOLDS, BOP_MSSD_THRESHOLDS, BOP_VSD_THRESHOLDS, Stats, average_recall, success_rate,
+};
 use crate::models::{ObjectModel, Symmetries};
 use crate::render::Outputs;
+use crate::render::silhouette::{Silhouette, silhouette};
 use crate::segmentation::{FrameInput, GroundTruthSegmenter, Mask, NoiseModel, Segmenter};
 use crate::sim::{Physics, Scene, Sim};
 
@@ -55,6 +59,47 @@ pub struct Sample {
     pub cameras: Vec<Camera>,
     /// The object's mask per camera.
     pub masks: Vec<Mask>,
+    /// Camera 1's depth around the object, for VSD (`None`: the dataset has no depth).
+    pub depth: Option<TestDepth>,
+}
+
+/// A window of a test image's depth (metres; 0: no depth) around one object: the
+/// object's mask box grown by its own size on each side, which holds any estimate that VSD
+/// does not already score as a total miss.
+#[derive(Clone, Debug)]
+pub struct TestDepth {
+    /// Left column, image pixels.
+    pub x0: i32,
+    /// Top row, image pixels.
+    pub y0: i32,
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Depths, row-major.
+    pub depth: Vec<f32>,
+}
+
+impl TestDepth {
+    /// The window of `full` (a `width × height` depth image, metres) around `mask`'s box;
+    /// the whole image when the mask is empty.
+    pub fn around(full: &[f32], width: usize, height: usize, mask: &Mask) -> TestDepth {
+        let (x0, y0, x1, y1) = match mask.bbox() {
+            Some((x0, y0, x1, y1)) => {
+                let (gx, gy) = (x1 - x0 + 1, y1 - y0 + 1);
+                (x0.saturating_sub(gx), y0.saturating_sub(gy), (x1 + gx).min(width - 1), (y1 + gy).min(height - 1))
+            }
+            None => (0, 0, width - 1, height - 1),
+        };
+        let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+        let depth = (y0..=y1).flat_map(|y| full[y * width + x0..y * width + x0 + w].iter().copied()).collect();
+        TestDepth { x0: x0 as i32, y0: y0 as i32, width: w, height: h, depth }
+    }
+
+    /// As a metrics window.
+    pub fn window(&self) -> DepthWindow<'_> {
+        DepthWindow { x0: self.x0, y0: self.y0, width: self.width, height: self.height, depth: &self.depth }
+    }
 }
 
 /// Errors of one estimate against its ground truth (metres, radians, pixels).
@@ -74,6 +119,9 @@ pub struct SampleResult {
     pub mssd_m: Option<f64>,
     /// Symmetry-aware MSPD in camera 1, pixels.
     pub mspd_px: Option<f64>,
+    /// VSD in camera 1 at each of BOP's τ ([`BOP_VSD_TAUS`]), δ = 15 mm (`None`: refused, or
+    /// the dataset has no depth).
+    pub vsd: Option<Vec<f64>>,
     /// Camera 1's image width, pixels (MSPD's thresholds scale with it).
     pub width: u32,
     /// Translation error, metres.
@@ -129,10 +177,10 @@ pub struct ObjectSummary {
     pub success_20: f64,
     /// MSSD < 10 % D.
     pub mssd_success_10: f64,
-    /// BOP's average recall of MSSD over thresholds 5–50 % D (refused images fail).
-    pub ar_mssd: f64,
-    /// BOP's average recall of MSPD over thresholds 5–50 px × width / 640.
-    pub ar_mspd: f64,
+    /// BOP's average recalls: MSSD over thresholds 5–50 % D, MSPD over 5–50 px × width / 640,
+    /// VSD over τ and θ of 0.05–0.5 (refused images fail).
+    #[serde(flatten)]
+    pub recall: AverageRecalls,
     /// Median translation error, metres (`None`: no estimate).
     pub median_te_m: Option<f64>,
     /// Median rotation error, degrees (`None`: no estimate).
@@ -148,6 +196,8 @@ pub struct Report {
     pub objects: BTreeMap<String, ObjectSummary>,
     /// Mean over objects of each field.
     pub mean: ObjectSummary,
+    /// BOP's average recalls over all targets of the dataset, as `eval_bop19_pose.py` scores it.
+    pub dataset: AverageRecalls,
     /// Mean wall time per image, seconds.
     pub time_per_image_s: f64,
 }
@@ -187,6 +237,7 @@ fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError
         add_m: None,
         mssd_m: None,
         mspd_px: None,
+        vsd: None,
         width: s.cameras[0].width,
         te_m: None,
         re_rad: None,
@@ -205,6 +256,7 @@ fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError
                 add_m: Some(add(pts, e, g)),
                 mssd_m: Some(mssd(pts, e, g, &obj.symmetry_transforms)),
                 mspd_px: Some(mspd(pts, e, g, &obj.symmetry_transforms, &s.cameras[0].k)),
+                vsd: s.depth.as_ref().map(|d| sample_vsd(d, obj, &s.cameras[0], e, g)),
                 te_m: Some(translation_error(e, g)),
                 re_rad: Some(rotation_error(e, g)),
                 score: est.confidence,
@@ -213,6 +265,65 @@ fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError
             }
         }
     }
+}
+
+/// A rendered silhouette's depth as a metrics window (no pixels for an empty render).
+fn depth_window(s: &Silhouette) -> DepthWindow<'_> {
+    let depth = s.depth.as_deref().unwrap_or(&[]);
+    let (width, height) = if depth.is_empty() { (0, 0) } else { (s.width, s.height) };
+    DepthWindow { x0: s.x0, y0: s.y0, width, height, depth }
+}
+
+/// VSD of one estimate: the model's depth at both poses from the project's rasterizer
+/// (nearest front surface), against the test depth.
+fn sample_vsd(depth: &TestDepth, obj: &EvalObject, camera: &Camera, est: &Pose, gt: &Pose) -> Vec<f64> {
+    let render = |pose: &Pose| silhouette(camera, &obj.model.mesh, pose, true, 0);
+    let (e, g) = (render(est), render(gt));
+    vsd(
+        &depth.window(),
+        &depth_window(&e),
+        &depth_window(&g),
+        &camera.k,
+        BOP_VSD_DELTA_M,
+        &BOP_VSD_TAUS,
+        obj.model.diameter,
+    )
+}
+
+/// Average recall of VSD over BOP's τ and correctness thresholds θ (both 0.05…0.5): the
+/// mean over (τ, θ) of the share of results with e_VSD(τ) < θ; a result without VSD fails.
+pub fn ar_vsd(results: &[&SampleResult]) -> f64 {
+    let mut total = 0.0;
+    for t in 0..BOP_VSD_TAUS.len() {
+        let errors: Vec<f64> = results.iter().map(|r| r.vsd.as_ref().map_or(f64::INFINITY, |v| v[t])).collect();
+        total += average_recall(&errors, &BOP_VSD_THRESHOLDS);
+    }
+    total / BOP_VSD_TAUS.len() as f64
+}
+
+/// BOP's three average recalls and their mean over some results.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct AverageRecalls {
+    /// AR_VSD (`None` when some result lacks test depth).
+    pub ar_vsd: Option<f64>,
+    /// AR_MSSD.
+    pub ar_mssd: f64,
+    /// AR_MSPD.
+    pub ar_mspd: f64,
+    /// AR = mean(AR_VSD, AR_MSSD, AR_MSPD), BOP 2019's score (`None` without AR_VSD).
+    pub ar: Option<f64>,
+}
+
+/// The average recalls of `results`, with `diameter` the diameter of each result's object.
+fn average_recalls(results: &[&SampleResult], diameter: impl Fn(&SampleResult) -> f64) -> AverageRecalls {
+    let infinite = |e: Option<f64>| e.unwrap_or(f64::INFINITY);
+    let mssd: Vec<f64> = results.iter().map(|r| infinite(r.mssd_m) / diameter(r)).collect();
+    let mspd: Vec<f64> = results.iter().map(|r| infinite(r.mspd_px) / (r.width as f64 / 640.0)).collect();
+    let (ar_mssd, ar_mspd) = (average_recall(&mssd, &BOP_MSSD_THRESHOLDS), average_recall(&mspd, &BOP_MSPD_THRESHOLDS));
+    // A refused estimate has no VSD but still counts (as a failure); missing depth does not.
+    let has_depth = results.iter().all(|r| r.vsd.is_some() || r.estimate.is_none());
+    let ar_vsd = (has_depth && !results.is_empty()).then(|| ar_vsd(results));
+    AverageRecalls { ar_vsd, ar_mssd, ar_mspd, ar: ar_vsd.map(|v| (v + ar_mssd + ar_mspd) / 3.0) }
 }
 
 /// Builds the report from per-image results.
@@ -227,10 +338,6 @@ pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) 
         // A refused image counts as a failure: its error is +∞.
         let errs = |f: fn(&SampleResult) -> Option<f64>| -> Vec<f64> {
             rs.iter().map(|r| f(r).unwrap_or(f64::INFINITY)).collect()
-        };
-        // Errors in the thresholds' units: over the diameter, or in 640-px-wide pixels.
-        let relative = |e: &[f64], unit: &dyn Fn(&SampleResult) -> f64| -> Vec<f64> {
-            e.iter().zip(&rs).map(|(e, r)| e / unit(r)).collect()
         };
         let adds_all = errs(|r| r.adds_m);
         let adds_ok: Vec<f64> = rs.iter().filter_map(|r| r.adds_m).collect();
@@ -248,11 +355,7 @@ pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) 
                 success_15: success_rate(&adds_all, 0.15 * d),
                 success_20: success_rate(&adds_all, 0.20 * d),
                 mssd_success_10: success_rate(&errs(|r| r.mssd_m), 0.10 * d),
-                ar_mssd: average_recall(&relative(&errs(|r| r.mssd_m), &|_| d), &BOP_MSSD_THRESHOLDS),
-                ar_mspd: average_recall(
-                    &relative(&errs(|r| r.mspd_px), &|r| r.width as f64 / 640.0),
-                    &BOP_MSPD_THRESHOLDS,
-                ),
+                recall: average_recalls(&rs, |_| d),
                 median_te_m: median(&te),
                 median_re_deg: median(&re),
                 refused: rs.iter().filter(|r| r.error.is_some()).count(),
@@ -274,14 +377,21 @@ pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) 
         success_15: mean_of(|s| s.success_15),
         success_20: mean_of(|s| s.success_20),
         mssd_success_10: mean_of(|s| s.mssd_success_10),
-        ar_mssd: mean_of(|s| s.ar_mssd),
-        ar_mspd: mean_of(|s| s.ar_mspd),
+        recall: AverageRecalls {
+            ar_vsd: mean_some(|s| s.recall.ar_vsd),
+            ar_mssd: mean_of(|s| s.recall.ar_mssd),
+            ar_mspd: mean_of(|s| s.recall.ar_mspd),
+            ar: mean_some(|s| s.recall.ar),
+        },
         median_te_m: mean_some(|s| s.median_te_m),
         median_re_deg: mean_some(|s| s.median_re_deg),
         refused: per.values().map(|s| s.refused).sum(),
     };
     let time = results.iter().map(|r| r.time_s).sum::<f64>() / results.len().max(1) as f64;
-    Report { objects: per, mean, time_per_image_s: time }
+    // BOP's dataset score pools every target (objects weigh by their target count).
+    let known: Vec<&SampleResult> = results.iter().filter(|r| objects.contains_key(&r.obj_id)).collect();
+    let dataset = average_recalls(&known, |r| objects[&r.obj_id].model.diameter);
+    Report { objects: per, mean, dataset, time_per_image_s: time }
 }
 
 /// Estimators shared by all worker threads, one per (object, camera-1 intrinsics).
@@ -342,12 +452,16 @@ pub fn synthetic_samples(
                 sim.set_object_pose(object, &pose);
                 sim.forward();
                 let mut masks = Vec::new();
+                let mut depth = None;
                 for (c, cam) in cameras.iter().enumerate() {
                     let frame = renderer.render_with(sim, cam, Outputs::default());
                     let mask = segmenter
                         .segment(&FrameInput::from_frame(&frame, c), object + 1, &mut rng)
                         .and_then(|mut found| found.swap_remove(object))
                         .map_or_else(|_| Mask::empty(frame.width, frame.height), |d| d.mask);
+                    if c == 0 {
+                        depth = Some(TestDepth::around(&frame.depth, frame.width, frame.height, &mask));
+                    }
                     masks.push(mask);
                 }
                 Ok(Sample {
@@ -357,6 +471,7 @@ pub fn synthetic_samples(
                     gt_cam1_from_model: cameras[0].camera_from_world * pose,
                     cameras,
                     masks,
+                    depth,
                 })
             },
         )
@@ -550,6 +665,7 @@ pub fn load_bop(
                 }
                 let mut cams = Vec::new();
                 let mut masks = Vec::new();
+                let mut depth = None;
                 for (k, (camfile, _)) in scenes.iter().enumerate() {
                     let sc = camfile.get(im_id).ok_or_else(|| {
                         EvalError::Dataset(format!("scene {}: no camera for image {im_id}", group[k]))
@@ -591,6 +707,14 @@ pub fn load_bop(
                     let labels: Vec<u16> = data.iter().map(|&m| m as u16).collect();
                     let mut rng = image_rng(seed, *im_id * 1000 + gt_id as u32 + 1_000_000 * k as u32);
                     masks.push(segmenter.mask_of(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)));
+                    if k == 0 {
+                        let depth_path =
+                            split_dir.join(format!("{:06}", group[0])).join("depth").join(format!("{im_id:06}.png"));
+                        depth = depth_path
+                            .is_file()
+                            .then(|| read_test_depth(&depth_path, sc.depth_scale, (w, h), &masks[0]))
+                            .transpose()?;
+                    }
                 }
                 samples.push(Sample {
                     scene_id: group[0],
@@ -599,6 +723,7 @@ pub fn load_bop(
                     gt_cam1_from_model: gt.pose(),
                     cameras: cams,
                     masks,
+                    depth,
                 });
             }
         }
@@ -613,6 +738,22 @@ pub fn load_bop(
         return Err(EvalError::Dataset(format!("{}: nothing to evaluate: {why}", split_dir.display())));
     }
     Ok((samples, objects))
+}
+
+/// A BOP depth PNG (values × `depth_scale` = millimetres) as metres, in the window around
+/// `mask`; the image must have the mask's size.
+fn read_test_depth(path: &Path, depth_scale: f64, size: (usize, usize), mask: &Mask) -> Result<TestDepth, EvalError> {
+    let (raw, w, h) = crate::render::io::read_depth_raw(path)?;
+    if (w, h) != size {
+        return Err(EvalError::Dataset(format!(
+            "{}: the depth image is {w}×{h} but the masks are {}×{}; they must have the image's size",
+            path.display(),
+            size.0,
+            size.1
+        )));
+    }
+    let metres: Vec<f32> = raw.iter().map(|&v| (v as f64 * depth_scale / 1000.0) as f32).collect();
+    Ok(TestDepth::around(&metres, w, h, mask))
 }
 
 /// Every `len / n`-th point (deterministic).

@@ -5,7 +5,8 @@
 //! except MSPD in pixels.
 //!
 //! - [`pose_error`]: [`add`] (ADD), [`adds`] (ADD-S over a [`NearestNeighbours`] tree built once
-//!   per model; [`adds_brute`] is the O(n²) reference), [`mssd`], [`mspd`],
+//!   per model; [`adds_brute`] is the O(n²) reference), [`mssd`], [`mspd`], [`vsd`] (on
+//!   [`DepthWindow`]s),
 //!   [`translation_error`] and [`rotation_error`].
 //! - [`summary`]: [`Stats`] (n, mean, population std, median), [`success_rate`] at a
 //!   threshold, and [`wilson_interval`] for that rate.
@@ -19,5 +20,8 @@ pub mod summary;
 pub mod tolerance;
 
 pub use logistic::{LogisticFit, fit_logistic};
-pub use pose_error::{NearestNeighbours, add, adds, adds_brute, mspd, mssd, rotation_error, translation_error};
+pub use pose_error::{
+    BOP_VSD_DELTA_M, BOP_VSD_TAUS, DepthWindow, NearestNeighbours, add, adds, adds_brute, mspd, mssd, rotation_error,
+    translation_error, vsd,
+};
 pub use summary::{Stats, Z_95, success_rate, wilson_interval};

@@ -140,6 +140,104 @@ fn min_over_symmetries(symmetry_transforms: &[Pose], err: impl Fn(&Pose) -> f64 
     symmetry_transforms.par_iter().map(&err).reduce(|| f64::INFINITY, f64::min)
 }
 
+/// BOP's VSD misalignment tolerances τ, fractions of the diameter: 0.05, 0.10, …, 0.50.
+pub const BOP_VSD_TAUS: [f64; 10] = [0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50];
+/// BOP's VSD visibility tolerance δ for every dataset but ITODD: 15 mm, in metres.
+pub const BOP_VSD_DELTA_M: f64 = 0.015;
+
+/// A window of a depth image: z along the optical axis in metres, row-major, at image pixels
+/// `x0..x0 + width`, `y0..y0 + height`. Zero (or any value that is not positive and finite)
+/// means no depth, and so does every pixel outside the window, as in BOP's depth images.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthWindow<'a> {
+    /// Left column, image pixels.
+    pub x0: i32,
+    /// Top row, image pixels.
+    pub y0: i32,
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Depths, `width × height`.
+    pub depth: &'a [f32],
+}
+
+impl DepthWindow<'_> {
+    /// Depth at image pixel (x, y), metres; 0 where there is none.
+    pub fn at(&self, x: i32, y: i32) -> f64 {
+        let (cx, cy) = (x - self.x0, y - self.y0);
+        if cx < 0 || cy < 0 || cx as usize >= self.width || cy as usize >= self.height {
+            return 0.0;
+        }
+        let d = self.depth[cy as usize * self.width + cx as usize] as f64;
+        if d.is_finite() && d > 0.0 { d } else { 0.0 }
+    }
+}
+
+/// Visible Surface Discrepancy with the step cost (VSD; Hodaň et al., "On evaluation of 6D
+/// object pose estimation", ECCV Workshops 2016; BOP `vsd`, visibility as BOP 2019).
+///
+/// `test` is the test image's depth, `est` and `gt` the model's depth rendered at the
+/// estimated and ground-truth poses, all in the camera of intrinsics `k`. Depths become
+/// distances from the optical centre (BOP's `depth_im_to_dist_im`); a model pixel is visible
+/// where it is at most `delta` (metres) behind the test surface or the test has no depth, and
+/// an estimate pixel is also visible wherever the ground truth is. Returns, per τ in `taus`
+/// (fractions of `diameter`), the share of the visible union whose distances differ by τ·D or
+/// more, or that only one pose covers; 1 when neither covers a pixel.
+pub fn vsd(
+    test: &DepthWindow,
+    est: &DepthWindow,
+    gt: &DepthWindow,
+    k: &Matrix3<f64>,
+    delta: f64,
+    taus: &[f64],
+    diameter: f64,
+) -> Vec<f64> {
+    let (fx, fy, cx, cy) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]);
+    // Only pixels some model pose covers can be in the union.
+    let x0 = est.x0.min(gt.x0);
+    let y0 = est.y0.min(gt.y0);
+    let x1 = (est.x0 + est.width as i32).max(gt.x0 + gt.width as i32);
+    let y1 = (est.y0 + est.height as i32).max(gt.y0 + gt.height as i32);
+    let (mut union, mut only_one) = (0usize, 0usize);
+    let mut differences = Vec::new();
+    for y in y0..y1 {
+        let ry = (y as f64 - cy) / fy;
+        for x in x0..x1 {
+            let (d_est, d_gt) = (est.at(x, y), gt.at(x, y));
+            if d_est == 0.0 && d_gt == 0.0 {
+                continue;
+            }
+            let rx = (x as f64 - cx) / fx;
+            let to_distance = (rx * rx + ry * ry + 1.0).sqrt();
+            let (d_est, d_gt, d_test) = (d_est * to_distance, d_gt * to_distance, test.at(x, y) * to_distance);
+            let visible = |d_model: f64| d_model > 0.0 && (d_test == 0.0 || d_model - d_test <= delta);
+            let visib_gt = visible(d_gt);
+            let visib_est = visible(d_est) || (visib_gt && d_est > 0.0);
+            match (visib_gt, visib_est) {
+                (true, true) => {
+                    union += 1;
+                    differences.push((d_gt - d_est).abs() / diameter);
+                }
+                (false, false) => {}
+                _ => {
+                    union += 1;
+                    only_one += 1;
+                }
+            }
+        }
+    }
+    if union == 0 {
+        return vec![1.0; taus.len()];
+    }
+    taus.iter()
+        .map(|&tau| {
+            let costs = differences.iter().filter(|&&d| d >= tau).count();
+            (costs + only_one) as f64 / union as f64
+        })
+        .collect()
+}
+
 /// Translation error `‖t_est − t_gt‖` (BOP `te`), metres. `est` and `gt` are model-to-camera poses.
 pub fn translation_error(est: &Pose, gt: &Pose) -> f64 {
     (est.translation.vector - gt.translation.vector).norm()
@@ -342,6 +440,58 @@ mod tests {
             assert!((e - angle).abs() < 1e-12 + 1e-9 * angle, "angle {angle}: got {e}");
             assert!((rotation_error(&gt, &est) - e).abs() < 1e-12);
         }
+    }
+
+    /// A `w × h` window at (x0, y0) of constant depth `z`.
+    fn flat(x0: i32, y0: i32, w: usize, h: usize, z: f32) -> (i32, i32, usize, usize, Vec<f32>) {
+        (x0, y0, w, h, vec![z; w * h])
+    }
+
+    fn view(d: &(i32, i32, usize, usize, Vec<f32>)) -> DepthWindow<'_> {
+        DepthWindow { x0: d.0, y0: d.1, width: d.2, height: d.3, depth: &d.4 }
+    }
+
+    #[test]
+    fn vsd_follows_bop_on_known_cases() {
+        // Principal point at the window's centre: distances equal depths within 0.01 %.
+        let k = Matrix3::new(1000.0, 0.0, 320.0, 0.0, 1000.0, 240.0, 0.0, 0.0, 1.0);
+        let (d, delta) = (0.1, 0.015);
+        let gt = flat(310, 230, 20, 20, 1.0);
+        let test = flat(300, 220, 40, 40, 1.0);
+        // A perfect estimate.
+        assert!(vsd(&view(&test), &view(&gt), &view(&gt), &k, delta, &BOP_VSD_TAUS, d).iter().all(|&e| e == 0.0));
+        // 23 mm too far (0.23 D, beyond δ): still visible where the ground truth is, and wrong
+        // by 0.23 D, so an error of 1 at τ ≤ 0.2 and 0 above.
+        let far = flat(310, 230, 20, 20, 1.023);
+        let e = vsd(&view(&test), &view(&far), &view(&gt), &k, delta, &BOP_VSD_TAUS, d);
+        assert_eq!(e, vec![1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // Shifted by half its width at the right depth: union 600 px, 400 of them covered by
+        // one pose only: 2/3 at every τ.
+        let shifted = flat(320, 230, 20, 20, 1.0);
+        let e = vsd(&view(&test), &view(&shifted), &view(&gt), &k, delta, &BOP_VSD_TAUS, d);
+        assert!(e.iter().all(|&e| (e - 2.0 / 3.0).abs() < 1e-12), "{e:?}");
+        // An occluder 0.1 m nearer over the left half hides both poses there: not counted.
+        let mut occluded = test.clone();
+        for y in 0..40 {
+            for x in 0..20 {
+                occluded.4[y * 40 + x] = 0.9;
+            }
+        }
+        let e = vsd(&view(&occluded), &view(&far), &view(&gt), &k, delta, &BOP_VSD_TAUS, d);
+        assert_eq!(e[0], 1.0, "the visible half is still 0.23 D off");
+        let e = vsd(&view(&occluded), &view(&shifted), &view(&gt), &k, delta, &BOP_VSD_TAUS, d);
+        // Visible: gt's right half (x 320..330) and the shifted window (x 320..340); the
+        // overlap 320..330 agrees, 330..340 is the estimate's alone: 200 of 400.
+        assert!(e.iter().all(|&e| (e - 0.5).abs() < 1e-12), "{e:?}");
+        // No test depth counts as visible; nothing rendered is a total miss.
+        let none = flat(0, 0, 0, 0, 0.0);
+        assert!(vsd(&view(&none), &view(&gt), &view(&gt), &k, delta, &BOP_VSD_TAUS, d).iter().all(|&e| e == 0.0));
+        assert!(vsd(&view(&test), &view(&none), &view(&none), &k, delta, &[0.1], d) == vec![1.0]);
+        // Off-axis pixels compare distances, not depths: the same 20 mm in depth is more.
+        let k_off = Matrix3::new(1000.0, 0.0, -700.0, 0.0, 1000.0, 240.0, 0.0, 0.0, 1.0);
+        let e = vsd(&view(&test), &view(&far), &view(&gt), &k_off, delta, &[0.3, 0.32], d);
+        // At x ≈ 320, (x − cx)/fx ≈ 1.02: distance = depth × 1.43, so 0.23 D in depth is 0.33 D.
+        assert_eq!(e, vec![1.0, 1.0]);
     }
 
     #[test]

@@ -50,6 +50,9 @@ pub fn success_rate(errors: &[f64], threshold: f64) -> f64 {
 /// (bop_toolkit `eval_bop19_pose.py`, `correct_th`).
 pub const BOP_MSSD_THRESHOLDS: [f64; 10] = [0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50];
 
+/// BOP's VSD correctness thresholds θ (error below θ is correct): 0.05, 0.10, …, 0.50.
+pub const BOP_VSD_THRESHOLDS: [f64; 10] = [0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50];
+
 /// BOP's MSPD thresholds, pixels for an image 640 px wide (scaled by width / 640): 5, 10, …, 50.
 pub const BOP_MSPD_THRESHOLDS: [f64; 10] = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0];
 

@@ -151,8 +151,8 @@ fn average_recall_of_known_errors_is_the_hand_computed_one() {
     let d = model.diameter;
     let objects = std::collections::BTreeMap::from([(1, EvalObject::new(model))]);
     // MSSD 7 % and 22 % of D and one refused image; MSPD 7 px and 22 px on a 1280-px image
-    // (3.5 and 11 px at BOP's 640).
-    let result = |mssd: Option<f64>, mspd: Option<f64>| SampleResult {
+    // (3.5 and 11 px at BOP's 640); VSD 0.02 at every τ, and 0.12 at τ ≤ 0.25 but 0.6 above.
+    let result = |mssd: Option<f64>, mspd: Option<f64>, vsd: Option<Vec<f64>>| SampleResult {
         scene_id: 1,
         im_id: 0,
         obj_id: 1,
@@ -160,19 +160,71 @@ fn average_recall_of_known_errors_is_the_hand_computed_one() {
         add_m: None,
         mssd_m: mssd.map(|m| m * d),
         mspd_px: mspd,
+        estimate: vsd.is_some().then(grasp_testbed::geometry::Pose::identity),
+        vsd,
         width: 1280,
         te_m: None,
         re_rad: None,
         score: 1.0,
         time_s: 0.0,
-        estimate: None,
         error: mssd.is_none().then(|| "refused".into()),
     };
-    let results = [result(Some(0.07), Some(7.0)), result(Some(0.22), Some(22.0)), result(None, None)];
+    let stepped: Vec<f64> = (0..10).map(|t| if t < 5 { 0.12 } else { 0.6 }).collect();
+    let results = [
+        result(Some(0.07), Some(7.0), Some(vec![0.02; 10])),
+        result(Some(0.22), Some(22.0), Some(stepped)),
+        result(None, None, None),
+    ];
     let report = summarize(&results, &objects);
-    let o = report.objects.values().next().unwrap();
+    let o = &report.objects.values().next().unwrap().recall;
     // MSSD: 0.07 passes 9 of the 10 thresholds 0.05…0.50, 0.22 passes 6, the refused none.
     assert!((o.ar_mssd - (9.0 + 6.0) / 30.0).abs() < 1e-12, "{}", o.ar_mssd);
     // MSPD: 3.5 px passes all 10 of 5…50, 11 px passes 8.
     assert!((o.ar_mspd - (10.0 + 8.0) / 30.0).abs() < 1e-12, "{}", o.ar_mspd);
+    // VSD over 10 τ × 10 θ: the first passes all 100; the second 8 θ at 5 τ and 0 at the rest.
+    let ar_vsd = (100.0 + 40.0) / 300.0;
+    assert!((o.ar_vsd.unwrap() - ar_vsd).abs() < 1e-12, "{:?}", o.ar_vsd);
+    assert!((o.ar.unwrap() - (ar_vsd + 0.5 + 0.6) / 3.0).abs() < 1e-12);
+    assert_eq!(&report.dataset, o, "one object: the dataset's recalls are its own");
+    // An estimate without test depth leaves VSD, and so AR, undefined rather than failed.
+    let no_depth = [result(Some(0.07), Some(7.0), None)];
+    let no_depth = [SampleResult { estimate: Some(grasp_testbed::geometry::Pose::identity()), ..no_depth[0].clone() }];
+    let r = summarize(&no_depth, &objects);
+    assert_eq!((r.dataset.ar_vsd, r.dataset.ar), (None, None));
+}
+
+#[test]
+fn vsd_is_scored_from_the_datasets_depth_and_bad_files_are_named() {
+    use grasp_testbed::estimator::EstimatorConfig;
+    use grasp_testbed::experiment::evaluate::{EstimatorPool, evaluate, summarize};
+    let dir = tempfile::tempdir().unwrap();
+    let ds = single_scene_two_objects(dir.path());
+    let (samples, objects) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    assert!(samples.iter().all(|s| s.depth.is_some()), "depth/ is read for camera 1");
+    let pool = EstimatorPool::new(EstimatorConfig::default(), None);
+    let results = evaluate(&samples, &objects, &pool, 1);
+    for r in &results {
+        let v = r.vsd.as_ref().expect("an estimate with test depth has a VSD");
+        assert_eq!(v.len(), 10);
+        // A larger tolerance never costs more.
+        assert!(v.windows(2).all(|w| w[1] <= w[0]), "{v:?}");
+    }
+    let report = summarize(&results, &objects);
+    let d = &report.dataset;
+    let ar_vsd = d.ar_vsd.expect("AR_VSD with depth");
+    assert!(ar_vsd > 0.5, "box and bottle from perfect masks: AR_VSD {ar_vsd}");
+    assert!((d.ar.unwrap() - (ar_vsd + d.ar_mssd + d.ar_mspd) / 3.0).abs() < 1e-12);
+    // A depth image of another size is named.
+    let depth = ds.join("test/000001/depth/000000.png");
+    image::GrayImage::new(8, 8).save(&depth).unwrap();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    assert!(e.contains("depth/000000.png") && e.contains("8×8"), "{e}");
+    // Without depth/, the evaluation runs and VSD is left out.
+    std::fs::remove_dir_all(ds.join("test/000001/depth")).unwrap();
+    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    assert!(samples.iter().all(|s| s.depth.is_none()));
+    // A missing scene_camera.json is named.
+    std::fs::remove_file(ds.join("test/000001/scene_camera.json")).unwrap();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    assert!(e.contains("scene_camera.json"), "{e}");
 }

@@ -185,7 +185,7 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
     println!("method {:?}, {} camera(s), noise {}, {} views", args.method, cameras, args.noise, args.views);
     let width = super::name_width(r.objects.keys(), 10);
     println!(
-        "{:<width$} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>8} {:>8} {:>7}",
+        "{:<width$} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>7} {:>8} {:>8} {:>7} {:>8} {:>8} {:>7}",
         "object",
         "n",
         "ADD-S mm",
@@ -193,30 +193,34 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
         "<15%D",
         "<20%D",
         "MSSD<10%",
+        "AR_VSD",
         "AR_MSSD",
         "AR_MSPD",
+        "AR",
         "te mm",
         "re °",
         "refused"
     );
+    let or_dash = |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".into(), |v| format!("{:.*}", prec, v * scale));
+    let percent = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v));
     let row = |name: &str, s: &grasp_testbed::experiment::evaluate::ObjectSummary| {
         // No estimate at all is shown as refused, never as a perfect 0.0.
         let adds = match (s.adds_mean_m, s.adds_std_m) {
             (Some(m), Some(sd)) => format!("{:>9.1} ± {:>6.1}", m * 1e3, sd * 1e3),
             _ => format!("{:>18}", "all refused"),
         };
-        let or_dash =
-            |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".into(), |v| format!("{:.*}", prec, v * scale));
         println!(
-            "{:<width$} {:>5} {adds} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>7.1}% {:>7.1}% {:>8} {:>8} {:>7}",
+            "{:<width$} {:>5} {adds} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>7} {:>7.1}% {:>7.1}% {:>7} {:>8} {:>8} {:>7}",
             name,
             s.n,
             100.0 * s.success_10,
             100.0 * s.success_15,
             100.0 * s.success_20,
             100.0 * s.mssd_success_10,
-            100.0 * s.ar_mssd,
-            100.0 * s.ar_mspd,
+            percent(s.recall.ar_vsd),
+            100.0 * s.recall.ar_mssd,
+            100.0 * s.recall.ar_mspd,
+            percent(s.recall.ar),
             or_dash(s.median_te_m, 1e3, 1),
             or_dash(s.median_re_deg, 1.0, 2),
             s.refused
@@ -226,5 +230,17 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
         row(name, s);
     }
     row("mean", &r.mean);
+    let d = &r.dataset;
+    println!(
+        "dataset (all {} targets, as eval_bop19_pose.py): AR {} = mean(AR_VSD {}, AR_MSSD {:.1}%, AR_MSPD {:.1}%)",
+        r.mean.n,
+        percent(d.ar),
+        percent(d.ar_vsd),
+        100.0 * d.ar_mssd,
+        100.0 * d.ar_mspd
+    );
+    if d.ar_vsd.is_none() {
+        println!("(no VSD: the dataset has no depth/ images)");
+    }
     println!("time per image {:.2} ms (all cores)", r.time_per_image_s * 1e3);
 }
