@@ -296,7 +296,7 @@ class Estimate:
         """Reasons to trust the result less."""
     @property
     def timings(self) -> Dict[str, float]:
-        """{"observe_s", "match_s", "refine_s", "total_s"}."""
+        """{"observe_s", "match_s", "refine_s", "polish_s", "total_s"}."""
     @property
     def templates_cached(self) -> bool:
         """Whether the templates came from the disk cache."""

@@ -271,7 +271,7 @@ impl PyEstimate {
         self.inner.low_confidence.clone()
     }
 
-    /// Wall times, seconds: {"observe_s", "match_s", "refine_s", "total_s"} (Rust side only).
+    /// Wall times, seconds: {"observe_s", "match_s", "refine_s", "polish_s", "total_s"} (Rust side only).
     #[getter]
     fn timings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let t = &self.inner.timings;
@@ -279,6 +279,7 @@ impl PyEstimate {
         d.set_item("observe_s", t.observe_s)?;
         d.set_item("match_s", t.match_s)?;
         d.set_item("refine_s", t.refine_s)?;
+        d.set_item("polish_s", t.polish_s)?;
         d.set_item("total_s", t.total_s)?;
         Ok(d)
     }

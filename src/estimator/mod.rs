@@ -190,8 +190,10 @@ pub struct Timings {
     pub observe_s: f64,
     /// Template matching (and, for the paper with two cameras, camera-2 scoring).
     pub match_s: f64,
-    /// Hypothesis scoring and refinement.
+    /// Hypothesis scoring and refinement (the polish included).
     pub refine_s: f64,
+    /// Of `refine_s`, the polish on the exact mesh (0 without a search mesh).
+    pub polish_s: f64,
     /// Everything.
     pub total_s: f64,
 }
@@ -339,6 +341,7 @@ impl Estimator {
             .collect::<Result<Vec<_>, _>>()?;
         let cams: Vec<&Camera> = views.iter().map(|v| v.camera).collect();
         let t_obs = start.elapsed().as_secs_f64();
+        let mut t_polish = 0.0;
         let (best, t_match) = match self.config.method {
             Method::Paper => {
                 let c = paper::candidates(self, &cams, &obs);
@@ -358,7 +361,11 @@ impl Estimator {
                 // Polished on the exact mesh where the search used a coarser one; the start
                 // is unscored, since its cost was the coarse mesh's.
                 let best = if self.model.has_search_mesh() {
-                    refine::refine(self, Detail::Exact, &cams, &obs, &Candidate { cost: f64::INFINITY, ..chosen })
+                    let polish = Instant::now();
+                    let unscored = Candidate { cost: f64::INFINITY, ..chosen };
+                    let polished = refine::refine(self, Detail::Exact, &cams, &obs, &unscored);
+                    t_polish = polish.elapsed().as_secs_f64();
+                    polished
                 } else {
                     chosen
                 };
@@ -380,7 +387,7 @@ impl Estimator {
             cost: best.cost,
             view: (best.template, t.view.theta1, t.view.theta2, best.theta3),
             low_confidence,
-            timings: Timings { observe_s: t_obs, match_s: t_match, refine_s: total - t_obs - t_match, total_s: total },
+            timings: Timings { observe_s: t_obs, match_s: t_match, refine_s: total - t_obs - t_match, polish_s: t_polish, total_s: total },
         })
     }
 }

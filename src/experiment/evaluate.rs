@@ -45,10 +45,10 @@ pub enum EvalError {
     Dataset(String),
 }
 
-/// One image to estimate: ground truth and the masks of each camera (camera 1 first).
+/// One instant to estimate: ground truth and the masks of each camera (camera 1 first).
 pub struct Sample {
-    /// BOP scene id (camera 1's scene).
-    pub scene_id: u32,
+    /// BOP scene id of each camera's image (camera 1's first).
+    pub scene_ids: Vec<u32>,
     /// BOP image id.
     pub im_id: u32,
     /// Object id (1-based).
@@ -59,8 +59,8 @@ pub struct Sample {
     pub cameras: Vec<Camera>,
     /// The object's mask per camera.
     pub masks: Vec<Mask>,
-    /// Camera 1's depth around the object, for VSD (`None`: the dataset has no depth).
-    pub depth: Option<TestDepth>,
+    /// Each camera's depth around the object, for VSD (`None`: the dataset has no depth).
+    pub depth: Vec<Option<TestDepth>>,
 }
 
 /// A window of a test image's depth (metres; 0: no depth) around one object: the
@@ -202,14 +202,16 @@ pub struct Report {
     pub time_per_image_s: f64,
 }
 
-/// Estimates every sample (in parallel; results in sample order) and scores it.
+/// Estimates every sample (in parallel; results in sample order) and scores the estimate in
+/// the image of each camera used, as BOP scores every image of a dataset: one result per
+/// camera, camera 1's first, each with the whole estimate's time.
 pub fn evaluate(
     samples: &[Sample],
     objects: &BTreeMap<u32, EvalObject>,
     estimators: &EstimatorPool,
     cameras_used: usize,
 ) -> Vec<SampleResult> {
-    samples
+    let per_sample: Vec<Vec<SampleResult>> = samples
         .par_iter()
         .filter_map(|s| {
             // Datasets are checked at load; samples made by hand may still name no model.
@@ -223,14 +225,23 @@ pub fn evaluate(
             let t = std::time::Instant::now();
             let result = estimator.and_then(|e| e.estimate(&views).map_err(EvalError::from));
             let time_s = t.elapsed().as_secs_f64();
-            Some(score_sample(s, obj, result, time_s))
+            Some((0..n).map(|c| score_sample(s, c, obj, &result, time_s)).collect())
         })
-        .collect()
+        .collect();
+    per_sample.into_iter().flatten().collect()
 }
 
-fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError>, time_s: f64) -> SampleResult {
+/// The result of `result` in camera `c`'s image of `s`.
+fn score_sample(
+    s: &Sample,
+    c: usize,
+    obj: &EvalObject,
+    result: &Result<Estimate, EvalError>,
+    time_s: f64,
+) -> SampleResult {
+    let camera = &s.cameras[c];
     let base = SampleResult {
-        scene_id: s.scene_id,
+        scene_id: s.scene_ids[c],
         im_id: s.im_id,
         obj_id: s.obj_id,
         adds_m: None,
@@ -238,7 +249,7 @@ fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError
         mssd_m: None,
         mspd_px: None,
         vsd: None,
-        width: s.cameras[0].width,
+        width: camera.width,
         te_m: None,
         re_rad: None,
         score: 0.0,
@@ -249,14 +260,16 @@ fn score_sample(s: &Sample, obj: &EvalObject, result: Result<Estimate, EvalError
     match result {
         Err(e) => SampleResult { error: Some(e.to_string()), ..base },
         Ok(est) => {
-            let (e, g) = (&est.camera_from_model, &s.gt_cam1_from_model);
+            // Camera c's frame from camera 1's (the identity for camera 1).
+            let from_cam1 = camera.camera_from_world * s.cameras[0].world_from_camera();
+            let (e, g) = (&(from_cam1 * est.camera_from_model), &(from_cam1 * s.gt_cam1_from_model));
             let pts = &obj.model.points;
             SampleResult {
                 adds_m: Some(adds(&obj.nn, pts, e, g)),
                 add_m: Some(add(pts, e, g)),
                 mssd_m: Some(mssd(pts, e, g, &obj.symmetry_transforms)),
-                mspd_px: Some(mspd(pts, e, g, &obj.symmetry_transforms, &s.cameras[0].k)),
-                vsd: s.depth.as_ref().map(|d| sample_vsd(d, obj, &s.cameras[0], e, g)),
+                mspd_px: Some(mspd(pts, e, g, &obj.symmetry_transforms, &camera.k)),
+                vsd: s.depth.get(c).and_then(Option::as_ref).map(|d| sample_vsd(d, obj, camera, e, g)),
                 te_m: Some(translation_error(e, g)),
                 re_rad: Some(rotation_error(e, g)),
                 score: est.confidence,
@@ -452,20 +465,19 @@ pub fn synthetic_samples(
                 sim.set_object_pose(object, &pose);
                 sim.forward();
                 let mut masks = Vec::new();
-                let mut depth = None;
+                let mut depth = Vec::new();
                 for (c, cam) in cameras.iter().enumerate() {
                     let frame = renderer.render_with(sim, cam, Outputs::default());
                     let mask = segmenter
                         .segment(&FrameInput::from_frame(&frame, c), object + 1, &mut rng)
                         .and_then(|mut found| found.swap_remove(object))
                         .map_or_else(|_| Mask::empty(frame.width, frame.height), |d| d.mask);
-                    if c == 0 {
-                        depth = Some(TestDepth::around(&frame.depth, frame.width, frame.height, &mask));
-                    }
+                    depth.push(Some(TestDepth::around(&frame.depth, frame.width, frame.height, &mask)));
                     masks.push(mask);
                 }
                 Ok(Sample {
-                    scene_id: 1,
+                    // As this tool's datasets lay them out: scene k is camera k.
+                    scene_ids: (1..=cameras.len() as u32).collect(),
                     im_id,
                     obj_id: object as u32 + 1,
                     gt_cam1_from_model: cameras[0].camera_from_world * pose,
@@ -665,7 +677,7 @@ pub fn load_bop(
                 }
                 let mut cams = Vec::new();
                 let mut masks = Vec::new();
-                let mut depth = None;
+                let mut depth = Vec::new();
                 for (k, (camfile, _)) in scenes.iter().enumerate() {
                     let sc = camfile.get(im_id).ok_or_else(|| {
                         EvalError::Dataset(format!("scene {}: no camera for image {im_id}", group[k]))
@@ -707,17 +719,17 @@ pub fn load_bop(
                     let labels: Vec<u16> = data.iter().map(|&m| m as u16).collect();
                     let mut rng = image_rng(seed, *im_id * 1000 + gt_id as u32 + 1_000_000 * k as u32);
                     masks.push(segmenter.mask_of(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)));
-                    if k == 0 {
-                        let depth_path =
-                            split_dir.join(format!("{:06}", group[0])).join("depth").join(format!("{im_id:06}.png"));
-                        depth = depth_path
+                    let depth_path =
+                        split_dir.join(format!("{:06}", group[k])).join("depth").join(format!("{im_id:06}.png"));
+                    depth.push(
+                        depth_path
                             .is_file()
-                            .then(|| read_test_depth(&depth_path, sc.depth_scale, (w, h), &masks[0]))
-                            .transpose()?;
-                    }
+                            .then(|| read_test_depth(&depth_path, sc.depth_scale, (w, h), &masks[k]))
+                            .transpose()?,
+                    );
                 }
                 samples.push(Sample {
-                    scene_id: group[0],
+                    scene_ids: group.clone(),
                     im_id: *im_id,
                     obj_id: gt.obj_id,
                     gt_cam1_from_model: gt.pose(),

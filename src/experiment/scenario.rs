@@ -362,6 +362,9 @@ struct RawMeshObject {
     mass: Option<f64>,
     #[serde(default = "default_symmetry")]
     symmetry: String,
+    /// A point on the symmetry axis (revolution_z) or the centre (box), metres, mesh frame.
+    #[serde(default)]
+    symmetry_centre: [f64; 3],
     #[serde(default)]
     collision: Option<CollisionMode>,
     #[serde(default = "default_rgba")]
@@ -728,10 +731,14 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
                 return Err(err(&key("density"), "missing: give `density` (kg/m³) or a measured `mass` (kg)".into()));
             }
         };
+        if !m.symmetry_centre.iter().all(|v| v.is_finite()) {
+            return Err(err(&key("symmetry_centre"), format!("{:?} must be three finite numbers (metres)", m.symmetry_centre)));
+        }
+        let centre = nalgebra::Point3::from(m.symmetry_centre);
         let symmetries = match m.symmetry.as_str() {
             "none" => Symmetries::none(),
-            "revolution_z" => Symmetries::revolution_z(nalgebra::Point3::origin()),
-            "box" => Symmetries::box_like(nalgebra::Point3::origin()),
+            "revolution_z" => Symmetries::revolution_z(centre),
+            "box" => Symmetries::box_like(centre),
             other => {
                 return Err(err(
                     &key("symmetry"),

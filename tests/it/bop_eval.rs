@@ -200,7 +200,7 @@ fn vsd_is_scored_from_the_datasets_depth_and_bad_files_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let ds = single_scene_two_objects(dir.path());
     let (samples, objects) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
-    assert!(samples.iter().all(|s| s.depth.is_some()), "depth/ is read for camera 1");
+    assert!(samples.iter().all(|s| s.depth.len() == 1 && s.depth[0].is_some()), "depth/ is read");
     let pool = EstimatorPool::new(EstimatorConfig::default(), None);
     let results = evaluate(&samples, &objects, &pool, 1);
     for r in &results {
@@ -222,7 +222,7 @@ fn vsd_is_scored_from_the_datasets_depth_and_bad_files_are_named() {
     // Without depth/, the evaluation runs and VSD is left out.
     std::fs::remove_dir_all(ds.join("test/000001/depth")).unwrap();
     let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
-    assert!(samples.iter().all(|s| s.depth.is_none()));
+    assert!(samples.iter().all(|s| s.depth.iter().all(Option::is_none)));
     // A missing scene_camera.json is named.
     std::fs::remove_file(ds.join("test/000001/scene_camera.json")).unwrap();
     let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();

@@ -378,7 +378,8 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for name in ["box", "spoon", "bottle", "cup", "plate"] {
         let o = &v["objects"][name];
-        assert_eq!(o["n"], 2, "{name}");
+        // Two instants, each scored in both cameras' images (as BOP scores every image).
+        assert_eq!(o["n"], 4, "{name}");
         for key in [
             "adds_mean_m",
             "adds_std_m",
@@ -395,8 +396,13 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     assert!(v["mean"]["success_10"].as_f64().unwrap() >= 0.8);
     assert!(v["time_per_image_s"].as_f64().unwrap() > 0.0);
     let rows = grasp_testbed::bop::load_results_csv(&csv).unwrap();
-    assert_eq!(rows.len(), 10);
-    assert!(rows.iter().all(|r| r.scene_id == 1 && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0));
+    assert_eq!(rows.len(), 20);
+    assert!(rows.iter().all(|r| (r.scene_id == 1 || r.scene_id == 2) && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0));
+    // Camera 2's row is camera 1's estimate seen from camera 2, with the same time.
+    for (a, b) in rows.iter().filter(|r| r.scene_id == 1).zip(rows.iter().filter(|r| r.scene_id == 2)) {
+        assert_eq!((a.im_id, a.obj_id, a.time), (b.im_id, b.obj_id, b.time));
+        assert!((a.pose.translation.vector - b.pose.translation.vector).norm() > 0.1, "another camera's frame");
+    }
     // Single camera, as on LINEMOD-style datasets.
     let out = std::process::Command::new(&bin)
         .args(["eval", "--cameras", "1", "--method", "paper", "--dataset"])

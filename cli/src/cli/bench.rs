@@ -268,16 +268,17 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
     use grasp_testbed::estimator::{CameraView, Detail, Estimator, EstimatorConfig, EstimatorModel, Method};
     use grasp_testbed::experiment::evaluate::synthetic_samples;
     use grasp_testbed::segmentation::NoiseModel;
+    const POSES: usize = 20;
     let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let mut scenario = scenario.clone();
     scenario.objects.extend(scan_specs(scans, models)?);
     let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
-    let samples = synthetic_samples(&scene, 10, 7, &NoiseModel::perfect())?;
+    let samples = synthetic_samples(&scene, POSES, 7, &NoiseModel::perfect())?;
     println!(
-        "bench estimate: 1024×736 masks, 200 templates, median over 10 free poses per object (template build: median of 3, no cache)"
+        "bench estimate: 1024×736 masks, 200 templates, median over {POSES} free poses per object (template build: median of 3, no cache)"
     );
     println!(
-        "{:<20} {:>7} {:>12} {:>12} {:>14} {:>14} {:>16} {:>16}",
+        "{:<20} {:>7} {:>12} {:>12} {:>14} {:>14} {:>16} {:>16} {:>16}",
         "object",
         "faces",
         "exact/search",
@@ -285,11 +286,15 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
         "paper 1 cam 1c",
         format!("paper 1 cam {cpus}c"),
         "refined 2 cam 1c",
-        format!("refined 2 cam {cpus}c")
+        format!("refined 2 cam {cpus}c"),
+        "exact only 1c"
     );
+    // Median of each stage of the refined two-camera estimate on one core.
+    let mut stages: Vec<(String, [f64; 4])> = Vec::new();
     for (i, obj) in scene.objects().enumerate() {
         let model = EstimatorModel::from_object(obj);
-        let cam1 = &samples[i * 10].cameras[0];
+        let mine = &samples[i * POSES..(i + 1) * POSES];
+        let cam1 = &mine[0].cameras[0];
         let build = on_threads(Some(1), || {
             median_ms(3, || {
                 std::hint::black_box(
@@ -297,24 +302,60 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
                 );
             })
         });
+        let time = |est: &Estimator, cams: usize, threads: usize| {
+            let mut k = 0;
+            on_threads(Some(threads), || {
+                median_ms(POSES, || {
+                    let s = &mine[k % POSES];
+                    k += 1;
+                    let views: Vec<CameraView> =
+                        (0..cams).map(|c| CameraView { camera: &s.cameras[c], mask: &s.masks[c] }).collect();
+                    std::hint::black_box(est.estimate(&views).ok());
+                })
+            })
+        };
         let mut row = vec![build];
         for (method, cams) in [(Method::Paper, 1usize), (Method::Refined, 2)] {
             let est = Estimator::new(model.clone(), cam1, EstimatorConfig { method, ..Default::default() }, None)?;
             for threads in [1, cpus] {
-                let mut k = 0;
-                row.push(on_threads(Some(threads), || {
-                    median_ms(10, || {
-                        let s = &samples[i * 10 + k % 10];
-                        k += 1;
-                        let views: Vec<CameraView> =
-                            (0..cams).map(|c| CameraView { camera: &s.cameras[c], mask: &s.masks[c] }).collect();
-                        std::hint::black_box(est.estimate(&views).ok());
-                    })
-                }));
+                row.push(time(&est, cams, threads));
+            }
+            if method == Method::Refined {
+                let timings: Vec<_> = on_threads(Some(1), || {
+                    mine.iter()
+                        .filter_map(|s| {
+                            let views: Vec<CameraView> =
+                                (0..2).map(|c| CameraView { camera: &s.cameras[c], mask: &s.masks[c] }).collect();
+                            est.estimate(&views).ok().map(|e| e.timings)
+                        })
+                        .collect()
+                });
+                let median = |f: &dyn Fn(&grasp_testbed::estimator::Timings) -> f64| {
+                    let mut v: Vec<f64> = timings.iter().map(|t| f(t) * 1e3).collect();
+                    v.sort_by(f64::total_cmp);
+                    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+                };
+                stages.push((
+                    obj.name.clone(),
+                    [
+                        median(&|t| t.observe_s),
+                        median(&|t| t.match_s),
+                        median(&|t| t.refine_s - t.polish_s),
+                        median(&|t| t.polish_s),
+                    ],
+                ));
             }
         }
+        // The same estimate with the exact mesh throughout: what the search mesh saves.
+        let exact_only = if model.has_search_mesh() {
+            let exact = EstimatorModel { search: None, ..model.clone() };
+            let est = Estimator::new(exact, cam1, EstimatorConfig::default(), None)?;
+            format!("{:>13.2} ms", time(&est, 2, 1))
+        } else {
+            format!("{:>16}", "-")
+        };
         println!(
-            "{:<20} {:>7} {:>12} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms",
+            "{:<20} {:>7} {:>12} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms {exact_only}",
             obj.name,
             obj.mesh.triangles.len(),
             format!(
@@ -329,6 +370,11 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
             row[3],
             row[4]
         );
+    }
+    println!("where the time goes (refined, 2 cameras, 1 core; medians):");
+    println!("{:<20} {:>10} {:>12} {:>14} {:>10}", "object", "observe", "hypotheses", "search refine", "polish");
+    for (name, [observe, hypotheses, refine, polish]) in stages {
+        println!("{name:<20} {observe:>7.2} ms {hypotheses:>9.2} ms {refine:>11.2} ms {polish:>7.2} ms");
     }
     Ok(())
 }
