@@ -387,7 +387,13 @@ impl Estimator {
             cost: best.cost,
             view: (best.template, t.view.theta1, t.view.theta2, best.theta3),
             low_confidence,
-            timings: Timings { observe_s: t_obs, match_s: t_match, refine_s: total - t_obs - t_match, polish_s: t_polish, total_s: total },
+            timings: Timings {
+                observe_s: t_obs,
+                match_s: t_match,
+                refine_s: total - t_obs - t_match,
+                polish_s: t_polish,
+                total_s: total,
+            },
         })
     }
 }

@@ -732,7 +732,10 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
             }
         };
         if !m.symmetry_centre.iter().all(|v| v.is_finite()) {
-            return Err(err(&key("symmetry_centre"), format!("{:?} must be three finite numbers (metres)", m.symmetry_centre)));
+            return Err(err(
+                &key("symmetry_centre"),
+                format!("{:?} must be three finite numbers (metres)", m.symmetry_centre),
+            ));
         }
         let centre = nalgebra::Point3::from(m.symmetry_centre);
         let symmetries = match m.symmetry.as_str() {

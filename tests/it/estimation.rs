@@ -397,7 +397,9 @@ fn eval_cli_on_a_written_dataset_and_synthetic() {
     assert!(v["time_per_image_s"].as_f64().unwrap() > 0.0);
     let rows = grasp_testbed::bop::load_results_csv(&csv).unwrap();
     assert_eq!(rows.len(), 20);
-    assert!(rows.iter().all(|r| (r.scene_id == 1 || r.scene_id == 2) && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0));
+    assert!(
+        rows.iter().all(|r| (r.scene_id == 1 || r.scene_id == 2) && r.obj_id >= 1 && r.obj_id <= 5 && r.time > 0.0)
+    );
     // Camera 2's row is camera 1's estimate seen from camera 2, with the same time.
     for (a, b) in rows.iter().filter(|r| r.scene_id == 1).zip(rows.iter().filter(|r| r.scene_id == 2)) {
         assert_eq!((a.im_id, a.obj_id, a.time), (b.im_id, b.obj_id, b.time));
