@@ -64,6 +64,55 @@ pub struct Report {
     pub logistic_note: Option<String>,
     /// Mean ADD-S / diameter over trials with a pose.
     pub mean_adds_over_diameter: Option<f64>,
+    /// Per object, the share of trials that survived each protocol stage (stages in protocol
+    /// order; a trial counts for a stage if it passed it).
+    #[serde(default)]
+    pub stages: BTreeMap<String, Vec<StageRate>>,
+}
+
+/// Success through one protocol stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageRate {
+    /// Stage name (`lift`, `hold`, `transport`, …).
+    pub stage: String,
+    /// Trials that passed it.
+    pub passed: usize,
+    /// Trials of the object.
+    pub trials: usize,
+    /// passed / trials.
+    pub rate: f64,
+    /// Its 95 % Wilson interval.
+    pub ci95: [f64; 2],
+}
+
+/// Per object, success through each stage any trial reached, in protocol order.
+fn stage_rates(records: &[TrialRecord]) -> BTreeMap<String, Vec<StageRate>> {
+    use crate::grasp::protocol::Stage;
+    use crate::names::Named;
+    let reached =
+        |r: &TrialRecord, s: &str| r.stages_passed.iter().any(|p| p == s) || r.failed_in.as_deref() == Some(s);
+    let stages: Vec<&str> =
+        Stage::ALL.iter().map(|s| s.name()).filter(|s| records.iter().any(|r| reached(r, s))).collect();
+    let mut out = BTreeMap::new();
+    for name in records.iter().map(|r| r.object.as_str()).collect::<std::collections::BTreeSet<_>>() {
+        let mine: Vec<&TrialRecord> = records.iter().filter(|r| r.object == name).collect();
+        let rates = stages
+            .iter()
+            .map(|&stage| {
+                let passed = mine.iter().filter(|r| r.stages_passed.iter().any(|p| p == stage)).count();
+                let (lo, hi) = wilson_interval(passed, mine.len(), Z_95);
+                StageRate {
+                    stage: stage.to_string(),
+                    passed,
+                    trials: mine.len(),
+                    rate: passed as f64 / mine.len().max(1) as f64,
+                    ci95: [lo, hi],
+                }
+            })
+            .collect();
+        out.insert(name.to_string(), rates);
+    }
+    out
 }
 
 /// Builds the report of `records` (of the run `manifest` describes).
@@ -121,6 +170,7 @@ pub fn build_report(manifest: &Manifest, records: &[TrialRecord]) -> Report {
         logistic,
         logistic_note,
         mean_adds_over_diameter: (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64),
+        stages: stage_rates(records),
     }
 }
 
@@ -183,6 +233,15 @@ pub fn format_report(r: &Report) -> String {
             o.mean_adds_over_diameter.map_or("-".into(), pct),
             reasons
         );
+    }
+    if let Some(first) = r.stages.values().next().filter(|v| !v.is_empty()) {
+        let names: Vec<&str> = first.iter().map(|st| st.stage.as_str()).collect();
+        let _ = writeln!(s, "\nsuccess through each stage:");
+        let _ = writeln!(s, "{:<10} {}", "object", names.iter().map(|n| format!("{n:>12}")).collect::<String>());
+        for (name, rates) in &r.stages {
+            let cells: String = rates.iter().map(|st| format!("{:>12}", pct(st.rate))).collect();
+            let _ = writeln!(s, "{name:<10} {cells}");
+        }
     }
     let _ = writeln!(s, "\nsuccess by ADD-S / diameter:");
     for b in &r.bins {

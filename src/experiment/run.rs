@@ -212,7 +212,8 @@ fn run_on_current_pool(
             if workers.len() < scenes.len() {
                 workers.resize_with(scenes.len(), || None);
             }
-            let worker = workers[object].get_or_insert_with(|| TrialWorker::mujoco(scene));
+            let worker =
+                workers[object].get_or_insert_with(|| TrialWorker::mujoco(scene).with_protocol(&scenario.protocol));
             let mut observer: Box<dyn TrialObserver> = match observer_for {
                 Some(f) => f(index),
                 None => Box::new(NoObserver),

@@ -9,8 +9,10 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::pose::rotation_from_blender_euler_xyz;
+use crate::grasp::protocol::{Protocol, Stage};
 use crate::models::object::{CollisionMode, ObjectSource, ObjectSpec};
 use crate::models::{PaperObject, Symmetries};
+use crate::names::Named;
 use crate::sim::CameraSpec;
 
 /// A scenario error: file, key (dotted path), line when known, and what is wrong or allowed.
@@ -97,6 +99,8 @@ pub struct Scenario {
     pub physics: Physics,
     /// Perception.
     pub perception: Perception,
+    /// The success protocol (`protocol`; default the full one).
+    pub protocol: Protocol,
     /// The `--set` overrides applied on top of the file, in order.
     pub overrides: Vec<Override>,
     /// Every effective setting (file, defaults and overrides; not the sweep) as JSON: what a
@@ -345,8 +349,61 @@ struct RawScenario {
     physics: RawPhysics,
     #[serde(default)]
     perception: RawPerception,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    protocol: Option<RawProtocol>,
     #[serde(default, skip_serializing)]
     sweep: RawSweep,
+}
+
+/// `protocol = "paper" | "full"`, or a `[protocol]` table.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum RawProtocol {
+    Named(String),
+    Table(RawProtocolTable),
+}
+
+// By hand, not untagged: an untagged enum would hide the table's own error (an unknown key).
+impl<'de> Deserialize<'de> for RawProtocol {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match toml::Value::deserialize(d)? {
+            toml::Value::String(name) => Ok(RawProtocol::Named(name)),
+            table @ toml::Value::Table(_) => {
+                RawProtocolTable::deserialize(table).map(RawProtocol::Table).map_err(D::Error::custom)
+            }
+            other => Err(D::Error::custom(format!(
+                "protocol must be \"full\", \"paper\" or a [protocol] table, not a {}",
+                other.type_str()
+            ))),
+        }
+    }
+}
+
+#[derive(Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawProtocolTable {
+    /// The preset the other keys change (default "full").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    name: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    stages: Option<Vec<String>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    lift_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    hold_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    transport_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    disturbance_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    disturbance_scale: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shake_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shake_hz: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shake_s: Option<f64>,
 }
 
 #[derive(Deserialize, Serialize)]
@@ -647,6 +704,7 @@ impl Scenario {
         let ph = &raw.physics;
         check_physics(ph, &err)?;
         let perception = perception_of(&raw.perception, cameras.len(), placement.rest, &err)?;
+        let protocol = protocol_of(raw.protocol.as_ref(), &err)?;
         let config = serde_json::to_value(&raw).expect("scenario settings serialize");
         Ok(Scenario {
             path: path.into(),
@@ -664,6 +722,7 @@ impl Scenario {
                 mass_scale: ph.mass_scale,
             },
             perception,
+            protocol,
             overrides: overrides.to_vec(),
             config,
             sweep,
@@ -861,6 +920,58 @@ fn cameras_of(raw: &RawCameras, err: &KeyError<'_>) -> Result<Vec<CameraSpec>, S
     })
 }
 
+/// The success protocol: a preset by name, changed by the table's keys, checked.
+fn protocol_of(raw: Option<&RawProtocol>, err: &KeyError<'_>) -> Result<Protocol, ScenarioError> {
+    let preset = |name: &str, key: &str| match name {
+        "full" => Ok(Protocol::full()),
+        "paper" => Ok(Protocol::paper()),
+        other => Err(err(key, format!("unknown protocol '{other}' (allowed: full, paper)"))),
+    };
+    let t = match raw {
+        None => return Ok(Protocol::full()),
+        Some(RawProtocol::Named(name)) => return preset(name, "protocol"),
+        Some(RawProtocol::Table(t)) => t,
+    };
+    let mut p = preset(t.name.as_deref().unwrap_or("full"), "protocol.name")?;
+    if let Some(names) = &t.stages {
+        let mut stages = Vec::new();
+        for (i, name) in names.iter().enumerate() {
+            let stage = Stage::from_name(name).map_err(|e| err(&format!("protocol.stages[{i}]"), e.to_string()))?;
+            if stages.contains(&stage) {
+                return Err(err(&format!("protocol.stages[{i}]"), format!("'{name}' appears twice")));
+            }
+            stages.push(stage);
+        }
+        if stages.first() != Some(&Stage::Lift) {
+            return Err(err(
+                "protocol.stages",
+                "the first stage must be \"lift\" (the object leaves the table)".into(),
+            ));
+        }
+        p.stages = stages;
+    }
+    let number = |key: &str, v: Option<f64>, lo: f64, hi: f64, unit: &str, into: &mut f64| {
+        let Some(v) = v else { return Ok(()) };
+        if !(v.is_finite() && (lo..=hi).contains(&v)) {
+            return Err(err(
+                &format!("protocol.{key}"),
+                format!("{v} {unit} is outside {lo}..={hi}").replace("  ", " "),
+            ));
+        }
+        *into = v;
+        Ok(())
+    };
+    number("lift_m", t.lift_m, 0.02, 0.4, "m", &mut p.lift_m)?;
+    number("hold_s", t.hold_s, 0.0, 60.0, "s", &mut p.hold_s)?;
+    number("transport_m", t.transport_m, 0.0, 0.5, "m", &mut p.transport_m)?;
+    number("disturbance_s", t.disturbance_s, 0.0, 10.0, "s", &mut p.disturbance_s)?;
+    number("disturbance_scale", t.disturbance_scale, 0.0, 10.0, "× m·g", &mut p.disturbance_scale)?;
+    number("shake_deg", t.shake_deg, 0.0, 45.0, "°", &mut p.shake_deg)?;
+    number("shake_hz", t.shake_hz, 0.0, 10.0, "Hz", &mut p.shake_hz)?;
+    number("shake_s", t.shake_s, 0.0, 10.0, "s", &mut p.shake_s)?;
+    Ok(p)
+}
+
 /// The physics settings' ranges.
 fn check_physics(ph: &RawPhysics, err: &KeyError<'_>) -> Result<(), ScenarioError> {
     if !(0.0002..=0.01).contains(&ph.timestep) {
@@ -869,7 +980,7 @@ fn check_physics(ph: &RawPhysics, err: &KeyError<'_>) -> Result<(), ScenarioErro
     if ph.noslip_iterations > 100 {
         return Err(err("physics.noslip_iterations", format!("{} is outside 0..=100", ph.noslip_iterations)));
     }
-    check_range(&err, "physics.friction", ph.friction, 0.05, 3.0, "")?;
+    check_range(&err, "physics.friction", ph.friction, 0.0, 3.0, "")?;
     check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! One grasp trial, end to end: place the object, let it settle, look with both cameras,
 //! estimate its pose (or take the truth), grasp, lift, judge. Plain data in, a record out.
 
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -17,7 +18,7 @@ use crate::geometry::pose::pose_to_rows;
 use crate::geometry::{Camera, Pose};
 use crate::grasp::config::GraspConfig;
 use crate::grasp::strategy::GraspPlanner;
-use crate::grasp::trial::{ChosenGrasp, GraspExecutor, GraspOutcome, TraceStep};
+use crate::grasp::trial::{ChosenGrasp, GraspExecutor, GraspOutcome, PadReading, TraceStep};
 use crate::metrics::pose_error::{NearestNeighbours, adds};
 use crate::render::{Frame, Outputs};
 use crate::segmentation::{FrameInput, Mask, Segmenter};
@@ -95,6 +96,18 @@ pub struct TrialRecord {
     pub reason: Option<String>,
     /// Human-readable detail of a failure.
     pub detail: Option<String>,
+    /// The phase a failed grasp failed in (`reach` … `hold`, `transport`, `disturbance`, …).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_in: Option<String>,
+    /// The protocol stages survived, in order.
+    #[serde(default)]
+    pub stages_passed: Vec<String>,
+    /// Mean total pad normal force per phase, newton.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub grip_force_n: BTreeMap<String, f64>,
+    /// Each pad at the end of the hold: force, active taxels, peak pressure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pads_at_hold: Option<Vec<PadReading>>,
     /// Height the object gained, metres.
     pub height_gain_m: f64,
     /// Pads touching the object at the end.
@@ -134,6 +147,12 @@ impl TrialWorker {
     /// A MuJoCo worker with its own copy of the compiled scene's model.
     pub fn mujoco(base: &Scene) -> Self {
         Self::new(Box::new(Sim::new(Arc::new(base.with_own_model()))))
+    }
+
+    /// The same worker running `protocol`'s phases.
+    pub fn with_protocol(mut self, protocol: &crate::grasp::protocol::Protocol) -> Self {
+        *self.executor.phases_mut() = protocol.phases();
+        self
     }
 
     /// The same worker with another source of candidate grasps.
@@ -263,6 +282,10 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         success: false,
         reason: None,
         detail: None,
+        failed_in: None,
+        stages_passed: Vec::new(),
+        grip_force_n: BTreeMap::new(),
+        pads_at_hold: None,
         height_gain_m: 0.0,
         pads_in_contact: 0,
         timings_s: TrialTimings::default(),
@@ -361,6 +384,8 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
     record.adds_m = Some(a);
     record.pose_error = Some(centre_and_angle(&believed, &truth, &centre, &model.symmetries));
     record.adds_over_diameter = Some(a / model.diameter);
+    // The protocol sets how far to lift and how long to hold.
+    let grasp = &GraspConfig { lift_m: scenario.protocol.lift_m, hold_s: scenario.protocol.hold_s, ..grasp.clone() };
     let outcome: GraspOutcome =
         worker.executor.execute_with(world, 0, &believed, grasp, &mut |w, step| observer.step(w, step));
     timings.plan = outcome.timings_s.planning;
@@ -370,6 +395,10 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         .reason
         .map(|r| serde_json::to_value(r).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default());
     record.detail = outcome.detail.clone();
+    record.failed_in = outcome.failed_in.map(|p| p.to_string());
+    record.stages_passed = outcome.stages_passed.iter().map(|p| p.to_string()).collect();
+    record.grip_force_n = outcome.grip_force_n.clone();
+    record.pads_at_hold = outcome.pads_at_hold.clone();
     record.grasp = outcome.grasp.clone();
     record.height_gain_m = outcome.height_gain_m;
     record.pads_in_contact = outcome.pads_in_contact;

@@ -14,6 +14,8 @@
 //! - [`MotionPlanner`] ([`planner`]): candidates under the object's symmetries, the opening,
 //!   table clearance, overlap checks, IK and trajectories; unreachable grasps are errors.
 //! - [`TrialPhase`] ([`trial`]): the phases as data; a protocol adds its own.
+//! - [`Protocol`] ([`protocol`]): the stages a grasp must survive (`paper`: lift and hold;
+//!   `full`: also transport and disturbance), each judged at its end.
 //! - [`fingers`]: the paper's force-feedback law v = k·(F_d − F_c); [`hand`]: preshapes and the
 //!   hand's geometry measured from the robot model.
 //!
@@ -38,6 +40,7 @@ pub mod fingers;
 pub mod hand;
 pub mod ik;
 pub mod planner;
+pub mod protocol;
 pub mod servo;
 pub mod strategy;
 pub mod trajectory;
@@ -49,6 +52,7 @@ pub use config::{GraspConfig, OrientationMode};
 pub use hand::{FingerSet, Preshape};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
 pub use planner::{GraspPlan, MotionPlanner, PlanError};
+pub use protocol::{Protocol, Stage};
 pub use servo::ServoFeedforward;
 pub use strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest, PrincipalAxesGrasps, RankedGrasps};
 pub use trajectory::{

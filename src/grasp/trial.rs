@@ -27,6 +27,7 @@ use super::config::GraspConfig;
 use super::fingers::{ForceFeedback, posture_command};
 use super::hand::{FingerSet, Preshape};
 use super::planner::{GraspPlan, MotionPlanner, PlanError};
+use super::protocol::Stage;
 use super::servo::ServoFeedforward;
 use super::strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest};
 use super::trajectory::JointTrajectory;
@@ -72,6 +73,12 @@ impl Phase {
     pub const LIFT: Phase = Phase("lift");
     /// Holding at the top.
     pub const HOLD: Phase = Phase("hold");
+    /// Sideways and back ([`crate::grasp::protocol::Transport`]).
+    pub const TRANSPORT: Phase = Phase("transport");
+    /// Pushes on the object ([`crate::grasp::protocol::Disturbance`]).
+    pub const DISTURBANCE: Phase = Phase("disturbance");
+    /// A wrist shake ([`crate::grasp::protocol::Shake`]).
+    pub const SHAKE: Phase = Phase("shake");
 }
 
 impl std::fmt::Display for Phase {
@@ -182,6 +189,33 @@ pub struct TraceStep {
     pub object_pose: PoseRecord,
 }
 
+/// One tactile pad's reading.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct PadReading {
+    /// Normal force, newton.
+    pub force_n: f64,
+    /// Taxels with any pressure.
+    pub active_taxels: usize,
+    /// Highest taxel pressure, pascal.
+    pub peak_pa: f64,
+}
+
+impl PadReading {
+    /// Every pad of a tactile reading.
+    pub fn of(t: &crate::sim::tactile::Tactile) -> Vec<PadReading> {
+        (0..t.pad_force.len())
+            .map(|p| {
+                let cells = t.pressure[p].iter().flatten();
+                PadReading {
+                    force_n: t.pad_force[p],
+                    active_taxels: cells.clone().filter(|&&v| v > 0.0).count(),
+                    peak_pa: cells.fold(0.0, |m, &v| f64::max(m, v)),
+                }
+            })
+            .collect()
+    }
+}
+
 /// What a trial produced.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GraspOutcome {
@@ -205,6 +239,13 @@ pub struct GraspOutcome {
     pub pads_in_contact: usize,
     /// Total pad pressure when the grasp was declared, Pa.
     pub grasp_pressure_pa: Option<f64>,
+    /// The protocol stages survived, in order (lift, hold, …): each ended with the object
+    /// held ([`crate::grasp::protocol`]).
+    pub stages_passed: Vec<Phase>,
+    /// Mean total pad normal force per phase, newton: the grip over the stages.
+    pub grip_force_n: BTreeMap<String, f64>,
+    /// Each pad at the end of the hold (`None` if the hold was not reached).
+    pub pads_at_hold: Option<Vec<PadReading>>,
     /// Wall-clock time.
     pub timings_s: WallTimings,
     /// Per-step trace, when [`GraspConfig::record`] is set.
@@ -224,6 +265,9 @@ impl GraspOutcome {
             height_gain_m: 0.0,
             pads_in_contact: 0,
             grasp_pressure_pa: None,
+            stages_passed: Vec::new(),
+            grip_force_n: BTreeMap::new(),
+            pads_at_hold: None,
             timings_s: WallTimings::default(),
             trace: None,
         }
@@ -407,7 +451,7 @@ pub trait TrialPhase: Send {
 
 /// The default phases: reach, approach, close, lift, hold.
 pub fn default_phases() -> Vec<Box<dyn TrialPhase>> {
-    vec![Box::new(Reach), Box::new(Approach), Box::new(Close), Box::new(Lift), Box::new(Hold)]
+    super::protocol::Protocol::paper().phases()
 }
 
 /// The state of one running trial, as the phases see it.
@@ -428,6 +472,10 @@ pub struct PhaseRun<'a> {
     lift_reference: Option<(f64, f64)>,
     /// When the object first lagged the hand by [`SLIP_LAG_M`].
     slip: Option<(Phase, f64)>,
+    /// The object's height when the trial began (what "held" is measured from).
+    rest_z: f64,
+    /// Per phase: the summed total pad force and the steps summed.
+    grip: BTreeMap<&'static str, (f64, usize)>,
     /// The arm's servo target where the last motion ended (the next phase holds it).
     pub arm_hold: [f64; 7],
     /// Total pad pressure when the grasp was declared, Pa.
@@ -445,6 +493,7 @@ impl<'a> PhaseRun<'a> {
         motion: &'a mut MotionPlanner,
     ) -> Self {
         let arm_hold = world.arm_q();
+        let rest_z = world.object_pose(object).translation.z;
         PhaseRun {
             world,
             object,
@@ -458,6 +507,8 @@ impl<'a> PhaseRun<'a> {
             phase_s: PhaseTimes::default(),
             lift_reference: None,
             slip: None,
+            rest_z,
+            grip: BTreeMap::new(),
             arm_hold,
             grasp_pressure: None,
         }
@@ -520,6 +571,8 @@ impl<'a> PhaseRun<'a> {
             pad_force_n: tactile.pad_force,
             object_pose: PoseRecord::from(&self.world.object_pose(self.object)),
         };
+        let grip = self.grip.entry(self.phase.0).or_default();
+        *grip = (grip.0 + tactile.pad_force.iter().sum::<f64>(), grip.1 + 1);
         (self.observer)(&*self.world, &step);
         if let Some(t) = &mut self.trace {
             t.push(step);
@@ -585,42 +638,72 @@ impl<'a> PhaseRun<'a> {
         f.iter().filter(|&&v| v > self.config.pad_contact_n).count()
     }
 
-    fn execute(&mut self, phases: &mut [Box<dyn TrialPhase>]) -> GraspOutcome {
-        let start_time = self.world.time();
-        let rest_z = self.world.object_pose(self.object).translation.z;
-        let mut result = Ok(());
-        for phase in phases.iter_mut() {
-            self.phase = phase.phase();
-            result = phase.run(self);
-            if result.is_err() {
-                break;
-            }
-        }
-        let gain = self.world.object_pose(self.object).translation.z - rest_z;
+    /// Whether the object is held: at least `success_height_m` above where it rested and
+    /// touched by at least `min_pads_in_contact` pads; otherwise the failure, `Dropped` when no
+    /// pad touches it and `Slipped` when some still do.
+    pub fn held(&self) -> Result<(), Stop> {
+        let gain = self.world.object_pose(self.object).translation.z - self.rest_z;
         let pads = self.pads_touching();
+        if gain >= self.config.success_height_m && pads >= self.config.min_pads_in_contact {
+            return Ok(());
+        }
         let slip = match self.slip {
             Some((phase, t)) => {
                 format!("; it began to lag the hand in the {phase} phase at t = {t:.2} s").to_lowercase()
             }
             None => String::new(),
         };
+        Err(if pads == 0 {
+            Stop {
+                reason: FailureReason::Dropped,
+                detail: format!("no pad touches the object; it is {gain:.3} m above its rest{slip}"),
+            }
+        } else {
+            Stop {
+                reason: FailureReason::Slipped,
+                detail: format!(
+                    "the object is {gain:.3} m above its rest (needs {:.3}), touched by {pads} pads{slip}",
+                    self.config.success_height_m
+                ),
+            }
+        })
+    }
+
+    fn execute(&mut self, phases: &mut [Box<dyn TrialPhase>]) -> GraspOutcome {
+        let start_time = self.world.time();
+        let rest_z = self.rest_z;
+        let mut result = Ok(());
+        let mut stages_passed = Vec::new();
+        let mut pads_at_hold = None;
+        for phase in phases.iter_mut() {
+            self.phase = phase.phase();
+            // A protocol stage counts only if the object is still held at its end.
+            result = phase.run(self).and_then(|()| match Stage::of_phase(self.phase) {
+                Some(_) => self.held(),
+                None => Ok(()),
+            });
+            if self.phase == Phase::HOLD {
+                pads_at_hold = Some(PadReading::of(&self.world.tactile()));
+            }
+            if result.is_err() {
+                break;
+            }
+            if Stage::of_phase(self.phase).is_some() {
+                stages_passed.push(self.phase);
+            }
+        }
+        // Phase lists without a protocol stage are judged once, at the end (as after hold).
+        if result.is_ok() && stages_passed.is_empty() {
+            result = self.held();
+            if result.is_err() {
+                self.phase = self.slip.map_or(Phase::HOLD, |s| s.0);
+            }
+        }
+        let gain = self.world.object_pose(self.object).translation.z - rest_z;
+        let pads = self.pads_touching();
         let (success, reason, detail, failed_in) = match result {
             Err(stop) => (false, Some(stop.reason), Some(stop.detail), Some(self.phase)),
-            Ok(()) => {
-                let lag_phase = self.slip.map(|s| s.0).or(Some(Phase::HOLD));
-                if gain >= self.config.success_height_m && pads >= self.config.min_pads_in_contact {
-                    (true, None, None, None)
-                } else if pads == 0 {
-                    let d = format!("no pad touches the object at the end; it ends {gain:.3} m above its rest{slip}");
-                    (false, Some(FailureReason::Dropped), Some(d), lag_phase)
-                } else {
-                    let d = format!(
-                        "the object ends {gain:.3} m above its rest (needs {:.3}), touched by {pads} pads{slip}",
-                        self.config.success_height_m
-                    );
-                    (false, Some(FailureReason::Slipped), Some(d), lag_phase)
-                }
-            }
+            Ok(()) => (true, None, None, None),
         };
         GraspOutcome {
             success,
@@ -633,6 +716,9 @@ impl<'a> PhaseRun<'a> {
             height_gain_m: gain,
             pads_in_contact: pads,
             grasp_pressure_pa: self.grasp_pressure,
+            stages_passed,
+            grip_force_n: self.grip.iter().map(|(p, (sum, n))| (p.to_string(), sum / (*n).max(1) as f64)).collect(),
+            pads_at_hold,
             timings_s: WallTimings::default(),
             trace: self.trace.take(),
         }

@@ -233,6 +233,9 @@ pub trait Physics: Send {
     fn set_object_physics(&mut self, i: usize, friction: f64, mass_scale: f64);
     /// Object `i`'s simulated mass, kg (after [`Physics::set_object_physics`]).
     fn object_mass(&self, i: usize) -> f64;
+    /// An external force on object `i`'s centre of mass, world frame, newton, applied at
+    /// every step until changed; [`Physics::reset`] clears it.
+    fn set_object_force(&mut self, i: usize, force: &Vector3<f64>);
     /// Height of the table top, world z, metres.
     fn table_top_z(&self) -> f64;
 

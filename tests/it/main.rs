@@ -12,6 +12,7 @@ mod grasping;
 mod hardening;
 mod motion;
 mod physics_bugs;
+mod protocol;
 mod records;
 mod scenario_errors;
 mod scenario_fuzz;

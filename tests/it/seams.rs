@@ -388,4 +388,5 @@ fn choice_names_are_defined_once_and_match_serde() {
     names_round_trip::<grasp_testbed::experiment::dataset::PoseMode>();
     names_round_trip::<grasp_testbed::grasp::OrientationMode>();
     names_round_trip::<grasp_testbed::grasp::FingerSet>();
+    names_round_trip::<grasp_testbed::grasp::Stage>();
 }

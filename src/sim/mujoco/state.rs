@@ -141,6 +141,12 @@ impl Physics for Sim {
         self.scene.model.body_mass()[self.scene.index.object_body[i]]
     }
 
+    fn set_object_force(&mut self, i: usize, force: &Vector3<f64>) {
+        // MuJoCo applies xfrc_applied at the body's centre of mass.
+        let body = self.scene.index.object_body[i];
+        self.data.xfrc_applied_mut()[body] = [force.x, force.y, force.z, 0.0, 0.0, 0.0];
+    }
+
     fn time(&self) -> f64 {
         self.data.time()
     }
