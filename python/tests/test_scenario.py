@@ -24,7 +24,8 @@ def test_bad_value_names_the_key(tmp_path):
     with pytest.raises(gt.ScenarioError) as info:
         gt.Scenario.load(bad)
     assert str(bad) in str(info.value) and "perception.views" in str(info.value)
-    assert info.value.key == "perception.views" and info.value.line == 30
+    line = 1 + PAPER.read_text().splitlines().index("views = 200")
+    assert info.value.key == "perception.views" and info.value.line == line
 
 
 def test_overrides_as_dict():
