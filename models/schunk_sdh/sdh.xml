@@ -15,9 +15,13 @@
         <geom group="3" contype="1" conaffinity="1" density="0" condim="4" friction="1 0.01 0.0002"/>
       </default>
       <default class="sdh_pad">
-        <!-- Tactile rubber: high friction, torsional friction (condim 4) against spinning out. -->
-        <geom type="box" group="3" contype="1" conaffinity="1" density="0" condim="4" friction="1.2 0.02 0.0002"
-              solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.1 0.1 0.1 1"/>
+        <!-- Elastomer skin. priority="2": a pad's friction, condim, solref and solimp set every
+             contact it makes (MuJoCo: the higher priority geom's parameters win), so the
+             pad-object coefficient is the pad's. Torsional = (3 pi / 16) mu a for a 5 mm patch
+             radius a; rolling is MuJoCo's default. The composer sets mu per trial. Sources:
+             README.md. -->
+        <geom type="box" group="3" contype="1" conaffinity="1" density="0" condim="4" priority="2"
+              friction="0.8 0.002356 0.0001" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="sdh_pad_site">
         <site type="box" group="4" rgba="0.2 0.6 1 0.3"/>

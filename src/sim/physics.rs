@@ -228,8 +228,9 @@ pub trait Physics: Send {
     fn object_speed(&self, i: usize) -> (f64, f64);
     /// Places object `i` at a world pose with zero velocity.
     fn set_object_pose(&mut self, i: usize, pose: &Pose);
-    /// Sets object `i`'s sliding friction and its mass and inertia to `mass_scale` times the
-    /// scene's nominal ones.
+    /// Sets the pad–object sliding friction `friction` for object `i` (with the torsional and
+    /// rolling friction that follow from it) and its mass and inertia to `mass_scale` times
+    /// the scene's nominal ones.
     fn set_object_physics(&mut self, i: usize, friction: f64, mass_scale: f64);
     /// Object `i`'s simulated mass, kg (after [`Physics::set_object_physics`]).
     fn object_mass(&self, i: usize) -> f64;

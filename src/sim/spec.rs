@@ -68,8 +68,9 @@ pub struct SceneSpec {
     pub timestep: f64,
     /// Noslip iterations (0 disables).
     pub noslip_iterations: u32,
-    /// Sliding friction of object collision geoms.
-    pub object_friction: f64,
+    /// Sliding friction of the pads, so of every pad–object contact (pads have contact
+    /// priority); trials change it ([`crate::sim::Physics::set_object_physics`]).
+    pub pad_friction: f64,
 }
 
 /// Arm joint names, base to flange (without prefix).

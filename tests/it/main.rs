@@ -3,6 +3,7 @@
 mod bop_eval;
 mod cameras;
 mod common;
+mod contacts;
 mod estimation;
 mod experiments;
 mod foundation;

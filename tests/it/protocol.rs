@@ -75,9 +75,9 @@ fn a_grasp_lost_in_transport_fails_in_transport() {
 
 #[test]
 fn the_paper_protocol_is_lift_and_hold() {
-    let scenario = one_object("cup", "protocol = \"paper\"");
+    let scenario = one_object("spoon", "protocol = \"paper\"");
     assert_eq!(scenario.protocol.stages, [Stage::Lift, Stage::Hold]);
-    let mut worker = TrialWorker::mujoco(&paper_scene("cup")).with_protocol(&scenario.protocol);
+    let mut worker = TrialWorker::mujoco(&paper_scene("spoon")).with_protocol(&scenario.protocol);
     let r = oracle_trial(&scenario, &mut worker);
     assert!(r.success, "{:?}", r.detail);
     assert_eq!(r.stages_passed, ["lift", "hold"]);

@@ -125,8 +125,7 @@ pub fn compose_xml(spec: &SceneSpec) -> Result<String, ComposeError> {
         for k in 0..obj.collision.len() {
             let _ = writeln!(
                 x,
-                "      <geom name=\"{OBJECT_PREFIX}{n}/collision/{k}\" class=\"object_collision\" mesh=\"{OBJECT_PREFIX}{n}/collision/{k}\" priority=\"1\" friction=\"{} 0.02 0.0002\"/>",
-                spec.object_friction
+                "      <geom name=\"{OBJECT_PREFIX}{n}/collision/{k}\" class=\"object_collision\" mesh=\"{OBJECT_PREFIX}{n}/collision/{k}\"/>"
             );
         }
         let _ = writeln!(x, "    </body>");

@@ -56,6 +56,35 @@ pub struct SceneIndex {
     pub robot_bodies: Vec<usize>,
 }
 
+/// Radius of a pad's contact patch, metres: a few millimetres of elastomer skin pressed on a
+/// face (models/schunk_sdh/README.md), which sets the torsional friction.
+pub const PAD_PATCH_RADIUS_M: f64 = 0.005;
+/// Rolling friction of a pad, metres (MuJoCo's default).
+pub const PAD_ROLLING_M: f64 = 0.0001;
+
+/// The torsional friction coefficient (metres) of a pad contact of sliding friction `mu`: the
+/// largest frictional torque of a circular Hertzian patch of radius a over its normal force,
+/// (3π/16)·μ·a (Johnson, "Contact Mechanics", 1985, §7.4).
+pub fn pad_torsional_friction(mu: f64) -> f64 {
+    3.0 * std::f64::consts::PI / 16.0 * mu * PAD_PATCH_RADIUS_M
+}
+
+/// Sets every pad's friction (sliding `mu`, torsional from [`pad_torsional_friction`],
+/// rolling [`PAD_ROLLING_M`]); pads have contact priority, so this is the coefficient of
+/// every contact a pad makes.
+///
+/// # Safety
+/// Nothing else may read or write `model` meanwhile (a worker's own model, or one being built).
+pub unsafe fn set_pad_friction(model: &MjModel, index: &SceneIndex, mu: f64) {
+    let ngeom = model.ffi().ngeom as usize;
+    // SAFETY: geom_friction is a MuJoCo-owned buffer of 3 × ngeom numbers; exclusive use is
+    // the caller's promise.
+    let friction = unsafe { std::slice::from_raw_parts_mut(model.ffi().geom_friction, 3 * ngeom) };
+    for &g in &index.pad_geom {
+        friction[3 * g..3 * g + 3].copy_from_slice(&[mu, pad_torsional_friction(mu), PAD_ROLLING_M]);
+    }
+}
+
 /// A compiled, immutable scene shared by all simulations of a run.
 #[derive(Clone)]
 pub struct Scene {
@@ -86,6 +115,8 @@ impl Scene {
     pub fn build(spec: SceneSpec) -> Result<Scene, ComposeError> {
         let (model, _) = compose::compile(&spec)?;
         let index = Self::resolve(&model, &spec)?;
+        // SAFETY: the model was just compiled; nothing else holds it.
+        unsafe { set_pad_friction(&model, &index, spec.pad_friction) };
         let visuals = Arc::new(visuals::collect(&model, &index, &spec));
         Ok(Scene { model: Arc::new(model), spec, index, visuals })
     }

@@ -113,21 +113,17 @@ impl Physics for Sim {
     }
 
     /// The scene's model must be this simulation's own ([`Scene::with_own_model`]): other
-    /// simulations sharing it would see the change. Object geoms have contact priority, so
-    /// the friction is the coefficient of every contact the object makes.
+    /// simulations sharing it would see the change. Pads have contact priority, so the
+    /// friction, set on the pads, is the pad–object coefficient (with its torsional share).
     fn set_object_physics(&mut self, i: usize, friction: f64, mass_scale: f64) {
         let body = self.scene.index.object_body[i];
         let m = self.scene.model.ffi();
-        let (ngeom, nbody) = (m.ngeom as usize, m.nbody as usize);
-        let geom_body = self.scene.model.geom_bodyid();
+        let nbody = m.nbody as usize;
         let (base_mass, base_inertia) = self.nominal_mass[i];
         // SAFETY: the arrays are MuJoCo-owned buffers of the stated sizes; this worker owns
         // the model (see above) and nothing reads it concurrently.
         unsafe {
-            let friction_buf = std::slice::from_raw_parts_mut(m.geom_friction, 3 * ngeom);
-            for g in (0..ngeom).filter(|&g| geom_body[g] as usize == body) {
-                friction_buf[3 * g] = friction;
-            }
+            super::scene::set_pad_friction(&self.scene.model, &self.scene.index, friction);
             std::slice::from_raw_parts_mut(m.body_mass, nbody)[body] = base_mass * mass_scale;
             let inertia = std::slice::from_raw_parts_mut(m.body_inertia, 3 * nbody);
             for k in 0..3 {
