@@ -21,6 +21,7 @@
 pub mod compare;
 pub mod dataset;
 pub mod evaluate;
+pub mod friction;
 pub mod perturb;
 pub mod placement;
 pub mod report;

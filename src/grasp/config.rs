@@ -33,8 +33,8 @@ pub struct GraspConfig {
     /// taxel's pressure, Pa) exceeds this. A taxel reads force / cell area, i.e. 32 kPa per
     /// newton on a proximal cell and 41 kPa per newton on a distal one, so the default
     /// 4·10⁵ Pa is about 10 N of normal force summed over the distal pads, whose friction
-    /// (μ = 1.2) then carries ~2.7× the weight of the heaviest paper object (the 0.44 kg
-    /// plate). (The paper's "3" was in its sensor's own units.)
+    /// (the pad–object μ, 0.8 by default) then carries ~1.9× the weight of the heaviest paper
+    /// object (the 0.44 kg plate). (The paper's "3" was in its sensor's own units.)
     pub grasp_pressure_pa: f64,
     /// The pressure must stay above the threshold this long before the grasp counts, seconds:
     /// the impact of a closing finger spikes the pressure for a few milliseconds before any

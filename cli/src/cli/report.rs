@@ -50,6 +50,7 @@ pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
     let dirs = result_dirs(&args.dir)?;
     let mut reported = 0;
     let mut perturbed = Vec::new();
+    let mut all = Vec::new();
     for dir in &dirs {
         if dirs.len() > 1 && !dir.join(results::MANIFEST).exists() {
             eprintln!("{}: not run yet, skipped", dir.display());
@@ -66,7 +67,8 @@ pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
         }
         let report = write_report(dir, &manifest, &records)?;
         reported += 1;
-        perturbed.extend(records.into_iter().filter(|r| r.perception == PerceptionMode::Perturbed));
+        perturbed.extend(records.iter().filter(|r| r.perception == PerceptionMode::Perturbed).cloned());
+        all.extend(records);
         if let Some(d) = dropped {
             eprintln!("warning: {d}");
         }
@@ -82,6 +84,16 @@ pub fn run(args: ReportArgs, _models: &Path) -> anyhow::Result<ExitCode> {
     }
     if reported == 0 {
         anyhow::bail!("{}: nothing to report: no grid point has a finished trial", args.dir.display());
+    }
+    // Success against the friction the trials drew, over all points, when it varied.
+    let friction = grasp_testbed::experiment::friction::friction_curves(&all);
+    if !friction.is_empty() && !args.json {
+        println!("\n{}", grasp_testbed::experiment::friction::format_friction(&friction));
+        if dirs.len() > 1 {
+            let png = args.dir.join(grasp_testbed::experiment::friction::FRICTION_PNG);
+            grasp_testbed::experiment::friction::plot_friction(&friction, &png)?;
+            eprintln!("wrote {}", png.display());
+        }
     }
     if !perturbed.is_empty() && dirs.len() == 1 {
         // One results folder holds one error setting: say what a curve needs, write nothing.
