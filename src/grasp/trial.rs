@@ -13,8 +13,11 @@
 //!
 //! Candidates come from a [`GraspPlanner`] (the object's annotations by default).
 //!
-//! Success: the object ends at least `success_height_m` above where it rested and at least
-//! `min_pads_in_contact` pads still touch it.
+//! Success: at the end of every protocol stage (lift, hold and what a [`Protocol`] adds) the
+//! object is at least `success_height_m` above where it rested and at least
+//! `min_pads_in_contact` pads touch it; the first stage where it is not is `failed_in`.
+//!
+//! [`Protocol`]: super::protocol::Protocol
 
 use std::collections::BTreeMap;
 use std::time::Instant;
