@@ -107,3 +107,19 @@ fn protocol_mistakes_are_scenario_errors_naming_the_key() {
     let s = parse("[protocol]\nstages = [\"lift\", \"shake\"]\nshake_hz = 3.0\n").unwrap();
     assert_eq!(s.protocol.stages, [Stage::Lift, Stage::Shake]);
 }
+
+#[test]
+fn a_wrist_shake_runs_as_a_stage_of_its_own() {
+    let scenario =
+        one_object("bottle", "[protocol]\nname = \"paper\"\nstages = [\"lift\", \"hold\", \"shake\"]\nshake_s = 0.5");
+    assert_eq!(scenario.protocol.stages, [Stage::Lift, Stage::Hold, Stage::Shake]);
+    let mut worker = TrialWorker::mujoco(&paper_scene("bottle")).with_protocol(&scenario.protocol);
+    let r = oracle_trial(&scenario, &mut worker);
+    // Passed or failed, the shake ran and was judged as its own stage.
+    assert!(r.stages_passed.starts_with(&["lift".to_string(), "hold".to_string()]), "{:?}", r.detail);
+    assert!(r.success == (r.stages_passed.len() == 3), "{:?} {:?}", r.stages_passed, r.failed_in);
+    if !r.success {
+        assert_eq!(r.failed_in.as_deref(), Some("shake"));
+    }
+    assert!(r.grip_force_n.contains_key("shake"), "the shake's steps were booked: {:?}", r.grip_force_n);
+}
