@@ -9,12 +9,10 @@ use serde::Serialize;
 
 use super::trial::TrialRecord;
 use crate::metrics::summary::{Z_95, wilson_interval};
+use crate::sim::spec::STANDARD_GRAVITY;
 
 /// File name of the friction plot in a sweep folder.
 pub const FRICTION_PNG: &str = "friction.png";
-
-/// Standard gravity, m/s².
-const G: f64 = 9.81;
 
 /// Success at one friction value.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -58,7 +56,7 @@ pub fn friction_curves(records: &[TrialRecord]) -> BTreeMap<String, FrictionCurv
         e.1 += 1;
         e.2 += r.success as usize;
         if let Some(&grip) = r.grip_force_n.get("lift").filter(|g| **g > 0.0) {
-            need.entry(&r.object).or_default().push(r.object_mass_kg * G / grip);
+            need.entry(&r.object).or_default().push(r.object_mass_kg * STANDARD_GRAVITY / grip);
         }
     }
     let mut out = BTreeMap::new();

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use super::trajectory::{JointLimits, point_to_point};
 use super::trial::{Approach, Close, FailureReason, Hold, Lift, Phase, PhaseRun, Reach, Stop, TrialPhase};
+use crate::sim::spec::STANDARD_GRAVITY;
 
 /// A stage of a success protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -54,9 +55,8 @@ impl Stage {
 
     /// The stage a phase runs, if it is one.
     pub fn of_phase(phase: Phase) -> Option<Stage> {
-        [Stage::Lift, Stage::Hold, Stage::Transport, Stage::Disturbance, Stage::Shake]
-            .into_iter()
-            .find(|s| s.phase() == phase)
+        use crate::names::Named;
+        Stage::ALL.iter().copied().find(|s| s.phase() == phase)
     }
 }
 
@@ -180,21 +180,15 @@ pub struct Disturbance {
     pub scale: f64,
 }
 
-/// Standard gravity, m/s² (the scene's gravity).
-const G: f64 = 9.81;
-
 impl TrialPhase for Disturbance {
     fn phase(&self) -> Phase {
         Phase::DISTURBANCE
     }
 
     fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
-        let dt = r.world().timestep();
-        let law = r.law();
         let top = r.arm_hold;
         let object = r.object();
-        let weight = r.world().object_mass(object) * G * self.scale;
-        let steps = (self.each_s.max(0.0) / dt).round() as usize;
+        let weight = r.world().object_mass(object) * STANDARD_GRAVITY * self.scale;
         let pushes = [
             ("+x", Vector3::x()),
             ("−x", -Vector3::x()),
@@ -204,14 +198,11 @@ impl TrialPhase for Disturbance {
             ("−z", -Vector3::z()),
         ];
         let mut result = Ok(());
-        'pushes: for (name, direction) in pushes {
+        for (name, direction) in pushes {
             r.world_mut().set_object_force(object, &(direction * weight));
-            for _ in 0..steps {
-                let cmd = law.holding(&r.hand_q());
-                if let Err(e) = r.step(&top, &cmd) {
-                    result = Err(Stop::from(e));
-                    break 'pushes;
-                }
+            if let Err(e) = r.hold_still(&top, self.each_s) {
+                result = Err(Stop::from(e));
+                break;
             }
             // Judged after each push, so a failure names the push that caused it.
             if let Err(stop) = r.held() {
@@ -253,10 +244,7 @@ impl TrialPhase for Shake {
             r.step(&target, &cmd)?;
         }
         // Back to the top, still.
-        for _ in 0..(0.3 / dt).round() as usize {
-            let cmd = law.holding(&r.hand_q());
-            r.step(&top, &cmd)?;
-        }
+        r.hold_still(&top, 0.3)?;
         Ok(())
     }
 }

@@ -630,6 +630,16 @@ impl<'a> PhaseRun<'a> {
         Ok(())
     }
 
+    /// Holds the arm at `target` and the grip as it is for `seconds` (rounded to steps).
+    pub fn hold_still(&mut self, target: &[f64; 7], seconds: f64) -> Result<(), SimError> {
+        let law = self.law();
+        for _ in 0..(seconds.max(0.0) / self.world.timestep()).round() as usize {
+            let cmd = law.holding(&self.hand_q());
+            self.step(target, &cmd)?;
+        }
+        Ok(())
+    }
+
     /// Starts watching for the object lagging the hand (from now on).
     pub fn watch_slip(&mut self, tcp_z: f64) {
         self.lift_reference = Some((tcp_z, self.world.object_pose(self.object).translation.z));
@@ -837,10 +847,7 @@ impl TrialPhase for Close {
             r.step(&hold_grasp, &cmd)?;
             t_close += dt;
         }
-        for _ in 0..(GRIP_SETTLE_S / dt).round() as usize {
-            let cmd = law.holding(&r.hand_q());
-            r.step(&hold_grasp, &cmd)?;
-        }
+        r.hold_still(&hold_grasp, GRIP_SETTLE_S)?;
         if r.pads_touching() == 0 {
             return Err(Stop {
                 reason: FailureReason::ClosedOnNothing,
@@ -886,13 +893,8 @@ impl TrialPhase for Hold {
     }
 
     fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
-        let dt = r.world.timestep();
-        let law = r.law();
         let top = r.arm_hold;
-        for _ in 0..(r.config.hold_s.max(0.0) / dt).round() as usize {
-            let cmd = law.holding(&r.hand_q());
-            r.step(&top, &cmd)?;
-        }
+        r.hold_still(&top, r.config.hold_s)?;
         Ok(())
     }
 }

@@ -89,6 +89,9 @@ pub const HAND_JOINTS: [&str; 8] = [
     "thumb_distal",
     "f2_knuckle",
 ];
+/// Standard gravity, m/s²: the scene's (MuJoCo's default gravity, along −z).
+pub const STANDARD_GRAVITY: f64 = 9.81;
+
 /// The six tactile pads, in `[pad]` order of every tactile array.
 pub const PADS: [&str; 6] = ["f1_proximal", "f1_distal", "f2_proximal", "f2_distal", "thumb_proximal", "thumb_distal"];
 
