@@ -64,6 +64,10 @@ pub struct GraspAnnotation {
     /// Close only the distal joints (see [`super::hand::Preshape::distal_only`]).
     #[serde(default)]
     pub distal_only: bool,
+    /// Farthest the planner may raise the hand to clear the table, metres; `None`: as far
+    /// as it takes (a grasp planned at its contacts sets a limit, past which the pads miss them).
+    #[serde(default)]
+    pub max_raise_m: Option<f64>,
 }
 
 impl GraspAnnotation {
@@ -83,6 +87,7 @@ impl GraspAnnotation {
             splay_rad: 0.0,
             clearance_m: None,
             distal_only: false,
+            max_raise_m: None,
         }
     }
 
@@ -275,6 +280,7 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
                     splay_rad: 0.0,
                     clearance_m: None,
                     distal_only: false,
+                    max_raise_m: None,
                 });
             }
         }

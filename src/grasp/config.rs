@@ -21,10 +21,32 @@ crate::names::named_enum!(OrientationMode, "orientation", {
     OrientationMode::Estimated => "estimated",
 });
 
+/// Where a trial's candidate grasps come from ([`super::strategy`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannerKind {
+    /// Synthesised from the model at the believed pose, for any object ([`super::synthesis`]).
+    Synthesis,
+    /// The paper objects' hand-made annotations (principal axes for any other object): the
+    /// default until synthesis grasps flat objects (the plate).
+    #[default]
+    Annotated,
+    /// Principal axes of the point cloud, for every object.
+    PrincipalAxes,
+}
+
+crate::names::named_enum!(PlannerKind, "grasp planner", {
+    PlannerKind::Synthesis => "synthesis",
+    PlannerKind::Annotated => "annotated",
+    PlannerKind::PrincipalAxes => "principal_axes",
+});
+
 /// Everything a grasp trial can be tuned by. SI units; the defaults are the tested ones.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GraspConfig {
+    /// Where candidate grasps come from (a planner given to the executor overrides it).
+    pub planner: PlannerKind,
     /// How the hand's orientation is chosen.
     pub orientation: OrientationMode,
     /// Grasping fingers; annotations made for the other set are used only if none fits.
@@ -97,6 +119,7 @@ pub struct GraspConfig {
 impl Default for GraspConfig {
     fn default() -> Self {
         GraspConfig {
+            planner: PlannerKind::Annotated,
             orientation: OrientationMode::Estimated,
             fingers: FingerSet::Two,
             grip_tolerance: 0.1,

@@ -35,6 +35,7 @@
 
 pub mod annotation;
 pub mod cartesian;
+pub mod collision;
 pub mod config;
 pub mod fingers;
 pub mod grip;
@@ -42,20 +43,23 @@ pub mod hand;
 pub mod ik;
 pub mod planner;
 pub mod protocol;
+pub mod quality;
 pub mod servo;
 pub mod strategy;
+pub mod synthesis;
 pub mod trajectory;
 pub mod trial;
 
 pub use annotation::{ApproachPath, GraspAnnotation, annotations_for};
 pub use cartesian::{LineLimits, cartesian_line, cartesian_line_with};
-pub use config::{GraspConfig, OrientationMode};
+pub use config::{GraspConfig, OrientationMode, PlannerKind};
 pub use hand::{FingerSet, Preshape};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
 pub use planner::{GraspPlan, MotionPlanner, PlanError};
 pub use protocol::{Protocol, Stage};
 pub use servo::ServoFeedforward;
-pub use strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest, PrincipalAxesGrasps, RankedGrasps};
+pub use strategy::{AnnotatedGrasps, ConfiguredPlanner, GraspPlanner, GraspRequest, PrincipalAxesGrasps, RankedGrasps};
+pub use synthesis::{GraspMode, GraspQuality, SynthesizedGrasps};
 pub use trajectory::{
     DEFAULT_ACCELERATION, DEFAULT_JERK, JointLimits, JointTrajectory, TrajectoryError, point_to_point,
     point_to_point_from_velocity,

@@ -16,10 +16,13 @@
 //!
 //! Nothing is forced: when no candidate passes, the error says why the best one failed.
 
+use std::collections::BTreeMap;
+
 use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use super::annotation::{ApproachPath, GraspAnnotation, flip};
 use super::cartesian::cartesian_line;
+use super::collision::{Obstacle, Obstacles};
 use super::config::{GraspConfig, OrientationMode};
 use super::hand::{FingerSet, HandGeom, HandModel, HandShape, Preshape};
 use super::ik::IkSolver;
@@ -92,6 +95,9 @@ pub struct GraspPlan {
     pub approach: JointTrajectory,
     /// Candidates considered.
     pub candidates: usize,
+    /// Candidates the motion planner rejected before this one, by filter (opening, table,
+    /// collision, ik).
+    pub rejected: BTreeMap<String, usize>,
 }
 
 /// What every candidate of one request is planned against.
@@ -103,6 +109,7 @@ struct Setting<'a> {
     q_start: [f64; 7],
     dt: f64,
     config: &'a GraspConfig,
+    obstacles: Obstacles,
 }
 
 /// Why one candidate was not planned.
@@ -116,8 +123,24 @@ enum Rejection {
     NoOpening { clearance_m: f64 },
     #[error("the open hand would overlap the object {:.0} mm before the grasp (at {:.3?})", 1e3 * before_m, at.coords.as_slice())]
     Overlap { before_m: f64, at: Point3<f64> },
+    #[error("the hand would have to rise {:.0} mm above the table, {:.0} mm more than the grasp allows", 1e3 * raise_m, 1e3 * (raise_m - allowed_m))]
+    Table { raise_m: f64, allowed_m: f64 },
+    #[error("the open hand would touch the {} {:.0} mm before the grasp", match obstacle { Obstacle::Table => "table", Obstacle::Object => "object's convex parts" }, 1e3 * before_m)]
+    Collision { obstacle: Obstacle, before_m: f64 },
     #[error("{stage}: {error}")]
     Motion { stage: &'static str, error: String },
+}
+
+impl Rejection {
+    /// The filter that rejected, for the record's counts.
+    fn filter(&self) -> &'static str {
+        match self {
+            Rejection::NoOpening { .. } => "opening",
+            Rejection::Table { .. } => "table",
+            Rejection::Overlap { .. } | Rejection::Collision { .. } => "collision",
+            Rejection::Motion { .. } => "ik",
+        }
+    }
 }
 
 /// Plans grasps in one scene; owns its IK solver and hand model (scratch data of their own).
@@ -206,6 +229,7 @@ impl MotionPlanner {
         let ranked = RankedGrasps {
             annotations: annotations.to_vec(),
             candidates: self.candidates(model, world_from_model, annotations, config),
+            ..RankedGrasps::default()
         };
         self.plan_ranked(world, object, world_from_model, &ranked, config)
     }
@@ -233,7 +257,20 @@ impl MotionPlanner {
             return Err(PlanError::InvalidInput("the believed object pose is not finite".into()));
         }
         if annotations.is_empty() {
-            return Err(PlanError::Unreachable { candidates: 0, reason: "the object has no grasp annotations".into() });
+            let reason = if ranked.filters.stages.is_empty() {
+                "the object has no grasp annotations".to_string()
+            } else {
+                let counts: Vec<String> = ranked.filters.stages.iter().map(|(k, n)| format!("{k} {n}")).collect();
+                let last = ranked.filters.stages.iter().rev().find(|(_, n)| *n > 0).map(|(k, _)| k.as_str());
+                let removed = ranked.filters.stages.iter().find(|(_, n)| *n == 0).map(|(k, _)| k.as_str());
+                format!(
+                    "no candidate survived the planner's filters (the last ones fell at '{}' after '{}'; {})",
+                    removed.unwrap_or("?"),
+                    last.unwrap_or("nothing"),
+                    counts.join(", ")
+                )
+            };
+            return Err(PlanError::Unreachable { candidates: 0, reason });
         }
         let model = &objects[object].0;
         let candidates = &ranked.candidates;
@@ -253,17 +290,21 @@ impl MotionPlanner {
             q_start: world.arm_q(),
             dt: world.timestep(),
             config,
+            obstacles: Obstacles::new(model, world_from_model, world.table_top_z()),
         };
         let mut first_reason: Option<String> = None;
         let mut ik_tries = 0;
+        let mut rejected: BTreeMap<String, usize> = BTreeMap::new();
         for cand in candidates {
             let result = self.try_candidate(cand, &setting, &mut ik_tries);
             match result {
                 Ok(mut plan) => {
                     plan.candidates = candidates.len();
+                    plan.rejected = rejected;
                     return Ok(plan);
                 }
                 Err(reason) => {
+                    *rejected.entry(reason.filter().to_string()).or_insert(0) += 1;
                     if first_reason.is_none() {
                         first_reason = Some(format!("{} (annotation '{}')", reason, annotations[cand.annotation].name));
                     }
@@ -273,7 +314,16 @@ impl MotionPlanner {
                 break;
             }
         }
-        Err(PlanError::Unreachable { candidates: candidates.len(), reason: first_reason.unwrap_or_default() })
+        let counts: Vec<String> = ranked
+            .filters
+            .stages
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .chain(rejected.iter().map(|(k, n)| format!("rejected by {k} {n}")))
+            .collect();
+        let reason = first_reason.unwrap_or_default();
+        let reason = if counts.is_empty() { reason } else { format!("{reason}; candidates: {}", counts.join(", ")) };
+        Err(PlanError::Unreachable { candidates: candidates.len(), reason })
     }
 
     fn try_candidate(
@@ -282,7 +332,7 @@ impl MotionPlanner {
         setting: &Setting<'_>,
         ik_tries: &mut usize,
     ) -> Result<GraspPlan, Rejection> {
-        let Setting { annotations, ref points, table_top, ref q_start, dt, config } = *setting;
+        let Setting { annotations, ref points, table_top, ref q_start, dt, config, ref obstacles } = *setting;
         let ann = &annotations[cand.annotation];
         let fingers = cand.fingers;
         // 1. The opening: the narrowest at which every link of the grasping fingers keeps the
@@ -317,6 +367,9 @@ impl MotionPlanner {
         let down_in_palm = world_from_palm.rotation.inverse() * -Vector3::z();
         let lowest = (world_from_palm * shape.support(&down_in_palm)).z;
         let raised_m = (table_top + config.table_clearance_m - lowest).max(0.0);
+        if let Some(allowed_m) = ann.max_raise_m.filter(|&a| raised_m > a) {
+            return Err(Rejection::Table { raise_m: raised_m, allowed_m });
+        }
         world_from_palm = Translation3::new(0.0, 0.0, raised_m) * world_from_palm;
         // 3. The pre-grasp lies far enough back that the fingertips clear the whole object, so
         //    the joint motion to it cannot sweep a finger through it; the open hand must not
@@ -331,6 +384,17 @@ impl MotionPlanner {
             let inv = pose.inverse();
             if let Some(p) = points.iter().find(|p| shape.contains(&(inv * **p), HAND_MARGIN)) {
                 return Err(Rejection::Overlap { before_m: s, at: *p });
+            }
+        }
+        // The same path against the convex parts (no gap between samples) and the table; the
+        // grasping fingers keep the clearance from the parts only at the grasp itself, where
+        // the point test above has measured the opening against the surface.
+        for k in (0..=APPROACH_SAMPLES).rev() {
+            let s = approach_m * k as f64 / APPROACH_SAMPLES as f64;
+            let pose = Translation3::from(cand.retreat.into_inner() * s) * world_from_palm;
+            let object_margin = if k == 0 { 0.0 } else { HAND_MARGIN };
+            if let Some(obstacle) = obstacles.hit(&shape, &pose, object_margin, 0.0) {
+                return Err(Rejection::Collision { obstacle, before_m: s });
             }
         }
         // 4. IK and trajectories.
@@ -362,6 +426,7 @@ impl MotionPlanner {
             reach,
             approach,
             candidates: 0,
+            rejected: BTreeMap::new(),
         })
     }
 }

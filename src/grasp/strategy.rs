@@ -10,8 +10,9 @@
 use nalgebra::UnitQuaternion;
 
 use super::annotation::{GraspAnnotation, annotations_for, default_annotations};
-use super::config::GraspConfig;
+use super::config::{GraspConfig, PlannerKind};
 use super::planner::{Candidate, rank_candidates};
+use super::synthesis::{FilterCounts, SynthesizedGrasp, SynthesizedGrasps};
 use crate::geometry::Pose;
 use crate::models::ObjectModel;
 
@@ -38,6 +39,10 @@ pub struct RankedGrasps {
     pub annotations: Vec<GraspAnnotation>,
     /// World-frame candidates, best first.
     pub candidates: Vec<Candidate>,
+    /// How many candidates survived each of the planner's own filters (empty for fixed lists).
+    pub filters: FilterCounts,
+    /// For a synthesising planner: each annotation's mode, contacts and quality, in the same order.
+    pub synthesized: Vec<SynthesizedGrasp>,
 }
 
 /// A source of candidate grasps.
@@ -46,13 +51,41 @@ pub trait GraspPlanner: Send + Sync {
     fn name(&self) -> &str;
     /// Ranked candidates for the request (empty when it has none).
     fn plan(&self, request: &GraspRequest<'_>) -> RankedGrasps;
+    /// The name of the planner that answers requests under `config` (records name it).
+    fn name_for(&self, _config: &GraspConfig) -> String {
+        self.name().to_string()
+    }
+}
+
+/// The planner a configuration names (`grasp.planner`): the executor's default.
+#[derive(Debug, Default)]
+pub struct ConfiguredPlanner {
+    synthesis: SynthesizedGrasps,
+}
+
+impl GraspPlanner for ConfiguredPlanner {
+    fn name(&self) -> &str {
+        "configured"
+    }
+
+    fn plan(&self, request: &GraspRequest<'_>) -> RankedGrasps {
+        match request.config.planner {
+            PlannerKind::Synthesis => self.synthesis.plan(request),
+            PlannerKind::Annotated => AnnotatedGrasps.plan(request),
+            PlannerKind::PrincipalAxes => PrincipalAxesGrasps.plan(request),
+        }
+    }
+
+    fn name_for(&self, config: &GraspConfig) -> String {
+        crate::names::Named::name(config.planner).to_string()
+    }
 }
 
 /// Candidates from fixed annotations, ranked by wrist turn.
 pub fn ranked(annotations: Vec<GraspAnnotation>, request: &GraspRequest<'_>) -> RankedGrasps {
     let candidates =
         rank_candidates(request.model, request.world_from_model, &annotations, request.config, request.home_palm);
-    RankedGrasps { annotations, candidates }
+    RankedGrasps { annotations, candidates, ..RankedGrasps::default() }
 }
 
 /// The object's annotations ([`annotations_for`]): hand-made for the paper objects,

@@ -34,7 +34,8 @@ use super::hand::{FingerSet, Preshape};
 use super::planner::{GraspPlan, MotionPlanner, PlanError};
 use super::protocol::Stage;
 use super::servo::ServoFeedforward;
-use super::strategy::{AnnotatedGrasps, GraspPlanner, GraspRequest};
+use super::strategy::{ConfiguredPlanner, GraspPlanner, GraspRequest, RankedGrasps};
+use super::synthesis::{GraspMode, GraspQuality};
 use super::trajectory::JointTrajectory;
 use crate::geometry::Pose;
 use crate::sim::physics::{Physics, SimError};
@@ -141,6 +142,24 @@ pub struct ChosenGrasp {
     pub preshape: Preshape,
     /// Candidates that were considered.
     pub candidates: usize,
+    /// The planner that proposed it (`synthesis`, `annotated`, ...).
+    #[serde(default)]
+    pub planner: String,
+    /// Its mode for a synthesised grasp (`pinch`, `tripod`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<GraspMode>,
+    /// Its quality for a synthesised grasp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<GraspQuality>,
+    /// The contacts it was planned for, model frame, metres (synthesised grasps).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub planned_contacts: Vec<[f64; 3]>,
+    /// Candidates left after each of the planner's filters, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub filters: Vec<(String, usize)>,
+    /// Candidates the motion planner rejected before this one, by filter.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub rejected: BTreeMap<String, usize>,
 }
 
 /// Simulated duration of each phase, seconds (0 for phases not reached).
@@ -340,7 +359,7 @@ impl GraspExecutor {
     /// An executor for a world's robot, with the annotated planner and [`default_phases`].
     pub fn new(world: &dyn Physics) -> Self {
         GraspExecutor {
-            planner: Box::new(AnnotatedGrasps),
+            planner: Box::new(ConfiguredPlanner::default()),
             motion: MotionPlanner::new(world),
             servo: ServoFeedforward::new(world.robot_model()),
             phases: default_phases(),
@@ -393,6 +412,7 @@ impl GraspExecutor {
         if let Err(e) = config.validate() {
             return GraspOutcome::failure(FailureReason::InvalidInput, format!("configuration: {e}"), None);
         }
+        let mut ranked = RankedGrasps::default();
         let plan = match world.spec().objects.get(object) {
             None => Err(PlanError::InvalidInput(format!(
                 "object {object} does not exist (the scene has {})",
@@ -406,10 +426,11 @@ impl GraspExecutor {
                     home_palm: self.motion.home_palm(),
                     config,
                 };
-                let ranked = self.planner.plan(&request);
+                ranked = self.planner.plan(&request);
                 self.motion.plan_ranked(&*world, object, believed, &ranked, config)
             }
         };
+        let planner_name = self.planner.name_for(config);
         let planning = t0.elapsed().as_secs_f64();
         let mut outcome = match plan {
             Err(PlanError::InvalidInput(d)) => GraspOutcome::failure(FailureReason::InvalidInput, d, None),
@@ -420,7 +441,7 @@ impl GraspExecutor {
                 let t1 = Instant::now();
                 let mut run = PhaseRun::new(world, object, config, observer, &plan, &mut self.servo, &mut self.motion);
                 let mut o = run.execute(&mut self.phases);
-                o.grasp = Some(chosen(&plan));
+                o.grasp = Some(chosen(&plan, &ranked, planner_name));
                 o.timings_s.execution = t1.elapsed().as_secs_f64();
                 o
             }
@@ -431,9 +452,16 @@ impl GraspExecutor {
     }
 }
 
-fn chosen(plan: &GraspPlan) -> ChosenGrasp {
+fn chosen(plan: &GraspPlan, ranked: &RankedGrasps, planner: String) -> ChosenGrasp {
     let c = &plan.candidate;
+    let synthesized = ranked.synthesized.get(c.annotation);
     ChosenGrasp {
+        planner,
+        mode: synthesized.map(|g| g.mode),
+        quality: synthesized.map(|g| g.quality),
+        planned_contacts: synthesized.map(|g| g.contacts.clone()).unwrap_or_default(),
+        filters: ranked.filters.stages.clone(),
+        rejected: plan.rejected.clone(),
         annotation: c.annotation,
         name: plan.name.clone(),
         symmetry: c.symmetry,

@@ -92,6 +92,19 @@ pub const HAND_JOINTS: [&str; 8] = [
 /// Standard gravity, m/s²: the scene's (MuJoCo's default gravity, along −z).
 pub const STANDARD_GRAVITY: f64 = 9.81;
 
+/// Radius of a pad's contact patch, metres: a few millimetres of elastomer skin pressed on a
+/// face (models/schunk_sdh/README.md), which sets the torsional friction.
+pub const PAD_PATCH_RADIUS_M: f64 = 0.005;
+/// Rolling friction of a pad, metres (MuJoCo's default).
+pub const PAD_ROLLING_M: f64 = 0.0001;
+
+/// The torsional friction coefficient (metres) of a pad contact of sliding friction `mu`: the
+/// largest frictional torque of a circular Hertzian patch of radius a over its normal force,
+/// (3π/16)·μ·a (Johnson, "Contact Mechanics", 1985, §7.4).
+pub fn pad_torsional_friction(mu: f64) -> f64 {
+    3.0 * std::f64::consts::PI / 16.0 * mu * PAD_PATCH_RADIUS_M
+}
+
 /// The six tactile pads, in `[pad]` order of every tactile array.
 pub const PADS: [&str; 6] = ["f1_proximal", "f1_distal", "f2_proximal", "f2_distal", "thumb_proximal", "thumb_distal"];
 

@@ -22,7 +22,7 @@ const PAPER_OBJECTS: [&str; 5] = ["box", "spoon", "bottle", "cup", "plate"];
 
 /// A simulation of `scene` with its object placed as trial `i` of `seed` places it (the paper
 /// scenario's placement distribution) and settled; with the true (oracle) pose.
-fn placed_in(scene: &Arc<Scene>, seed: u64, i: u32) -> (Sim, Pose) {
+pub(crate) fn placed_in(scene: &Arc<Scene>, seed: u64, i: u32) -> (Sim, Pose) {
     let scenario = paper_scenario();
     let mut sim = Sim::new(scene.clone());
     let pose = table_pose(&scene.spec.objects[0].0, &scenario.placement, &mut image_rng(seed, i));
@@ -44,7 +44,7 @@ fn trial(name: &str, seed: u64, i: u32, config: &GraspConfig, offset: Option<Vec
     execute_grasp(&mut sim, 0, &believed, config)
 }
 
-fn summary(o: &GraspOutcome) -> String {
+pub(crate) fn summary(o: &GraspOutcome) -> String {
     let g = o.grasp.as_ref();
     format!(
         "success {} reason {:?} ({}) grasp {:?} gain {:.3} m, {} pads, wall {:.2} s (plan {:.3} s), sim {:.1} s",

@@ -18,5 +18,6 @@ mod records;
 mod scenario_errors;
 mod scenario_fuzz;
 mod seams;
+mod synthesis;
 mod tolerance;
 mod trials;

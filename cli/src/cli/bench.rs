@@ -48,6 +48,9 @@ pub enum BenchKind {
     Estimate,
     /// Run throughput (trials per minute) on 1 and 2 threads, without and with a rerun recording.
     Run,
+    /// Grasp planning per trial (candidates, filters, IK, trajectories), one core: synthesis
+    /// against the annotations, per object.
+    Plan,
 }
 
 /// Runs the subcommand.
@@ -64,6 +67,7 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
             BenchKind::Render => bench_render(&scenario, models)?,
             BenchKind::Estimate => bench_estimate(&scenario, models, args.scans.as_deref())?,
             BenchKind::Run => bench_run(&scenario, models, args.trials)?,
+            BenchKind::Plan => bench_plan(&scenario, models)?,
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -163,6 +167,68 @@ fn bench_sim(scenario: &Scenario, models: &Path, seconds: f64) -> anyhow::Result
     }
     let rate = total_steps as f64 / total_wall;
     println!("{:<8} {:>12.0} {:>9.1}×", "all", rate, rate * scenario.physics.timestep);
+    Ok(())
+}
+
+/// Planning time per trial with each planner, the object settled at the table centre: the
+/// first plan (which prepares the surface) and the median of the next ones.
+fn bench_plan(scenario: &Scenario, models: &Path) -> anyhow::Result<()> {
+    use grasp_testbed::grasp::{
+        ConfiguredPlanner, GraspConfig, GraspPlanner, GraspRequest, MotionPlanner, PlannerKind,
+    };
+    const REPEATS: usize = 15;
+    println!("bench plan: one core, {REPEATS} plans per object and planner (first: surface prepared; then the median)");
+    println!(
+        "{:<16} {:>7} {:>12} {:>11} {:>12} {:>11} {:>8}",
+        "object", "faces", "synth first", "synth ms", "annot first", "annot ms", "ratio"
+    );
+    let objects = setup::build_objects(scenario)?;
+    for obj in objects {
+        let name = obj.name.clone();
+        let faces = obj.mesh.triangles.len();
+        let scene = Arc::new(setup::build_scene(scenario, vec![obj], models)?);
+        let mut sim = Sim::new(scene.clone());
+        sim.set_object_pose(0, &resting_pose(&scene));
+        sim.forward();
+        sim.settle(1.0, 1e-3)?;
+        let believed = sim.object_pose(0);
+        let mut motion = MotionPlanner::new(&sim);
+        let mut row = Vec::new();
+        for kind in [PlannerKind::Synthesis, PlannerKind::Annotated] {
+            let planner = ConfiguredPlanner::default();
+            let config = GraspConfig { planner: kind, ..GraspConfig::default() };
+            let mut times = Vec::new();
+            for _ in 0..REPEATS {
+                let t0 = Instant::now();
+                let model = &scene.spec.objects[0].0;
+                let request = GraspRequest {
+                    model,
+                    world_from_model: &believed,
+                    table_top_z: sim.table_top_z(),
+                    home_palm: motion.home_palm(),
+                    config: &config,
+                };
+                let ranked = planner.plan(&request);
+                let plan = motion.plan_ranked(&sim, 0, &believed, &ranked, &config);
+                std::hint::black_box(plan.is_ok());
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            let first = times[0];
+            let mut rest = times[1..].to_vec();
+            rest.sort_by(f64::total_cmp);
+            row.push((first, rest[rest.len() / 2]));
+        }
+        println!(
+            "{:<16} {:>7} {:>12.1} {:>11.1} {:>12.1} {:>11.1} {:>7.2}×",
+            name,
+            faces,
+            row[0].0,
+            row[0].1,
+            row[1].0,
+            row[1].1,
+            row[0].1 / row[1].1
+        );
+    }
     Ok(())
 }
 

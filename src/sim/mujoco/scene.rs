@@ -56,18 +56,7 @@ pub struct SceneIndex {
     pub robot_bodies: Vec<usize>,
 }
 
-/// Radius of a pad's contact patch, metres: a few millimetres of elastomer skin pressed on a
-/// face (models/schunk_sdh/README.md), which sets the torsional friction.
-pub const PAD_PATCH_RADIUS_M: f64 = 0.005;
-/// Rolling friction of a pad, metres (MuJoCo's default).
-pub const PAD_ROLLING_M: f64 = 0.0001;
-
-/// The torsional friction coefficient (metres) of a pad contact of sliding friction `mu`: the
-/// largest frictional torque of a circular Hertzian patch of radius a over its normal force,
-/// (3π/16)·μ·a (Johnson, "Contact Mechanics", 1985, §7.4).
-pub fn pad_torsional_friction(mu: f64) -> f64 {
-    3.0 * std::f64::consts::PI / 16.0 * mu * PAD_PATCH_RADIUS_M
-}
+pub use crate::sim::spec::{PAD_PATCH_RADIUS_M, PAD_ROLLING_M, pad_torsional_friction};
 
 /// Sets every pad's friction (sliding `mu`, torsional from [`pad_torsional_friction`],
 /// rolling [`PAD_ROLLING_M`]); pads have contact priority, so this is the coefficient of

@@ -1,0 +1,124 @@
+//! Collisions of the open hand with the believed object and the table, in parry3d.
+//!
+//! The hand's collision geoms are parry3d primitives; the object is its convex collision
+//! parts (the same decomposition the physics engine collides) at the believed pose; the table
+//! is a slab under its top. A hand pose collides when any geom comes within a margin of an
+//! obstacle.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use parry3d::math::{Pose as PPose, Rotation, Vector as PVector};
+use parry3d::query::distance;
+use parry3d::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Cylinder, Shape};
+
+use super::hand::HandShape;
+use crate::geometry::Pose;
+use crate::geometry::mesh::to_parry;
+use crate::models::ObjectModel;
+use crate::sim::physics::Primitive;
+
+/// What a hand pose runs into.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Obstacle {
+    /// A convex part of the believed object.
+    Object,
+    /// The table.
+    Table,
+}
+
+/// The believed object's convex parts and the table, in parry3d.
+pub struct Obstacles {
+    parts: Vec<ConvexPolyhedron>,
+    world_from_model: PPose,
+    table: Cuboid,
+    world_from_table: PPose,
+}
+
+impl std::fmt::Debug for Obstacles {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Obstacles").field("parts", &self.parts.len()).finish_non_exhaustive()
+    }
+}
+
+/// Half thickness of the table slab, metres (only its top matters).
+const TABLE_HALF_THICKNESS_M: f64 = 0.05;
+/// Half width of the table slab, metres: wider than the arm's reach.
+const TABLE_HALF_WIDTH_M: f64 = 2.0;
+
+/// A parry3d pose from ours.
+pub fn to_parry_pose(p: &Pose) -> PPose {
+    let t = p.translation.vector;
+    let q = p.rotation;
+    PPose::from_parts(
+        PVector::new(t.x as f32, t.y as f32, t.z as f32),
+        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+    )
+}
+
+impl Obstacles {
+    /// The object's collision parts at `world_from_model` (its surface's hull if it has none)
+    /// and the table whose top is at `table_top_z`.
+    pub fn new(model: &ObjectModel, world_from_model: &Pose, table_top_z: f64) -> Self {
+        let mut parts: Vec<ConvexPolyhedron> = model
+            .collision
+            .iter()
+            .filter_map(|m| {
+                let pts: Vec<PVector> = m.vertices.iter().map(to_parry).collect();
+                ConvexPolyhedron::from_convex_hull(&pts)
+            })
+            .collect();
+        if parts.is_empty() {
+            let pts: Vec<PVector> = model.points.iter().map(to_parry).collect();
+            parts.extend(ConvexPolyhedron::from_convex_hull(&pts));
+        }
+        let half = TABLE_HALF_WIDTH_M as f32;
+        Obstacles {
+            parts,
+            world_from_model: to_parry_pose(world_from_model),
+            table: Cuboid::new(PVector::new(half, half, TABLE_HALF_THICKNESS_M as f32)),
+            world_from_table: to_parry_pose(&Pose::translation(0.0, 0.0, table_top_z - TABLE_HALF_THICKNESS_M)),
+        }
+    }
+
+    /// The first obstacle within `object_margin` (object) or `table_margin` (table) metres of
+    /// the hand `shape` with its palm at `world_from_palm`, if any.
+    pub fn hit(
+        &self,
+        shape: &HandShape,
+        world_from_palm: &Pose,
+        object_margin: f64,
+        table_margin: f64,
+    ) -> Option<Obstacle> {
+        for g in &shape.geoms {
+            let (geom, local) = parry_shape(&g.shape);
+            let pose = to_parry_pose(&(world_from_palm * g.palm_from_geom * local));
+            let near = |other_pose: &PPose, other: &dyn Shape, margin: f64| {
+                distance(&pose, geom.as_ref(), other_pose, other).is_ok_and(|d| (d.distance as f64) < margin)
+            };
+            if near(&self.world_from_table, &self.table, table_margin) {
+                return Some(Obstacle::Table);
+            }
+            if self.parts.iter().any(|p| near(&self.world_from_model, p, object_margin)) {
+                return Some(Obstacle::Object);
+            }
+        }
+        None
+    }
+}
+
+/// A hand primitive as a parry3d shape, and the turn from the geom's frame to the shape's
+/// (parry's cylinders stand along y, MuJoCo's along z).
+fn parry_shape(p: &Primitive) -> (Box<dyn Shape>, Pose) {
+    let f = |v: f64| v as f32;
+    match *p {
+        Primitive::Box(h) => (Box::new(Cuboid::new(PVector::new(f(h.x), f(h.y), f(h.z)))), Pose::identity()),
+        Primitive::Cylinder(r, half) => (
+            Box::new(Cylinder::new(f(half), f(r))),
+            Pose::from_parts(
+                Vector3::zeros().into(),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            ),
+        ),
+        Primitive::Capsule(r, half) => (Box::new(Capsule::new_z(f(half), f(r))), Pose::identity()),
+        Primitive::Sphere(r) => (Box::new(Ball::new(f(r))), Pose::identity()),
+    }
+}

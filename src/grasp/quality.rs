@@ -1,0 +1,363 @@
+//! Grasp quality: the Ferrari–Canny ε of the grasp wrench space.
+//!
+//! Each contact's friction cone is linearised into [`ContactModel::cone_edges`] unit-normal
+//! forces, and its torsional friction (a soft finger) into two pure moments about the normal.
+//! Moments are divided by a torque scale ρ (the object's radius about its centre of mass), so
+//! forces and moments share units. ε is the radius of the largest ball about the origin inside
+//! the convex hull of all these primitive wrenches: the smallest wrench, in the worst
+//! direction, that the grasp resists when the contacts' normal forces sum to one (the L1
+//! metric of Ferrari & Canny, "Planning optimal grasps", ICRA 1992, as GraspIt computes it).
+//! A grasp without force closure has ε = 0.
+//!
+//! The hull is an incremental (beneath-beyond) hull in six dimensions: twenty to forty
+//! points, so brute force over the facets is quick. The points are joggled by a few parts in
+//! 10⁸ first, as qhull's `QJ` does, so every facet is a simplex; ε moves by as much.
+
+use std::collections::HashMap;
+
+use nalgebra::{Matrix5, Point3, SVector, Unit, Vector3};
+
+/// A wrench (force, moment / ρ).
+pub type Wrench = SVector<f64, 6>;
+
+/// How a contact transmits force.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactModel {
+    /// Coulomb friction coefficient μ.
+    pub friction: f64,
+    /// Edges of the linearised friction cone (even: the polygon is then symmetric).
+    pub cone_edges: usize,
+    /// Torsional friction: the largest moment about the normal per newton of normal force,
+    /// metres (0 for a point contact).
+    pub torsion_m: f64,
+}
+
+/// A contact on the object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contact {
+    /// Where, object frame, metres.
+    pub point: Point3<f64>,
+    /// The direction the finger pushes: into the object (the inward surface normal).
+    pub normal: Unit<Vector3<f64>>,
+}
+
+/// The primitive wrenches of `contacts` about `centre`, moments divided by `torque_scale_m`.
+pub fn primitive_wrenches(
+    contacts: &[Contact],
+    centre: &Point3<f64>,
+    torque_scale_m: f64,
+    model: &ContactModel,
+) -> Vec<Wrench> {
+    let rho = torque_scale_m.max(1e-9);
+    let edges = model.cone_edges.max(3);
+    let mut out = Vec::with_capacity(contacts.len() * (edges + 2));
+    for c in contacts {
+        let n = c.normal.into_inner();
+        let t1 = n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let t2 = n.cross(&t1);
+        let r = c.point - centre;
+        let wrench = |f: Vector3<f64>, extra_moment: Vector3<f64>| {
+            let m = (r.cross(&f) + extra_moment) / rho;
+            Wrench::from_column_slice(&[f.x, f.y, f.z, m.x, m.y, m.z])
+        };
+        for j in 0..edges {
+            let phi = std::f64::consts::TAU * j as f64 / edges as f64;
+            let f = n + model.friction * (phi.cos() * t1 + phi.sin() * t2);
+            out.push(wrench(f, Vector3::zeros()));
+        }
+        if model.torsion_m > 0.0 {
+            for s in [1.0, -1.0] {
+                out.push(wrench(n, n * (s * model.torsion_m)));
+            }
+        }
+    }
+    out
+}
+
+/// The Ferrari–Canny ε of `contacts` on an object whose centre of mass is `centre`, moments
+/// scaled by `torque_scale_m`; 0 without force closure.
+pub fn epsilon(contacts: &[Contact], centre: &Point3<f64>, torque_scale_m: f64, model: &ContactModel) -> f64 {
+    let wrenches = primitive_wrenches(contacts, centre, torque_scale_m, model);
+    ball_radius(&wrenches)
+}
+
+/// The radius of the largest ball about the origin inside the convex hull of `points`; 0 when
+/// the origin is not inside or the hull is flat (thinner than a few joggles).
+pub fn ball_radius(points: &[Wrench]) -> f64 {
+    let scale = points.iter().map(|p| p.amax()).fold(0.0, f64::max);
+    let radius = match hull_facets(points) {
+        Some(facets) => facets.iter().map(|f| f.offset).fold(f64::INFINITY, f64::min).max(0.0),
+        None => 0.0,
+    };
+    if radius < 30.0 * JOGGLE * scale { 0.0 } else { radius }
+}
+
+/// A facet of a hull: the points x with `normal · x = offset`, the hull on the side below.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Facet {
+    /// Outward unit normal.
+    pub normal: Wrench,
+    /// Signed distance of the facet's plane from the origin.
+    pub offset: f64,
+}
+
+/// Relative size of the joggle.
+const JOGGLE: f64 = 3e-8;
+
+/// The facets of the convex hull of `points` in six dimensions, `None` when the points span
+/// less than the whole space.
+pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
+    let scale = points.iter().map(|p| p.amax()).fold(0.0, f64::max);
+    if points.len() < 7 || !(scale > 0.0) || !scale.is_finite() {
+        return None;
+    }
+    // Deterministic joggle (a fixed linear congruential sequence).
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let pts: Vec<Wrench> = points.iter().map(|p| p + Wrench::from_fn(|_, _| next() * JOGGLE * scale)).collect();
+    let simplex = initial_simplex(&pts, scale)?;
+    let interior = simplex.iter().fold(Wrench::zeros(), |a, &i| a + pts[i]) / 7.0;
+    let mut facets: Vec<HullFacet> = Vec::new();
+    for skip in 0..7 {
+        let mut v = [0usize; 6];
+        let mut k = 0;
+        for (j, &i) in simplex.iter().enumerate() {
+            if j != skip {
+                v[k] = i;
+                k += 1;
+            }
+        }
+        v.sort_unstable();
+        facets.push(HullFacet::new(v, &pts, &interior)?);
+    }
+    let tolerance = 1e-12 * scale;
+    let mut ridges: HashMap<[usize; 5], u32> = HashMap::new();
+    for (i, p) in pts.iter().enumerate() {
+        if simplex.contains(&i) {
+            continue;
+        }
+        let visible: Vec<usize> =
+            (0..facets.len()).filter(|&f| facets[f].normal.dot(p) - facets[f].offset > tolerance).collect();
+        if visible.is_empty() {
+            continue;
+        }
+        // A ridge of exactly one visible facet is on the horizon (simplicial facets).
+        ridges.clear();
+        for &f in &visible {
+            for r in facets[f].ridges() {
+                *ridges.entry(r).or_insert(0) += 1;
+            }
+        }
+        let mut horizon: Vec<[usize; 5]> = ridges.iter().filter(|&(_, &n)| n == 1).map(|(r, _)| *r).collect();
+        horizon.sort_unstable();
+        for &f in visible.iter().rev() {
+            facets.swap_remove(f);
+        }
+        for r in horizon {
+            let mut v = [0usize; 6];
+            v[..5].copy_from_slice(&r);
+            v[5] = i;
+            v.sort_unstable();
+            facets.push(HullFacet::new(v, &pts, &interior)?);
+        }
+    }
+    Some(facets.into_iter().map(|f| Facet { normal: f.normal, offset: f.offset }).collect())
+}
+
+/// A simplicial facet under construction.
+struct HullFacet {
+    vertices: [usize; 6],
+    normal: Wrench,
+    offset: f64,
+}
+
+impl HullFacet {
+    /// The facet through `vertices`, oriented away from `interior`; `None` if they are flat.
+    fn new(vertices: [usize; 6], pts: &[Wrench], interior: &Wrench) -> Option<Self> {
+        let p0 = pts[vertices[0]];
+        let rows: Vec<Wrench> = vertices[1..].iter().map(|&i| pts[i] - p0).collect();
+        // The normal by cofactors: component j is ± the minor without column j.
+        let mut normal = Wrench::zeros();
+        for j in 0..6 {
+            let minor = Matrix5::from_fn(|r, c| rows[r][if c < j { c } else { c + 1 }]);
+            normal[j] = if j % 2 == 0 { 1.0 } else { -1.0 } * minor.determinant();
+        }
+        let norm = normal.norm();
+        if !(norm > 0.0) || !norm.is_finite() {
+            return None;
+        }
+        normal /= norm;
+        let mut offset = normal.dot(&p0);
+        if normal.dot(interior) > offset {
+            normal = -normal;
+            offset = -offset;
+        }
+        Some(HullFacet { vertices, normal, offset })
+    }
+
+    /// Its six ridges, each a sorted set of five vertices.
+    fn ridges(&self) -> impl Iterator<Item = [usize; 5]> + '_ {
+        (0..6).map(move |skip| {
+            let mut r = [0usize; 5];
+            let mut k = 0;
+            for (j, &v) in self.vertices.iter().enumerate() {
+                if j != skip {
+                    r[k] = v;
+                    k += 1;
+                }
+            }
+            r
+        })
+    }
+}
+
+/// Seven affinely independent points, greedily far apart; `None` if the points span less.
+fn initial_simplex(pts: &[Wrench], scale: f64) -> Option<[usize; 7]> {
+    let centroid = pts.iter().fold(Wrench::zeros(), |a, p| a + p) / pts.len() as f64;
+    let first = (0..pts.len()).max_by(|&a, &b| (pts[a] - centroid).norm().total_cmp(&(pts[b] - centroid).norm()))?;
+    let mut chosen = vec![first];
+    let mut basis: Vec<Wrench> = Vec::new();
+    while chosen.len() < 7 {
+        let residual = |p: &Wrench| {
+            let mut d = p - pts[first];
+            for b in &basis {
+                d -= b * b.dot(&d);
+            }
+            d
+        };
+        let best = (0..pts.len()).max_by(|&a, &b| residual(&pts[a]).norm().total_cmp(&residual(&pts[b]).norm()))?;
+        let r = residual(&pts[best]);
+        if r.norm() < 1e-9 * scale {
+            return None;
+        }
+        basis.push(r.normalize());
+        chosen.push(best);
+    }
+    let mut out = [0usize; 7];
+    out.copy_from_slice(&chosen);
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn contact(p: [f64; 3], n: [f64; 3]) -> Contact {
+        Contact { point: Point3::from(p), normal: Unit::new_normalize(Vector3::from(n)) }
+    }
+
+    /// ε of a symmetric two-contact pinch through the centre at ±a, derived by hand: with
+    /// λ = a/ρ, L = max(1, 1/λ²), S = min(1, 1/λ²), the effective friction μ' = μ·cos(π/m)
+    /// of an m-edge cone and κ = γ/ρ,
+    /// ε = 1 / √max(1/κ² + L/μ'², 1 + (L + S)/μ'²).
+    fn pinch_epsilon(mu: f64, edges: usize, gamma: f64, a: f64, rho: f64) -> f64 {
+        let lambda = a / rho;
+        let (l, s) = ((1.0f64).max(lambda.powi(-2)), (1.0f64).min(lambda.powi(-2)));
+        let mu_e = mu * (std::f64::consts::PI / edges as f64).cos();
+        let kappa = gamma / rho;
+        1.0 / (1.0 / kappa.powi(2) + l / mu_e.powi(2)).max(1.0 + (l + s) / mu_e.powi(2)).sqrt()
+    }
+
+    #[test]
+    fn a_box_pinched_at_opposite_face_centres_matches_the_hand_computed_epsilon() {
+        // A 60 × 40 × 100 mm box pinched across its 60 mm side, ρ its half diagonal.
+        let half: [f64; 3] = [0.03, 0.02, 0.05];
+        let rho = (half[0] * half[0] + half[1] * half[1] + half[2] * half[2]).sqrt();
+        for (mu, gamma) in [(0.8, 0.0024), (0.5, 0.0015), (0.3, 0.02)] {
+            let model = ContactModel { friction: mu, cone_edges: 8, torsion_m: gamma };
+            let contacts = [contact([0.03, 0.0, 0.0], [-1.0, 0.0, 0.0]), contact([-0.03, 0.0, 0.0], [1.0, 0.0, 0.0])];
+            let eps = epsilon(&contacts, &Point3::origin(), rho, &model);
+            let expected = pinch_epsilon(mu, 8, gamma, 0.03, rho);
+            assert!((eps - expected).abs() < 1e-5 * expected.max(1e-3), "μ {mu}: ε {eps} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn a_box_pinched_at_two_opposite_edges_matches_the_hand_computed_epsilon() {
+        // The same box pinched across the diagonal of its 60 × 40 section at two vertical
+        // edges, the fingers pushing along the diagonal: a pinch at ±a with a the half diagonal.
+        let half: [f64; 3] = [0.03, 0.02, 0.05];
+        let rho = (half[0] * half[0] + half[1] * half[1] + half[2] * half[2]).sqrt();
+        let d = Vector3::new(half[0], half[1], 0.0);
+        let a = d.norm();
+        let model = ContactModel { friction: 0.8, cone_edges: 8, torsion_m: 0.0024 };
+        let contacts = [
+            Contact { point: Point3::from(d), normal: Unit::new_normalize(-d) },
+            Contact { point: Point3::from(-d), normal: Unit::new_normalize(d) },
+        ];
+        let eps = epsilon(&contacts, &Point3::origin(), rho, &model);
+        let expected = pinch_epsilon(0.8, 8, 0.0024, a, rho);
+        assert!((eps - expected).abs() < 1e-5 * expected, "ε {eps} vs {expected}");
+        // The edges lie farther out than the face centres: a longer lever for the tangential
+        // forces against the same torsion, so the edge pinch is not worse here.
+        let faces = pinch_epsilon(0.8, 8, 0.0024, half[0], rho);
+        assert!(expected >= faces - 1e-12);
+    }
+
+    #[test]
+    fn without_friction_or_off_centre_closure_is_lost_or_weaker() {
+        let model = ContactModel { friction: 0.8, cone_edges: 8, torsion_m: 0.0024 };
+        let pinch = |z: f64| [contact([0.03, 0.0, z], [-1.0, 0.0, 0.0]), contact([-0.03, 0.0, z], [1.0, 0.0, 0.0])];
+        let centred = epsilon(&pinch(0.0), &Point3::origin(), 0.06, &model);
+        let high = epsilon(&pinch(0.04), &Point3::origin(), 0.06, &model);
+        assert!(centred > 0.0 && high < centred, "centred {centred}, 40 mm above the centre {high}");
+        // Frictionless point contacts cannot resist a tangential force.
+        let frictionless = ContactModel { friction: 0.0, cone_edges: 8, torsion_m: 0.0 };
+        assert_eq!(epsilon(&pinch(0.0), &Point3::origin(), 0.06, &frictionless), 0.0);
+        // Two contacts pushing the same way do not close.
+        let same_side = [contact([0.03, 0.0, 0.0], [-1.0, 0.0, 0.0]), contact([0.03, 0.01, 0.0], [-1.0, 0.0, 0.0])];
+        assert_eq!(epsilon(&same_side, &Point3::origin(), 0.06, &model), 0.0);
+    }
+
+    #[test]
+    fn the_hull_agrees_with_brute_force_on_random_points() {
+        // Brute force: the ball radius is the least distance from the origin to a plane
+        // through six points with every point on one side.
+        let mut state = 12345u64;
+        let mut rnd = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for trial in 0..4 {
+            // Around the origin (inside) for most, shifted off it (outside) for the last.
+            let shift = if trial == 3 { 2.0 } else { 0.0 };
+            let mut pts: Vec<Wrench> = (0..6)
+                .flat_map(|i| {
+                    [1.0, -1.0].map(|s| {
+                        Wrench::from_fn(|r, _| if r == i { s * (0.5 + 0.4 * rnd().abs()) } else { 0.2 * rnd() })
+                    })
+                })
+                .collect();
+            pts.extend((0..4).map(|_| Wrench::from_fn(|_, _| rnd())));
+            for p in &mut pts {
+                p[0] += shift;
+            }
+            let mut best = f64::INFINITY;
+            let n = pts.len();
+            let mut idx = [0usize; 6];
+            fn combos(start: usize, k: usize, n: usize, idx: &mut [usize; 6], f: &mut dyn FnMut(&[usize; 6])) {
+                if k == 6 {
+                    f(idx);
+                    return;
+                }
+                for i in start..n {
+                    idx[k] = i;
+                    combos(i + 1, k + 1, n, idx, f);
+                }
+            }
+            let interior = pts.iter().fold(Wrench::zeros(), |a, p| a + p) / n as f64;
+            combos(0, 0, n, &mut idx, &mut |v| {
+                let Some(f) = HullFacet::new(*v, &pts, &interior) else { return };
+                if pts.iter().all(|p| f.normal.dot(p) <= f.offset + 1e-9) {
+                    best = best.min(f.offset);
+                }
+            });
+            let expected = best.max(0.0);
+            let got = ball_radius(&pts);
+            assert!((got - expected).abs() < 1e-6, "hull {got} vs brute force {expected}");
+        }
+    }
+}

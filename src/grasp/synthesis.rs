@@ -1,0 +1,494 @@
+//! Grasp synthesis from the object's model at its believed pose, for any mesh.
+//!
+//! Candidates are sampled over the surface for two of the SDH's modes:
+//! - **pinch** (two fingers, knuckle 90°): a surface point and the point a ray from it meets
+//!   going straight in, kept when the line between them lies inside both friction cones
+//!   (an antipodal pair); the approach is the direction nearest straight down across it;
+//! - **tripod** (three fingers, knuckle 60°): three rays 120° apart towards an axis along the
+//!   approach, at several heights and turns, the contacts where they meet the surface.
+//!
+//! Each candidate is scored by the Ferrari–Canny ε of its contacts ([`super::quality`]) with
+//! the pads' friction and torsion, times how much of the grip its weight needs the fingers can
+//! give (a pinch of a heavy object saturates sooner than a tripod), times the margin of its
+//! contacts to the object's edges (a pad half off an edge loses its patch). Candidates whose
+//! contacts the pads cannot reach above the table are dropped. The planner sees the model and
+//! the believed pose only, never the true pose; the motion planner then filters the ranked
+//! list for the opening, collisions of the open hand with the object's convex parts and the
+//! table (parry3d), and IK, in that order.
+
+use std::sync::{Arc, Mutex};
+
+use nalgebra::{Point3, Unit, Vector3};
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::CompositeShapeRef;
+use serde::{Deserialize, Serialize};
+
+use super::annotation::{ApproachPath, GraspAnnotation};
+use super::config::GraspConfig;
+use super::hand::FingerSet;
+use super::planner::rank_candidates;
+use super::quality::{Contact, ContactModel, epsilon};
+use super::strategy::{GraspPlanner, GraspRequest, RankedGrasps};
+use crate::geometry::mesh::{from_parry, to_parry};
+use crate::models::ObjectModel;
+use crate::sim::spec::{STANDARD_GRAVITY, pad_torsional_friction};
+
+/// Surface samples a pinch is sought from.
+const PINCH_SAMPLES: usize = 400;
+/// Widest pinch the open hand spans, metres (parallel fingers, models/schunk_sdh/README.md).
+const MAX_PINCH_WIDTH_M: f64 = 0.2;
+/// Narrowest object a pinch takes, metres.
+const MIN_PINCH_WIDTH_M: f64 = 0.003;
+/// Largest radius from the palm axis a tripod's pads reach, metres.
+const MAX_TRIPOD_RADIUS_M: f64 = 0.11;
+/// Planning uses this fraction of the pads' friction for the antipodal test: a candidate on
+/// the cone's edge would slip at the first pose error.
+const PLANNING_FRICTION_FRACTION: f64 = 0.5;
+/// Edges of the linearised friction cone.
+const CONE_EDGES: usize = 8;
+/// Candidates scored by ε at most (the best-spread subset of those generated).
+const MAX_SCORED: usize = 40;
+/// Candidates passed on to the motion planner.
+const MAX_RANKED: usize = 24;
+/// Half the width of a distal pad, metres: the edge margin that counts as full.
+const PAD_HALF_WIDTH_M: f64 = 0.015;
+/// The fingertips reach this far past the contacts along the approach, metres, when the
+/// table allows: the pads' centre lies 34 mm from the tip, their end a few millimetres.
+const TIP_DEPTH_M: f64 = 0.03;
+/// Deepest the contacts may lie below the object's top within the palm's footprint, metres:
+/// the 155 mm fingers less the 34 mm from tip to pad centre, the palm's clearance and the
+/// proximal links' tilt when open (models/schunk_sdh/README.md).
+const MAX_REACH_DEPTH_M: f64 = 0.075;
+/// Radius about the grasp axis the palm and finger bases cover, metres.
+const PALM_FOOTPRINT_M: f64 = 0.06;
+/// The contacts must lie this far above the table, metres: below it the pads' ends cannot
+/// reach them.
+const MIN_CONTACT_HEIGHT_M: f64 = 0.006;
+
+/// A synthesised grasp's hand may be raised this far to clear the table, metres; further,
+/// and its pads would miss the planned contacts.
+const MAX_RAISE_M: f64 = 0.005;
+
+/// One synthesised grasp: the annotation the motion planner takes, with what it was chosen by.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SynthesizedGrasp {
+    /// The grasp, model frame.
+    pub annotation: GraspAnnotation,
+    /// Its mode.
+    pub mode: GraspMode,
+    /// Planned contacts, model frame (pinch: finger 1 then finger 2; tripod: thumb, finger 1,
+    /// finger 2).
+    pub contacts: Vec<[f64; 3]>,
+    /// Its scores.
+    pub quality: GraspQuality,
+}
+
+/// A grasp's scores.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GraspQuality {
+    /// Ferrari–Canny ε (L1, moments over the object's radius).
+    pub epsilon: f64,
+    /// Least distance of a contact to an edge of the surface, metres (capped at a pad's half width).
+    pub edge_margin_m: f64,
+    /// The fraction of the weight's grip need the fingers can give (1: within their force).
+    pub load_fraction: f64,
+    /// The ranking score: ε × load fraction × (½ + ½ margin / pad half width).
+    pub score: f64,
+}
+
+/// The SDH's grasp modes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraspMode {
+    /// Two fingers facing each other (knuckle 90°), the thumb parked.
+    Pinch,
+    /// Three fingers 120° apart towards the palm axis (knuckle 60°).
+    Tripod,
+}
+
+impl GraspMode {
+    /// The finger set it closes.
+    pub fn fingers(self) -> FingerSet {
+        match self {
+            GraspMode::Pinch => FingerSet::Two,
+            GraspMode::Tripod => FingerSet::Three,
+        }
+    }
+}
+
+/// How many candidates survived each of the planner's filters, in order.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FilterCounts {
+    /// (filter, candidates left after it).
+    pub stages: Vec<(String, usize)>,
+}
+
+impl FilterCounts {
+    /// Records that `left` candidates survived `stage`.
+    pub fn push(&mut self, stage: &str, left: usize) {
+        self.stages.push((stage.to_string(), left));
+    }
+}
+
+/// A model's surface, prepared for queries (cached per model).
+struct Surface {
+    mesh: parry3d::shape::TriMesh,
+    /// Outward unit normal per triangle.
+    normals: Vec<Vector3<f64>>,
+    /// Surface samples with their outward normals.
+    samples: Vec<(Point3<f64>, Vector3<f64>)>,
+}
+
+impl Surface {
+    fn new(model: &ObjectModel) -> Option<Surface> {
+        let m = &model.mesh;
+        let vertices = m.vertices.iter().map(to_parry).collect();
+        let mesh = parry3d::shape::TriMesh::new(vertices, m.triangles.clone()).ok()?;
+        let normals: Vec<Vector3<f64>> = m
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+                (b - a).cross(&(c - a)).try_normalize(1e-18).unwrap_or_default()
+            })
+            .collect();
+        let step = (model.points.len() / PINCH_SAMPLES).max(1);
+        let samples = model
+            .points
+            .iter()
+            .step_by(step)
+            .filter_map(|p| {
+                let (id, proj, _) =
+                    CompositeShapeRef(&mesh).project_local_point_and_get_location(to_parry(p), 0.01, false)?;
+                let n = normals[id as usize];
+                (n.norm() > 0.5).then(|| (from_parry(&proj.point), n))
+            })
+            .collect();
+        Some(Surface { mesh, normals, samples })
+    }
+
+    /// The first surface crossing of a ray, with its outward normal.
+    fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<(Point3<f64>, Vector3<f64>, f64)> {
+        let ray = Ray::new(to_parry(origin), to_parry(&Point3::from(*dir)));
+        let hit = self.mesh.cast_local_ray_and_get_normal(&ray, max as f32, false)?;
+        let t = hit.time_of_impact as f64;
+        let n = *self.normals.get(hit.subshape as usize)?;
+        Some((origin + dir * t, n, t))
+    }
+
+    /// The last surface crossing of a ray within `max`, with its outward normal.
+    fn last_crossing(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max: f64,
+    ) -> Option<(Point3<f64>, Vector3<f64>, f64)> {
+        let mut last = None;
+        let mut travelled = 0.0;
+        for _ in 0..32 {
+            let from = origin + dir * travelled;
+            let Some((p, n, t)) = self.cast(&from, dir, max - travelled) else { break };
+            travelled += t + 1e-4;
+            last = Some((p, n, travelled - 1e-4));
+        }
+        last
+    }
+
+    /// How far around `p` (normal `n`) the surface stays flat: the largest probe radius up to
+    /// a pad's half width at which every probe lands on the surface within 2 mm, its normal
+    /// within 25° of `n`.
+    fn edge_margin(&self, p: &Point3<f64>, n: &Vector3<f64>) -> f64 {
+        let u = n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let v = n.cross(&u);
+        let cos_limit = 25f64.to_radians().cos();
+        let mut margin = 0.0;
+        for r in [0.003, 0.006, 0.01, PAD_HALF_WIDTH_M] {
+            for k in 0..8 {
+                let a = std::f64::consts::TAU * k as f64 / 8.0;
+                let q = p + (u * a.cos() + v * a.sin()) * r;
+                let Some((id, proj, _)) =
+                    CompositeShapeRef(&self.mesh).project_local_point_and_get_location(to_parry(&q), 0.01, false)
+                else {
+                    return margin;
+                };
+                let off = (from_parry(&proj.point) - q).norm();
+                if off > 0.002 || self.normals[id as usize].dot(n) < cos_limit {
+                    return margin;
+                }
+            }
+            margin = r;
+        }
+        margin
+    }
+}
+
+/// Synthesises grasps for any object from its model at the believed pose.
+#[derive(Default)]
+pub struct SynthesizedGrasps {
+    surfaces: Mutex<Vec<(String, usize, Arc<Surface>)>>,
+}
+
+impl std::fmt::Debug for SynthesizedGrasps {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SynthesizedGrasps").finish_non_exhaustive()
+    }
+}
+
+impl SynthesizedGrasps {
+    fn surface(&self, model: &ObjectModel) -> Option<Arc<Surface>> {
+        let key = (model.name.clone(), model.mesh.triangles.len());
+        let mut cache = self.surfaces.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, _, s)) = cache.iter().find(|(n, t, _)| (n, t) == (&key.0, &key.1)) {
+            return Some(s.clone());
+        }
+        let s = Arc::new(Surface::new(model)?);
+        cache.push((key.0, key.1, s.clone()));
+        Some(s)
+    }
+
+    /// The synthesised grasps of a request, best first, and how many survived each filter.
+    pub fn synthesize(&self, request: &GraspRequest<'_>) -> (Vec<SynthesizedGrasp>, FilterCounts) {
+        let mut counts = FilterCounts::default();
+        let Some(surface) = self.surface(request.model) else {
+            counts.push("generated", 0);
+            return (vec![], counts);
+        };
+        let model = request.model;
+        let config = request.config;
+        let pose = request.world_from_model;
+        let down = pose.rotation.inverse() * -Vector3::z();
+        let mu_plan = config.grip_friction * PLANNING_FRICTION_FRACTION;
+        let cos_cone = (1.0 / (1.0 + mu_plan * mu_plan)).sqrt();
+        let min_z = request.table_top_z + config.table_clearance_m + MIN_CONTACT_HEIGHT_M;
+        let height_above_table = |p: &Point3<f64>| (pose * p).z - request.table_top_z;
+
+        let mut raw: Vec<Raw> = Vec::new();
+        // Pinches: antipodal pairs of outermost surface points along a line, as two fingers
+        // closing from outside meet them (across a bowl, not across its wall).
+        for (p1, n1) in &surface.samples {
+            let inward = -n1;
+            if surface.cast(&(p1 + n1 * 1e-4), n1, MAX_PINCH_WIDTH_M).is_some() {
+                continue;
+            }
+            let Some((p2, n2, width)) = surface.last_crossing(&(p1 + inward * 1e-4), &inward, MAX_PINCH_WIDTH_M) else {
+                continue;
+            };
+            if !(MIN_PINCH_WIDTH_M..=MAX_PINCH_WIDTH_M).contains(&width) || n2.dot(&inward) < cos_cone {
+                continue;
+            }
+            // The approach nearest straight down, across the closing line.
+            let closing = inward;
+            let approach = down - closing * down.dot(&closing);
+            let Some(approach) = approach.try_normalize(1e-9).filter(|a| a.dot(&down) > config.max_tilt_rad.cos())
+            else {
+                continue;
+            };
+            raw.push(Raw {
+                mode: GraspMode::Pinch,
+                contacts: vec![(*p1, inward), (p2, -n2)],
+                centre: Point3::from((p1.coords + p2.coords) * 0.5),
+                approach,
+                closing,
+            });
+        }
+        // Tripods: three rays towards an axis along straight down, at three heights and eight turns.
+        let (lo, hi) = extent(&model.points, &down);
+        let u0 = down.cross(&if down.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let v0 = down.cross(&u0);
+        let com = model.center_of_mass;
+        let axis_point = com - down * down.dot(&com.coords);
+        for level in [0.3, 0.5, 0.7] {
+            let h = lo + (hi - lo) * level;
+            let centre = axis_point + down * h;
+            for turn in 0..8 {
+                let base = std::f64::consts::TAU / 3.0 * turn as f64 / 8.0;
+                let mut contacts = Vec::new();
+                for k in 0..3 {
+                    let a = base + std::f64::consts::TAU / 3.0 * k as f64;
+                    let u = u0 * a.cos() + v0 * a.sin();
+                    let from = centre + u * (MAX_TRIPOD_RADIUS_M + 0.02);
+                    let Some((p, n, _)) = surface.cast(&from, &-u, MAX_TRIPOD_RADIUS_M + 0.02) else { break };
+                    if n.dot(&u) < cos_cone {
+                        break;
+                    }
+                    contacts.push((p, -n));
+                }
+                if contacts.len() == 3 {
+                    // Palm x points from the thumb (the first ray's finger) to the fingers.
+                    let thumb_dir = (contacts[0].0 - centre) - down * (contacts[0].0 - centre).dot(&down);
+                    let x = -thumb_dir;
+                    let closing = down.cross(&x);
+                    raw.push(Raw { mode: GraspMode::Tripod, contacts, centre, approach: down, closing });
+                }
+            }
+        }
+        counts.push("generated", raw.len());
+        raw.retain(|r| r.contacts.iter().all(|(p, _)| height_above_table(p) + request.table_top_z >= min_z));
+        counts.push("above_table", raw.len());
+        // The palm stays above the object: the contacts no deeper below the highest point
+        // under the palm than the fingers reach.
+        raw.retain(|r| {
+            let a = r.approach;
+            let top = model
+                .points
+                .iter()
+                .filter(|p| {
+                    let d = *p - r.centre;
+                    (d - a * d.dot(&a)).norm() < PALM_FOOTPRINT_M
+                })
+                .map(|p| -(p - r.centre).dot(&a))
+                .fold(0.0, f64::max);
+            let deepest = r.contacts.iter().map(|(p, _)| (p - r.centre).dot(&a)).fold(0.0, f64::max);
+            top + deepest <= MAX_REACH_DEPTH_M
+        });
+        counts.push("within_reach", raw.len());
+
+        // Score ε on an evenly spread subset, then the edge margins of the best.
+        let spread = spread_subset(raw, MAX_SCORED);
+        counts.push("scored", spread.len());
+        let centre = model.center_of_mass;
+        let radius = model.points.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max).max(1e-3);
+        let contact_model = ContactModel {
+            friction: config.grip_friction,
+            cone_edges: CONE_EDGES,
+            torsion_m: pad_torsional_friction(config.grip_friction),
+        };
+        let weight = model.mass * STANDARD_GRAVITY;
+        let mut scored: Vec<(Raw, GraspQuality)> = spread
+            .into_iter()
+            .filter_map(|r| {
+                let contacts: Vec<Contact> =
+                    r.contacts.iter().map(|(p, n)| Contact { point: *p, normal: Unit::new_normalize(*n) }).collect();
+                let eps = epsilon(&contacts, &centre, radius, &contact_model);
+                if eps <= 0.0 {
+                    return None;
+                }
+                let fingers = r.mode.fingers().count() as f64;
+                let need = config.grip_safety_factor * weight / (config.grip_friction.max(1e-6) * fingers);
+                let load_fraction = (config.max_grip_force_n / need.max(1e-9)).min(1.0);
+                Some((r, GraspQuality { epsilon: eps, edge_margin_m: 0.0, load_fraction, score: eps * load_fraction }))
+            })
+            .collect();
+        counts.push("force_closure", scored.len());
+        scored.sort_by(|a, b| b.1.score.total_cmp(&a.1.score));
+        scored.truncate(MAX_RANKED * 2);
+        for (r, q) in &mut scored {
+            let margin = r.contacts.iter().map(|(p, n)| surface.edge_margin(p, &-n)).fold(f64::INFINITY, f64::min);
+            q.edge_margin_m = margin;
+            q.score = q.epsilon * q.load_fraction * (0.5 + 0.5 * margin / PAD_HALF_WIDTH_M);
+        }
+        scored.sort_by(|a, b| b.1.score.total_cmp(&a.1.score));
+        scored.truncate(MAX_RANKED);
+        counts.push("ranked", scored.len());
+        let out = scored
+            .into_iter()
+            .enumerate()
+            .map(|(i, (r, quality))| {
+                let lowest = r.contacts.iter().map(|(p, _)| height_above_table(p)).fold(f64::INFINITY, f64::min);
+                let centre_height = height_above_table(&r.centre);
+                // The tips go TIP_DEPTH_M past the contacts, less where the table is nearer.
+                let tip_depth = TIP_DEPTH_M
+                    .min(centre_height - config.table_clearance_m - 0.001)
+                    .max((centre_height - lowest).max(0.0) + 0.004);
+                let annotation = GraspAnnotation {
+                    name: format!("{}_{i}", r.mode.name()),
+                    point: r.centre,
+                    approach: r.approach,
+                    closing: r.closing,
+                    tip_depth_m: tip_depth,
+                    path: ApproachPath::AlongApproach,
+                    fingers: Some(r.mode.fingers()),
+                    flippable: r.mode == GraspMode::Pinch,
+                    use_symmetry: false,
+                    splay_rad: 0.0,
+                    clearance_m: None,
+                    distal_only: false,
+                    max_raise_m: Some(MAX_RAISE_M),
+                };
+                SynthesizedGrasp {
+                    annotation,
+                    mode: r.mode,
+                    contacts: r.contacts.iter().map(|(p, _)| [p.x, p.y, p.z]).collect(),
+                    quality,
+                }
+            })
+            .collect();
+        (out, counts)
+    }
+}
+
+impl GraspMode {
+    /// Its name in records.
+    pub fn name(self) -> &'static str {
+        match self {
+            GraspMode::Pinch => "pinch",
+            GraspMode::Tripod => "tripod",
+        }
+    }
+}
+
+/// A candidate before scoring.
+struct Raw {
+    mode: GraspMode,
+    /// (point, direction the finger pushes), model frame.
+    contacts: Vec<(Point3<f64>, Vector3<f64>)>,
+    centre: Point3<f64>,
+    approach: Vector3<f64>,
+    closing: Vector3<f64>,
+}
+
+/// At most `n` of `raw`, spread evenly over the list (samples are spread over the surface, so
+/// this keeps coverage); both modes keep their share.
+fn spread_subset(raw: Vec<Raw>, n: usize) -> Vec<Raw> {
+    let (pinch, tripod): (Vec<Raw>, Vec<Raw>) = raw.into_iter().partition(|r| r.mode == GraspMode::Pinch);
+    let tripod_share = tripod.len().min(n / 4);
+    let take = |v: Vec<Raw>, k: usize| -> Vec<Raw> {
+        if v.len() <= k || k == 0 {
+            return if k == 0 { vec![] } else { v };
+        }
+        let step = v.len() as f64 / k as f64;
+        let keep: Vec<usize> = (0..k).map(|i| (i as f64 * step) as usize).collect();
+        v.into_iter().enumerate().filter(|(i, _)| keep.binary_search(i).is_ok()).map(|(_, r)| r).collect()
+    };
+    let mut out = take(pinch, n - tripod_share);
+    out.extend(take(tripod, tripod_share));
+    out
+}
+
+/// The range of `points` along `d`.
+fn extent(points: &[Point3<f64>], d: &Vector3<f64>) -> (f64, f64) {
+    points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.coords.dot(d)), b.max(p.coords.dot(d))))
+}
+
+impl GraspPlanner for SynthesizedGrasps {
+    fn name(&self) -> &str {
+        "synthesis"
+    }
+
+    fn plan(&self, request: &GraspRequest<'_>) -> RankedGrasps {
+        let (grasps, counts) = self.synthesize(request);
+        let mut ranked = RankedGrasps { filters: counts, ..RankedGrasps::default() };
+        for g in grasps {
+            let config = GraspConfig { fingers: g.mode.fingers(), ..request.config.clone() };
+            let index = ranked.annotations.len();
+            let mut candidates = rank_candidates(
+                request.model,
+                request.world_from_model,
+                std::slice::from_ref(&g.annotation),
+                &config,
+                request.home_palm,
+            );
+            for c in &mut candidates {
+                c.annotation = index;
+            }
+            ranked.candidates.extend(candidates);
+            ranked.annotations.push(g.annotation.clone());
+            ranked.synthesized.push(g);
+        }
+        let tilt = request.config.max_tilt_rad;
+        // Grasps with at least one candidate within the tilt limit (a pinch has two, flipped).
+        let kept: std::collections::BTreeSet<usize> = ranked.candidates.iter().map(|c| c.annotation).collect();
+        ranked.filters.push(&format!("tilt_within_{:.0}_deg", tilt.to_degrees()), kept.len());
+        ranked
+    }
+}

@@ -1,0 +1,149 @@
+//! Grasp synthesis (issue 12): candidates from the model at the believed pose, their filters,
+//! and trials with synthesised grasps.
+
+use std::sync::Arc;
+
+use grasp_testbed::geometry::Pose;
+use grasp_testbed::grasp::strategy::FixedGrasps;
+use grasp_testbed::grasp::{
+    FailureReason, GraspAnnotation, GraspConfig, GraspExecutor, GraspMode, GraspPlanner, GraspRequest, MotionPlanner,
+    PlannerKind, SynthesizedGrasps, annotations_for,
+};
+use grasp_testbed::models::ObjectModel;
+use grasp_testbed::models::PaperObject;
+use grasp_testbed::models::object::ObjectSpec;
+use grasp_testbed::sim::Physics;
+use nalgebra::{Point3, Translation3, Vector3};
+
+use crate::common::*;
+use crate::grasping::{placed_in, summary};
+
+fn synthesis() -> GraspConfig {
+    GraspConfig { planner: PlannerKind::Synthesis, ..GraspConfig::default() }
+}
+
+/// A fixed-seed trial of `scene`'s object with synthesised grasps and the oracle pose.
+fn synthesized_trial(scene: &Arc<grasp_testbed::sim::Scene>, seed: u64) -> grasp_testbed::grasp::GraspOutcome {
+    let (mut sim, oracle) = placed_in(scene, seed, 0);
+    let mut exec = GraspExecutor::new(&sim);
+    exec.execute(&mut sim, 0, &oracle, &synthesis())
+}
+
+#[test]
+fn each_mode_grasps_a_suitable_primitive() {
+    // A box is pinched; a bottle (a body of revolution) is taken in a tripod.
+    for (name, mode) in [("box", GraspMode::Pinch), ("bottle", GraspMode::Tripod)] {
+        let o = synthesized_trial(&paper_scene(name), 3);
+        println!("{name}: {}", summary(&o));
+        assert!(o.success, "{name}: {}", summary(&o));
+        let g = o.grasp.as_ref().unwrap();
+        assert_eq!(g.planner, "synthesis");
+        assert_eq!(g.mode, Some(mode), "{name}");
+        let q = g.quality.unwrap();
+        assert!(q.epsilon > 0.0 && q.score > 0.0 && q.score <= q.epsilon + 1e-12, "{q:?}");
+        assert_eq!(g.planned_contacts.len(), mode.fingers().count());
+        // The record says how many candidates survived each filter, never more than before.
+        assert!(g.filters.first().is_some_and(|(k, n)| k == "generated" && *n > 0), "{:?}", g.filters);
+        assert!(g.filters.windows(2).all(|w| w[1].1 <= w[0].1), "{:?}", g.filters);
+    }
+}
+
+#[test]
+fn a_thirteen_gram_cup_is_grasped() {
+    let mut spec = ObjectSpec::paper(PaperObject::Cup);
+    spec.mass = Some(0.013);
+    let model = ObjectModel::build(&spec).unwrap();
+    assert!((model.mass - 0.013).abs() < 1e-9);
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let o = synthesized_trial(&scene, 4);
+    println!("13 g cup: {} target {:?}", summary(&o), o.grip_initial_target_n);
+    assert!(o.success, "{}", summary(&o));
+}
+
+#[test]
+fn synthesis_follows_the_believed_pose_never_the_true_one() {
+    // The request carries the model and the believed pose only; a believed pose 4 cm off the
+    // truth moves every candidate by exactly those 4 cm.
+    let scene = paper_scene("box");
+    let (sim, truth) = placed_in(&scene, 7, 0);
+    let model = &scene.spec.objects[0].0;
+    let motion = MotionPlanner::new(&sim);
+    let config = synthesis();
+    let wrong = Translation3::new(0.04, -0.03, 0.0) * truth;
+    let plan = |pose: &Pose| {
+        let request = GraspRequest {
+            model,
+            world_from_model: pose,
+            table_top_z: sim.table_top_z(),
+            home_palm: motion.home_palm(),
+            config: &config,
+        };
+        SynthesizedGrasps::default().plan(&request)
+    };
+    let (at_truth, at_wrong) = (plan(&truth), plan(&wrong));
+    assert!(!at_truth.candidates.is_empty());
+    assert_eq!(at_truth.annotations, at_wrong.annotations);
+    assert_eq!(at_truth.candidates.len(), at_wrong.candidates.len());
+    for (a, b) in at_truth.candidates.iter().zip(&at_wrong.candidates) {
+        let shift = b.world_from_grasp.translation.vector - a.world_from_grasp.translation.vector;
+        assert!((shift - Vector3::new(0.04, -0.03, 0.0)).norm() < 1e-9, "{shift:?}");
+        assert!(a.world_from_grasp.rotation.angle_to(&b.world_from_grasp.rotation) < 1e-9);
+    }
+}
+
+#[test]
+fn a_grasp_whose_hand_would_enter_the_table_is_filtered() {
+    // Synthesis drops contacts the pads cannot reach above the table: the box believed 6 cm
+    // lower, half in the table, keeps only candidates on its upper half.
+    let scene = paper_scene("box");
+    let (sim, truth) = placed_in(&scene, 2, 0);
+    let model = &scene.spec.objects[0].0;
+    let motion = MotionPlanner::new(&sim);
+    let config = synthesis();
+    let sunk = Translation3::new(0.0, 0.0, -0.06) * truth;
+    let request = GraspRequest {
+        model,
+        world_from_model: &sunk,
+        table_top_z: sim.table_top_z(),
+        home_palm: motion.home_palm(),
+        config: &config,
+    };
+    let (grasps, counts) = SynthesizedGrasps::default().synthesize(&request);
+    let stage = |k: &str| counts.stages.iter().find(|(s, _)| s == k).map(|(_, n)| *n).unwrap();
+    assert!(stage("above_table") < stage("generated"), "{counts:?}");
+    for g in &grasps {
+        for c in &g.contacts {
+            assert!((sunk * Point3::from(*c)).z > sim.table_top_z(), "{c:?} lies below the table top");
+        }
+    }
+    // The motion planner rejects a grasp whose fingertips would reach into the table when it
+    // may not raise the hand, and says so: the spoon's bowl grasp 3 cm deeper.
+    let spoon = paper_scene("spoon");
+    let (mut sim, truth) = placed_in(&spoon, 2, 0);
+    let mut motion = MotionPlanner::new(&sim);
+    let mut low: GraspAnnotation = annotations_for(&spoon.spec.objects[0].0)[0].clone();
+    assert!(motion.plan(&sim, 0, &truth, &[low.clone()], &GraspConfig::default()).is_ok());
+    low.tip_depth_m += 0.03;
+    low.max_raise_m = Some(0.005);
+    let err = motion.plan(&sim, 0, &truth, &[low.clone()], &GraspConfig::default()).unwrap_err().to_string();
+    assert!(err.contains("above the table") && err.contains("rejected by table"), "{err}");
+    // Through a whole trial it is a clear failed trial, not a panic.
+    let mut exec = GraspExecutor::new(&sim).with_planner(Box::new(FixedGrasps(vec![low])));
+    let o = exec.execute(&mut sim, 0, &truth, &GraspConfig::default());
+    assert_eq!(o.reason, Some(FailureReason::Unreachable), "{}", summary(&o));
+}
+
+#[test]
+fn an_object_too_large_for_the_hand_fails_with_the_filter_that_removed_it() {
+    // A 40 cm cube: no pinch or tripod spans it.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("crate.stl");
+    grasp_testbed::geometry::shapes::cuboid([0.4, 0.4, 0.4]).write_stl(&path).unwrap();
+    let model = ObjectModel::build(&mesh_object("crate", &path, 1.0, 100.0)).unwrap();
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let o = synthesized_trial(&scene, 1);
+    println!("crate: {}", summary(&o));
+    assert_eq!(o.reason, Some(FailureReason::Unreachable));
+    let detail = o.detail.unwrap_or_default();
+    assert!(detail.contains("no candidate survived") && detail.contains("generated"), "{detail}");
+}
