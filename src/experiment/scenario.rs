@@ -435,6 +435,30 @@ struct RawMeshObject {
     rgba: [f32; 4],
     #[serde(default)]
     material: Option<String>,
+    #[serde(default)]
+    grasp: Vec<RawGrasp>,
+}
+
+/// A `[[mesh_object.grasp]]` table.
+#[derive(Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+struct RawGrasp {
+    name: String,
+    point: [f64; 3],
+    #[serde(default = "straight_down")]
+    approach: [f64; 3],
+    closing: [f64; 3],
+    #[serde(default = "default_tip_depth")]
+    tip_depth_m: f64,
+    #[serde(default)]
+    fingers: Option<String>,
+}
+
+fn straight_down() -> [f64; 3] {
+    [0.0, 0.0, -1.0]
+}
+fn default_tip_depth() -> f64 {
+    0.03
 }
 
 fn one() -> f64 {
@@ -822,7 +846,44 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
                 ));
             }
         };
+        let mut grasps = Vec::new();
+        for (j, g) in m.grasp.iter().enumerate() {
+            let gkey = |k: &str| key(&format!("grasp[{j}].{k}"));
+            let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+            for (k, v) in [("point", &g.point), ("approach", &g.approach), ("closing", &g.closing)] {
+                if !finite(v) {
+                    return Err(err(&gkey(k), format!("{v:?} must be three finite numbers")));
+                }
+            }
+            let (a, c) = (nalgebra::Vector3::from(g.approach), nalgebra::Vector3::from(g.closing));
+            if a.norm() < 1e-9 {
+                return Err(err(&gkey("approach"), "must not be zero".into()));
+            }
+            if (c - a * (c.dot(&a) / a.norm_squared())).norm() < 1e-6 * c.norm().max(1e-9) || c.norm() < 1e-9 {
+                return Err(err(&gkey("closing"), "must not be zero or parallel to the approach".into()));
+            }
+            if !(0.0..=0.15).contains(&g.tip_depth_m) {
+                return Err(err(&gkey("tip_depth_m"), format!("{} m is outside 0..=0.15", g.tip_depth_m)));
+            }
+            let fingers = match g.fingers.as_deref() {
+                None => None,
+                Some("two") => Some(2),
+                Some("three") => Some(3),
+                Some(other) => {
+                    return Err(err(&gkey("fingers"), format!("unknown finger set '{other}' (allowed: two, three)")));
+                }
+            };
+            grasps.push(crate::models::object::GraspSpec {
+                name: g.name.clone(),
+                point: g.point,
+                approach: g.approach,
+                closing: g.closing,
+                tip_depth_m: g.tip_depth_m,
+                fingers,
+            });
+        }
         objects.push(ObjectSpec {
+            grasps,
             name: m.name.clone(),
             source: ObjectSource::File { path: mesh_path, scale: m.scale },
             density,

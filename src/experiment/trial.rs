@@ -123,6 +123,14 @@ pub struct TrialRecord {
     /// Each pad at the end of the hold: force, active taxels, peak pressure.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pads_at_hold: Option<Vec<PadReading>>,
+    /// Where each grasping finger touched the object when the grip was declared, object
+    /// model frame at its true pose, metres.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub achieved_contacts: Vec<[f64; 3]>,
+    /// For each planned contact of a synthesised grasp (`grasp.planned_contacts`), the
+    /// distance to the nearest achieved one, metres.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub contact_error_m: Vec<f64>,
     /// Height the object gained, metres.
     pub height_gain_m: f64,
     /// Pads touching the object at the end.
@@ -306,6 +314,8 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         slips: Vec::new(),
         slips_unanswered: 0,
         pads_at_hold: None,
+        achieved_contacts: Vec::new(),
+        contact_error_m: Vec::new(),
         height_gain_m: 0.0,
         pads_in_contact: 0,
         timings_s: TrialTimings::default(),
@@ -424,6 +434,8 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
     record.slips = outcome.slips.clone();
     record.slips_unanswered = outcome.slips_unanswered;
     record.pads_at_hold = outcome.pads_at_hold.clone();
+    record.achieved_contacts = outcome.achieved_contacts.clone();
+    record.contact_error_m = outcome.contact_error_m.clone();
     record.grasp = outcome.grasp.clone();
     record.height_gain_m = outcome.height_gain_m;
     record.pads_in_contact = outcome.pads_in_contact;

@@ -68,6 +68,11 @@ pub struct GraspAnnotation {
     /// as it takes (a grasp planned at its contacts sets a limit, past which the pads miss them).
     #[serde(default)]
     pub max_raise_m: Option<f64>,
+    /// The pads must open at least this far from the closing axis at the grasp point, metres:
+    /// a grasp planned at its contacts starts with the pads outside them, never inside a
+    /// hollow of the object.
+    #[serde(default)]
+    pub min_half_opening_m: Option<f64>,
 }
 
 impl GraspAnnotation {
@@ -88,6 +93,32 @@ impl GraspAnnotation {
             clearance_m: None,
             distal_only: false,
             max_raise_m: None,
+            min_half_opening_m: None,
+        }
+    }
+
+    /// A user's grasp (`[[mesh_object.grasp]]`): flippable, not moved by symmetries (the user
+    /// placed it).
+    pub fn from_spec(g: &crate::models::object::GraspSpec) -> Self {
+        GraspAnnotation {
+            name: g.name.clone(),
+            point: Point3::from(g.point),
+            approach: Vector3::from(g.approach),
+            closing: Vector3::from(g.closing),
+            tip_depth_m: g.tip_depth_m,
+            path: ApproachPath::AlongApproach,
+            fingers: match g.fingers {
+                Some(3) => Some(FingerSet::Three),
+                Some(_) => Some(FingerSet::Two),
+                None => None,
+            },
+            flippable: true,
+            use_symmetry: false,
+            splay_rad: 0.0,
+            clearance_m: None,
+            distal_only: false,
+            max_raise_m: None,
+            min_half_opening_m: None,
         }
     }
 
@@ -281,6 +312,7 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
                     clearance_m: None,
                     distal_only: false,
                     max_raise_m: None,
+                    min_half_opening_m: None,
                 });
             }
         }

@@ -26,10 +26,9 @@ crate::names::named_enum!(OrientationMode, "orientation", {
 #[serde(rename_all = "snake_case")]
 pub enum PlannerKind {
     /// Synthesised from the model at the believed pose, for any object ([`super::synthesis`]).
-    Synthesis,
-    /// The paper objects' hand-made annotations (principal axes for any other object): the
-    /// default until synthesis grasps flat objects (the plate).
     #[default]
+    Synthesis,
+    /// The paper objects' hand-made annotations (principal axes for any other object).
     Annotated,
     /// Principal axes of the point cloud, for every object.
     PrincipalAxes,
@@ -119,7 +118,7 @@ pub struct GraspConfig {
 impl Default for GraspConfig {
     fn default() -> Self {
         GraspConfig {
-            planner: PlannerKind::Annotated,
+            planner: PlannerKind::Synthesis,
             orientation: OrientationMode::Estimated,
             fingers: FingerSet::Two,
             grip_tolerance: 0.1,

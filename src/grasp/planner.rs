@@ -343,7 +343,11 @@ impl MotionPlanner {
         let grasp_in_palm =
             |shape: &HandShape| Point3::new(shape.pinch_centre.x, shape.pinch_centre.y, shape.tip_z - ann.tip_depth_m);
         let world_from_grasp = cand.world_from_grasp;
+        let min_half_opening = ann.min_half_opening_m;
         let fits = |shape: &HandShape| {
+            if min_half_opening.is_some_and(|m| shape.half_opening_at(shape.tip_z - ann.tip_depth_m) < m) {
+                return false;
+            }
             let palm_from_world = (world_from_grasp * Translation3::from(-grasp_in_palm(shape).coords)).inverse();
             let closing = shape.fingers.closing();
             let margins: Vec<(&HandGeom, f64)> = shape

@@ -43,6 +43,9 @@ pub struct RankedGrasps {
     pub filters: FilterCounts,
     /// For a synthesising planner: each annotation's mode, contacts and quality, in the same order.
     pub synthesized: Vec<SynthesizedGrasp>,
+    /// The planner that answered, when it is not the one the configuration names (`user`:
+    /// the object's own grasps).
+    pub planner: Option<String>,
 }
 
 /// A source of candidate grasps.
@@ -69,6 +72,11 @@ impl GraspPlanner for ConfiguredPlanner {
     }
 
     fn plan(&self, request: &GraspRequest<'_>) -> RankedGrasps {
+        if !request.model.grasps.is_empty() {
+            let mut r = ranked(request.model.grasps.iter().map(GraspAnnotation::from_spec).collect(), request);
+            r.planner = Some("user".into());
+            return r;
+        }
         match request.config.planner {
             PlannerKind::Synthesis => self.synthesis.plan(request),
             PlannerKind::Annotated => AnnotatedGrasps.plan(request),

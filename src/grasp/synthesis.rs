@@ -35,8 +35,18 @@ use crate::sim::spec::{STANDARD_GRAVITY, pad_torsional_friction};
 
 /// Surface samples a pinch is sought from.
 const PINCH_SAMPLES: usize = 400;
-/// Widest pinch the open hand spans, metres (parallel fingers, models/schunk_sdh/README.md).
-const MAX_PINCH_WIDTH_M: f64 = 0.2;
+/// Widest pinch the open hand spans with its distal links splayed outward, metres.
+const MAX_PINCH_WIDTH_M: f64 = 0.28;
+/// Widest pinch parallel fingers take with the planner's clearance on both sides, metres
+/// (they span ~215 mm, models/schunk_sdh/README.md); a wider one is a splayed pinch.
+const MAX_PARALLEL_PINCH_M: f64 = 0.185;
+/// Outward lean of the distal links in a splayed pinch, radians: as for the paper's plate,
+/// the pads then come down just outside the object and press on its edge inward and a little
+/// down.
+const SPLAY_RAD: f64 = 0.4;
+/// Clearance of a splayed pinch's pads, metres (less than the default 15 mm: the span is
+/// the limit).
+const SPLAYED_CLEARANCE_M: f64 = 0.008;
 /// Narrowest object a pinch takes, metres.
 const MIN_PINCH_WIDTH_M: f64 = 0.003;
 /// Largest radius from the palm axis a tripod's pads reach, metres.
@@ -54,7 +64,7 @@ const MAX_RANKED: usize = 24;
 const PAD_HALF_WIDTH_M: f64 = 0.015;
 /// The fingertips reach this far past the contacts along the approach, metres, when the
 /// table allows: the pads' centre lies 34 mm from the tip, their end a few millimetres.
-const TIP_DEPTH_M: f64 = 0.03;
+const TIP_DEPTH_M: f64 = 0.01;
 /// Deepest the contacts may lie below the object's top within the palm's footprint, metres:
 /// the 155 mm fingers less the 34 mm from tip to pad centre, the palm's clearance and the
 /// proximal links' tilt when open (models/schunk_sdh/README.md).
@@ -65,9 +75,8 @@ const PALM_FOOTPRINT_M: f64 = 0.06;
 /// reach them.
 const MIN_CONTACT_HEIGHT_M: f64 = 0.006;
 
-/// A synthesised grasp's hand may be raised this far to clear the table, metres; further,
-/// and its pads would miss the planned contacts.
-const MAX_RAISE_M: f64 = 0.005;
+/// The pads' usable surface ends this far short of the fingertip, metres.
+const PAD_END_M: f64 = 0.004;
 
 /// One synthesised grasp: the annotation the motion planner takes, with what it was chosen by.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -285,6 +294,7 @@ impl SynthesizedGrasps {
             };
             raw.push(Raw {
                 mode: GraspMode::Pinch,
+                splayed: width > MAX_PARALLEL_PINCH_M,
                 contacts: vec![(*p1, inward), (p2, -n2)],
                 centre: Point3::from((p1.coords + p2.coords) * 0.5),
                 approach,
@@ -318,7 +328,14 @@ impl SynthesizedGrasps {
                     let thumb_dir = (contacts[0].0 - centre) - down * (contacts[0].0 - centre).dot(&down);
                     let x = -thumb_dir;
                     let closing = down.cross(&x);
-                    raw.push(Raw { mode: GraspMode::Tripod, contacts, centre, approach: down, closing });
+                    raw.push(Raw {
+                        mode: GraspMode::Tripod,
+                        splayed: false,
+                        contacts,
+                        centre,
+                        approach: down,
+                        closing,
+                    });
                 }
             }
         }
@@ -400,10 +417,29 @@ impl SynthesizedGrasps {
                     fingers: Some(r.mode.fingers()),
                     flippable: r.mode == GraspMode::Pinch,
                     use_symmetry: false,
-                    splay_rad: 0.0,
-                    clearance_m: None,
-                    distal_only: false,
-                    max_raise_m: Some(MAX_RAISE_M),
+                    splay_rad: if r.splayed { SPLAY_RAD } else { 0.0 },
+                    clearance_m: r.splayed.then_some(SPLAYED_CLEARANCE_M),
+                    // With the proximal links near horizontal, closing them would swing the
+                    // tips down into the table.
+                    distal_only: r.splayed,
+                    // Raised further, the pads' ends would pass above the lowest contact. A
+                    // splayed pad leans over the edge it presses, its lowest corner below the
+                    // tip: the raise that clears that corner slides the contact up the pad's
+                    // face, so it is not limited (as for the paper plate's annotation).
+                    max_raise_m: (!r.splayed)
+                        .then(|| (tip_depth - (centre_height - lowest).max(0.0) - PAD_END_M).max(0.0)),
+                    min_half_opening_m: Some(
+                        r.contacts
+                            .iter()
+                            .map(|(p, _)| {
+                                let d = p - r.centre;
+                                match r.mode {
+                                    GraspMode::Pinch => d.dot(&r.closing).abs(),
+                                    GraspMode::Tripod => (d - r.approach * d.dot(&r.approach)).norm(),
+                                }
+                            })
+                            .fold(0.0, f64::max),
+                    ),
                 };
                 SynthesizedGrasp {
                     annotation,
@@ -430,6 +466,8 @@ impl GraspMode {
 /// A candidate before scoring.
 struct Raw {
     mode: GraspMode,
+    /// A pinch wider than parallel fingers span: distal links splayed, only they close.
+    splayed: bool,
     /// (point, direction the finger pushes), model frame.
     contacts: Vec<(Point3<f64>, Vector3<f64>)>,
     centre: Point3<f64>,

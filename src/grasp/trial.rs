@@ -23,7 +23,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use nalgebra::Translation3;
+use nalgebra::{Point3, Translation3, Vector3};
 use serde::Serialize;
 
 use super::cartesian::cartesian_line;
@@ -282,6 +282,14 @@ pub struct GraspOutcome {
     pub slips_unanswered: usize,
     /// Each pad at the end of the hold (`None` if the hold was not reached).
     pub pads_at_hold: Option<Vec<PadReading>>,
+    /// Where each grasping finger touched the object when the grip was declared, object
+    /// model frame at its true pose, metres (the force-weighted mean over the finger's pads).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub achieved_contacts: Vec<[f64; 3]>,
+    /// For each planned contact of a synthesised grasp, the distance to the nearest achieved
+    /// one, metres.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub contact_error_m: Vec<f64>,
     /// Wall-clock time.
     pub timings_s: WallTimings,
     /// Per-step trace, when [`GraspConfig::record`] is set.
@@ -309,6 +317,8 @@ impl GraspOutcome {
             slips: Vec::new(),
             slips_unanswered: 0,
             pads_at_hold: None,
+            achieved_contacts: Vec::new(),
+            contact_error_m: Vec::new(),
             timings_s: WallTimings::default(),
             trace: None,
         }
@@ -430,7 +440,7 @@ impl GraspExecutor {
                 self.motion.plan_ranked(&*world, object, believed, &ranked, config)
             }
         };
-        let planner_name = self.planner.name_for(config);
+        let planner_name = ranked.planner.clone().unwrap_or_else(|| self.planner.name_for(config));
         let planning = t0.elapsed().as_secs_f64();
         let mut outcome = match plan {
             Err(PlanError::InvalidInput(d)) => GraspOutcome::failure(FailureReason::InvalidInput, d, None),
@@ -441,7 +451,17 @@ impl GraspExecutor {
                 let t1 = Instant::now();
                 let mut run = PhaseRun::new(world, object, config, observer, &plan, &mut self.servo, &mut self.motion);
                 let mut o = run.execute(&mut self.phases);
-                o.grasp = Some(chosen(&plan, &ranked, planner_name));
+                let grasp = chosen(&plan, &ranked, planner_name);
+                o.contact_error_m = grasp
+                    .planned_contacts
+                    .iter()
+                    .filter(|_| !o.achieved_contacts.is_empty())
+                    .map(|p| {
+                        let p = Point3::from(*p);
+                        o.achieved_contacts.iter().map(|a| (Point3::from(*a) - p).norm()).fold(f64::INFINITY, f64::min)
+                    })
+                    .collect();
+                o.grasp = Some(grasp);
                 o.timings_s.execution = t1.elapsed().as_secs_f64();
                 o
             }
@@ -537,6 +557,8 @@ pub struct PhaseRun<'a> {
     pub arm_hold: [f64; 7],
     /// Total pad pressure when the grasp was declared, Pa.
     pub grasp_pressure: Option<f64>,
+    /// Each grasping finger's contact when the grip was declared, model frame.
+    achieved_contacts: Vec<[f64; 3]>,
 }
 
 impl<'a> PhaseRun<'a> {
@@ -577,6 +599,7 @@ impl<'a> PhaseRun<'a> {
             tactile,
             arm_hold,
             grasp_pressure: None,
+            achieved_contacts: Vec::new(),
         }
     }
 
@@ -624,6 +647,26 @@ impl<'a> PhaseRun<'a> {
     pub fn declare_grip(&mut self) {
         self.grip.reference(&self.tactile);
         self.gripped = true;
+        let points = self.world.pad_object_contacts(self.object);
+        let forces = self.world.pad_object_forces(self.object);
+        let model_from_world = self.world.object_pose(self.object).inverse();
+        let closing = self.plan.preshape.fingers.closing();
+        self.achieved_contacts = (0..3)
+            .filter(|&f| closing[f])
+            .filter_map(|f| {
+                let (mut sum, mut total) = (Vector3::zeros(), 0.0);
+                for pad in [2 * f, 2 * f + 1] {
+                    if let Some(p) = points[pad] {
+                        sum += p.coords * forces[pad];
+                        total += forces[pad];
+                    }
+                }
+                (total > 0.0).then(|| {
+                    let p = model_from_world * Point3::from(sum / total);
+                    [p.x, p.y, p.z]
+                })
+            })
+            .collect();
     }
 
     /// Hand joints in actuator order.
@@ -826,6 +869,8 @@ impl<'a> PhaseRun<'a> {
             slips: self.grip.slips.clone(),
             slips_unanswered: self.grip.slips_unanswered,
             pads_at_hold,
+            achieved_contacts: self.achieved_contacts.clone(),
+            contact_error_m: Vec::new(),
             timings_s: WallTimings::default(),
             trace: self.trace.take(),
         }
@@ -854,7 +899,16 @@ impl TrialPhase for Reach {
             if waited > PRESHAPE_WAIT_S {
                 return Err(Stop {
                     reason: FailureReason::Timeout,
-                    detail: format!("the hand did not reach its preshape within {PRESHAPE_WAIT_S} s"),
+                    detail: {
+                        let q = r.hand_q();
+                        let off: Vec<String> = (0..7)
+                            .filter(|&i| (q[i] - pre[i]).abs() > PRESHAPE_TOLERANCE)
+                            .map(|i| {
+                                format!("{} at {:.2} for {:.2} rad", crate::sim::spec::HAND_ACTUATORS[i], q[i], pre[i])
+                            })
+                            .collect();
+                        format!("the hand did not reach its preshape within {PRESHAPE_WAIT_S} s ({})", off.join(", "))
+                    },
                 });
             }
             let cmd = posture_command(&r.hand_q(), &pre);
@@ -924,14 +978,17 @@ impl TrialPhase for Close {
                         detail: format!("no pad touches the object after {:.1} s of closing", cfg.closing_timeout_s),
                     }
                 } else {
+                    let joints: Vec<String> =
+                        (0..7).filter(|&i| closing[i]).map(|i| format!("{:.2}/{:.2}", q[i], upper[i])).collect();
                     Stop {
                         reason: FailureReason::Timeout,
                         detail: format!(
-                            "{touching} pads touch the object but the fingers' forces [{}] N stayed off the {:.2} N target (±{:.0} %) for {:.1} s",
+                            "{touching} pads touch the object but the fingers' forces [{}] N stayed off the {:.2} N target (±{:.0} %) for {:.1} s; closing joints at [{}] rad of their limits",
                             forces.join(", "),
                             r.grip.target_n,
                             100.0 * cfg.grip_tolerance,
-                            cfg.closing_timeout_s
+                            cfg.closing_timeout_s,
+                            joints.join(", ")
                         ),
                     }
                 });

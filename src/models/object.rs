@@ -57,6 +57,28 @@ pub struct ObjectSpec {
     /// Surface material (its friction on the table).
     #[serde(default)]
     pub material: Material,
+    /// Grasps the user gives (`[[mesh_object.grasp]]`); when present, every planner uses them.
+    #[serde(default)]
+    pub grasps: Vec<GraspSpec>,
+}
+
+/// A grasp a user gives for an object, in its model frame (the mesh's coordinates times its
+/// scale), metres: the point the pads close on, the direction the fingers point, the closing
+/// direction (finger 2 towards finger 1), how far the fingertips reach past the point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GraspSpec {
+    /// Name in records.
+    pub name: String,
+    /// The point the pads close on.
+    pub point: [f64; 3],
+    /// Direction the fingers point (need not be unit).
+    pub approach: [f64; 3],
+    /// Closing direction (its part along the approach is ignored).
+    pub closing: [f64; 3],
+    /// Fingertips past the point along the approach, metres.
+    pub tip_depth_m: f64,
+    /// Grasping fingers: 2 or 3; `None` suits the run's finger set.
+    pub fingers: Option<u8>,
 }
 
 impl ObjectSpec {
@@ -71,6 +93,7 @@ impl ObjectSpec {
             collision: None,
             rgba: default_rgba(object),
             material: object.material(),
+            grasps: Vec::new(),
         }
     }
 
@@ -86,6 +109,7 @@ impl ObjectSpec {
             collision: None,
             rgba: [0.5, 0.5, 0.5, 1.0],
             material: Material::default(),
+            grasps: Vec::new(),
         }
     }
 }
@@ -129,6 +153,8 @@ pub struct ObjectModel {
     pub source: ObjectSource,
     /// Surface material.
     pub material: Material,
+    /// Grasps the user gave; when present, every planner uses them.
+    pub grasps: Vec<GraspSpec>,
 }
 
 /// Errors building an object.
@@ -217,6 +243,7 @@ impl ObjectModel {
             repairs,
             source: spec.source.clone(),
             material: spec.material,
+            grasps: spec.grasps.clone(),
         })
     }
 

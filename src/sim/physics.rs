@@ -250,6 +250,9 @@ pub trait Physics: Send {
     fn pad_object_forces(&self, object: usize) -> [f64; PAD_COUNT];
     /// Total normal force between any robot geom and object `object`, newton.
     fn robot_object_force(&self, object: usize) -> f64;
+    /// Where each pad touches object `object`: the force-weighted mean of its contact points,
+    /// world frame; `None` for a pad that does not touch it.
+    fn pad_object_contacts(&self, object: usize) -> [Option<Point3<f64>>; PAD_COUNT];
 
     /// Camera `i` as the OpenCV model of its current pose.
     fn camera(&self, i: usize) -> Camera;

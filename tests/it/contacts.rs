@@ -228,7 +228,8 @@ fn the_regulated_grip_holds_its_target_through_the_lift() {
     let o = GraspExecutor::new(&sim).execute(&mut sim, 0, &believed, &config);
     assert!(o.success, "{:?}", o.detail);
     let target = o.grip_initial_target_n.unwrap();
-    let expected = 2.0 * scene.spec.objects[0].0.mass * 9.81 / (0.8 * 2.0);
+    let fingers = o.grasp.as_ref().unwrap().fingers.count() as f64;
+    let expected = 2.0 * scene.spec.objects[0].0.mass * 9.81 / (0.8 * fingers);
     assert!((target - expected.max(config.min_grip_force_n)).abs() < 1e-9, "{target} vs {expected}");
     let lift: Vec<_> = o.trace.as_ref().unwrap().iter().filter(|s| s.phase == Phase::LIFT).collect();
     assert!(lift.len() > 100);

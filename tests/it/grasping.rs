@@ -7,7 +7,7 @@ use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::geometry::Pose;
 use grasp_testbed::grasp::strategy::FixedGrasps;
 use grasp_testbed::grasp::{
-    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode,
+    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode, PlannerKind,
     annotations_for, execute_grasp,
 };
 use grasp_testbed::models::ObjectModel;
@@ -62,26 +62,33 @@ pub(crate) fn summary(o: &GraspOutcome) -> String {
 
 #[test]
 fn oracle_grasp_of_each_paper_object_succeeds() {
+    // With synthesised grasps (the default) and with the hand-made annotations.
     let seed = paper_scenario().seed;
-    let config = GraspConfig::default();
-    for name in PAPER_OBJECTS {
-        let o = trial(name, seed, 0, &config, None);
-        println!("{name}: {}", summary(&o));
-        assert!(o.success, "{name}: {}", summary(&o));
-        assert_eq!(o.reason, None);
-        assert!(o.height_gain_m >= config.success_height_m && o.pads_in_contact >= 2);
-        let g = o.grasp.as_ref().expect("a chosen grasp");
-        assert_eq!(g.fingers, FingerSet::Two);
-        assert!(o.grasp_pressure_pa.unwrap() > 0.0, "the pads read the grip");
-        assert!(o.grip_initial_target_n.unwrap() >= config.min_grip_force_n);
-        assert!(o.phase_s.hold >= config.hold_s - 0.01 && o.phase_s.lift > 0.0);
+    for planner in [PlannerKind::Synthesis, PlannerKind::Annotated] {
+        let config = GraspConfig { planner, ..GraspConfig::default() };
+        for name in PAPER_OBJECTS {
+            let o = trial(name, seed, 0, &config, None);
+            println!("{name}, {planner:?}: {}", summary(&o));
+            assert!(o.success, "{name}, {planner:?}: {}", summary(&o));
+            assert_eq!(o.reason, None);
+            assert!(o.height_gain_m >= config.success_height_m && o.pads_in_contact >= 2);
+            let g = o.grasp.as_ref().expect("a chosen grasp");
+            match planner {
+                PlannerKind::Annotated => assert_eq!(g.fingers, FingerSet::Two),
+                _ => assert_eq!(Some(g.fingers), g.mode.map(|m| m.fingers())),
+            }
+            assert!(o.grasp_pressure_pa.unwrap() > 0.0, "the pads read the grip");
+            assert!(o.grip_initial_target_n.unwrap() >= config.min_grip_force_n);
+            assert!(o.phase_s.hold >= config.hold_s - 0.01 && o.phase_s.lift > 0.0);
+        }
     }
 }
 
 #[test]
 fn a_pose_5_cm_off_sideways_fails_before_lifting() {
+    // The annotated grasps, whose closing direction the test reads.
     let seed = paper_scenario().seed;
-    let config = GraspConfig::default();
+    let config = GraspConfig { planner: PlannerKind::Annotated, ..GraspConfig::default() };
     for name in PAPER_OBJECTS {
         let (mut sim, oracle) = placed(name, seed, 1);
         // "Sideways": along the closing direction of the grasp the oracle pose would get, so
@@ -142,11 +149,17 @@ fn bad_requests_are_outcomes_not_panics() {
     let o = execute_grasp(&mut sim, 0, &far, &config);
     println!("far: {}", summary(&o));
     assert_eq!(o.reason, Some(FailureReason::Unreachable));
-    assert!(o.grasp.is_none() && o.detail.unwrap().contains("IK"));
+    let detail = o.detail.unwrap();
+    assert!(o.grasp.is_none() && detail.contains("rejected by ik"), "{detail}");
     // Upside down: no annotated grasp approaches from above.
     let flipped =
         Pose::from_parts(oracle.translation, oracle.rotation * UnitQuaternion::from_euler_angles(0.0, 2.0, 0.0));
-    let o = execute_grasp(&mut sim, 0, &flipped, &GraspConfig { max_tilt_rad: 0.3, ..config.clone() });
+    let o = execute_grasp(
+        &mut sim,
+        0,
+        &flipped,
+        &GraspConfig { max_tilt_rad: 0.3, planner: PlannerKind::Annotated, ..config.clone() },
+    );
     println!("tilted: {}", summary(&o));
     assert!(!o.success && o.reason.is_some());
     // Nothing was executed for any of these: the arm has not moved.

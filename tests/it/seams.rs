@@ -256,7 +256,7 @@ fn a_second_grasp_planner_plugs_into_a_trial() {
     let scene = paper_scene("box");
     let segmenter = GroundTruthSegmenter::default();
     let mut annotated = TrialWorker::mujoco(&scene);
-    assert_eq!(annotated.executor_mut().grasp_planner().name_for(&GraspConfig::default()), AnnotatedGrasps.name());
+    assert_eq!(annotated.executor_mut().grasp_planner().name_for(&GraspConfig::default()), "synthesis");
     let reference = trial_with(&scenario, &mut annotated, &segmenter, None, PerceptionMode::Oracle, &mut NoObserver, 1);
     let asked = Arc::new(Mutex::new(Vec::new()));
     let mut worker = TrialWorker::mujoco(&scene).with_planner(Box::new(Noting { asked: asked.clone() }));

@@ -147,3 +147,71 @@ fn an_object_too_large_for_the_hand_fails_with_the_filter_that_removed_it() {
     let detail = o.detail.unwrap_or_default();
     assert!(detail.contains("no candidate survived") && detail.contains("generated"), "{detail}");
 }
+
+#[test]
+fn a_plate_like_disc_from_a_user_mesh_is_grasped() {
+    // A 23 cm dish from an STL (no annotations): a 17 cm foot, a rim 2 cm high, 4 mm thick;
+    // wider than parallel fingers span, so the pinch across it splays the distal links. (A
+    // 26 cm disc is out of reach: the span needs a splay whose pads would press the rim down
+    // harder than friction lifts it; see the README.)
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("disc.stl");
+    let profile =
+        [(0.0, 0.0), (0.085, 0.0), (0.115, 0.018), (0.115, 0.022), (0.111, 0.022), (0.083, 0.004), (0.0, 0.004)];
+    grasp_testbed::geometry::shapes::lathe(&profile, 64).write_stl(&path).unwrap();
+    let model = ObjectModel::build(&mesh_object("disc", &path, 1.0, 1100.0)).unwrap();
+    assert!((model.diameter - 0.23).abs() < 0.005, "{}", model.diameter);
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let o = synthesized_trial(&scene, 5);
+    println!("23 cm disc: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+    let g = o.grasp.as_ref().unwrap();
+    assert_eq!(g.mode, Some(GraspMode::Pinch));
+    assert!(g.preshape.distal_splay_rad > 0.0 && g.preshape.distal_only, "{:?}", g.preshape);
+}
+
+#[test]
+fn a_users_own_grasps_in_the_scenario_are_used_and_checked() {
+    // A 6 × 6 × 12 cm block from an STL, with one grasp of the user's: across it, 3 cm below
+    // its top.
+    let dir = tempfile::tempdir().unwrap();
+    grasp_testbed::geometry::shapes::cuboid([0.06, 0.06, 0.12]).write_stl(&dir.path().join("block.stl")).unwrap();
+    let text = |grasp: &str| {
+        format!(
+            "name = \"u\"\nseed = 1\ntrials_per_object = 1\n[[mesh_object]]\nname = \"block\"\npath = \"block.stl\"\n\
+             mass_kg = 0.3\n[[mesh_object.grasp]]\nname = \"mine\"\npoint = [0.0, 0.0, 0.03]\n{grasp}"
+        )
+    };
+    let parse = |grasp: &str| grasp_testbed::experiment::Scenario::parse(&text(grasp), &dir.path().join("u.toml"));
+    for (bad, key) in [
+        ("closing = [0.0, 0.0, 1.0]\n", "mesh_object[0].grasp[0].closing"),
+        ("closing = [1.0, 0.0, 0.0]\ntip_depth_m = 0.5\n", "mesh_object[0].grasp[0].tip_depth_m"),
+        ("closing = [1.0, 0.0, 0.0]\nfingers = \"four\"\n", "mesh_object[0].grasp[0].fingers"),
+    ] {
+        let e = parse(bad).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains("u.toml"), "{e}");
+    }
+    let scenario = parse("closing = [1.0, 0.0, 0.0]\n").unwrap();
+    let spec = &scenario.objects[0];
+    assert_eq!(spec.grasps.len(), 1);
+    let model = ObjectModel::build(spec).unwrap();
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let o = synthesized_trial(&scene, 2);
+    println!("block, the user's grasp: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+    let g = o.grasp.as_ref().unwrap();
+    assert_eq!((g.planner.as_str(), g.name.as_str()), ("user", "mine"));
+}
+
+#[test]
+fn the_record_sets_planned_contacts_against_achieved_ones() {
+    // The box pinched by its synthesised grasp: each finger lands within 2 cm of where it was
+    // planned (the pads spread a face contact over their patch), in the object's frame.
+    let o = synthesized_trial(&paper_scene("box"), 11);
+    assert!(o.success, "{}", summary(&o));
+    let g = o.grasp.as_ref().unwrap();
+    assert_eq!(o.achieved_contacts.len(), 2, "{:?}", o.achieved_contacts);
+    assert_eq!(o.contact_error_m.len(), g.planned_contacts.len());
+    println!("planned {:?}, achieved {:?}, errors {:?}", g.planned_contacts, o.achieved_contacts, o.contact_error_m);
+    assert!(o.contact_error_m.iter().all(|&e| e < 0.02), "{:?}", o.contact_error_m);
+}

@@ -88,6 +88,26 @@ impl ContactClassifier {
         f
     }
 
+    /// Where each pad touches the object: the force-weighted mean of its contact points
+    /// (world frame) and their total normal force; `None` for a pad that does not touch.
+    pub fn pad_object_contacts<M: ModelType>(&self, data: &MjData<M>) -> [Option<([f64; 3], f64)>; PAD_COUNT] {
+        let mut sum = [([0.0; 3], 0.0); PAD_COUNT];
+        for (k, c) in data.contact().iter().enumerate() {
+            let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
+            let pad = match (self.pad_of_geom[g1], self.pad_of_geom[g2]) {
+                (Some(p), _) if self.object[g2] => p,
+                (_, Some(p)) if self.object[g1] => p,
+                _ => continue,
+            };
+            let f = data.contact_force(k)[0].max(0.0);
+            for i in 0..3 {
+                sum[pad].0[i] += f * c.pos[i];
+            }
+            sum[pad].1 += f;
+        }
+        sum.map(|(p, f)| (f > 0.0).then(|| (p.map(|v| v / f), f)))
+    }
+
     /// Total normal force between any robot geom and the object, newton.
     pub fn robot_object_force<M: ModelType>(&self, data: &MjData<M>) -> f64 {
         let mut total = 0.0;

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use mujoco_rs::prelude::*;
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 use super::contacts::ContactClassifier;
 use super::kinematics::MujocoRobot;
@@ -286,6 +286,11 @@ impl Physics for Sim {
 
     fn robot_object_force(&self, object: usize) -> f64 {
         self.classifier(object).map_or(0.0, |c| c.robot_object_force(&self.data))
+    }
+
+    fn pad_object_contacts(&self, object: usize) -> [Option<Point3<f64>>; PAD_COUNT] {
+        self.classifier(object)
+            .map_or([None; PAD_COUNT], |c| c.pad_object_contacts(&self.data).map(|p| p.map(|(x, _)| Point3::from(x))))
     }
 
     fn camera(&self, i: usize) -> Camera {
