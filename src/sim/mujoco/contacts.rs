@@ -75,17 +75,7 @@ impl ContactClassifier {
 
     /// Normal force each pad receives from the object, newton.
     pub fn pad_object_forces<M: ModelType>(&self, data: &MjData<M>) -> [f64; PAD_COUNT] {
-        let mut f = [0.0; PAD_COUNT];
-        for (k, c) in data.contact().iter().enumerate() {
-            let (g1, g2) = (c.geom1 as usize, c.geom2 as usize);
-            let pad = match (self.pad_of_geom[g1], self.pad_of_geom[g2]) {
-                (Some(p), _) if self.object[g2] => p,
-                (_, Some(p)) if self.object[g1] => p,
-                _ => continue,
-            };
-            f[pad] += data.contact_force(k)[0].max(0.0);
-        }
-        f
+        self.pad_object_contacts(data).map(|c| c.map_or(0.0, |(_, f)| f))
     }
 
     /// Where each pad touches the object: the force-weighted mean of its contact points
