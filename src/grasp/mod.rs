@@ -7,8 +7,9 @@
 //!   trace and a live observer.
 //! - [`GraspConfig`] ([`config`]): orientation mode, finger set, thresholds, gains, speeds.
 //! - [`GraspPlanner`] ([`strategy`]): the plug-in point for candidate grasps, given the model at
-//!   the believed pose, the table and the hand; [`AnnotatedGrasps`] (the default) and
-//!   [`PrincipalAxesGrasps`] ship.
+//!   the believed pose, the table and the hand; [`SynthesizedGrasps`] ([`synthesis`], the
+//!   default, scored by [`quality`]), [`AnnotatedGrasps`] and [`PrincipalAxesGrasps`] ship,
+//!   picked by `grasp.planner` through [`ConfiguredPlanner`].
 //! - [`GraspAnnotation`] ([`annotation`]): candidate grasps in an object's model frame; the
 //!   paper objects' are hand-made, any other object gets defaults from its point cloud.
 //! - [`MotionPlanner`] ([`planner`]): candidates under the object's symmetries, the opening,

@@ -2,10 +2,12 @@
 //!
 //! A planner sees the object's model at the believed pose, the table and the hand, never the
 //! true pose, and returns ranked candidates. The [`super::planner::MotionPlanner`] then tries
-//! them in order (opening, table clearance, overlap, IK, trajectories). Two planners ship:
-//! [`AnnotatedGrasps`], the default (hand-made annotations for the paper's objects, principal
-//! axes of the point cloud for any other), and [`PrincipalAxesGrasps`] (principal axes for
-//! every object, a baseline that knows nothing of where a shape came from).
+//! them in order (opening, table clearance, collisions, IK, trajectories). The executor's
+//! default, [`ConfiguredPlanner`], answers with the planner `grasp.planner` names:
+//! [`super::synthesis::SynthesizedGrasps`] (the default: grasps synthesised from the model),
+//! [`AnnotatedGrasps`] (hand-made annotations for the paper's objects, principal axes of the
+//! point cloud for any other) or [`PrincipalAxesGrasps`] (principal axes for every object); an
+//! object's own `[[mesh_object.grasp]]` grasps come first whatever it names.
 
 use nalgebra::UnitQuaternion;
 

@@ -12,7 +12,7 @@
 //!    until every grasping finger is on its force target; the grip stays regulated from then on;
 //! 4. `lift`: straight up (re-planned from where the arm is), then `hold` at the top.
 //!
-//! Candidates come from a [`GraspPlanner`] (the object's annotations by default).
+//! Candidates come from a [`GraspPlanner`] (the one `grasp.planner` names by default).
 //!
 //! Success: at the end of every protocol stage (lift, hold and what a [`Protocol`] adds) the
 //! object is at least `success_height_m` above where it rested and at least
@@ -325,8 +325,8 @@ impl GraspOutcome {
     }
 }
 
-/// Grasps object `object` of `world`, believed at `believed_world_from_model`, with its
-/// annotations ([`AnnotatedGrasps`]). The object must already rest on the table; the arm
+/// Grasps object `object` of `world`, believed at `believed_world_from_model`, with the
+/// planner `config.planner` names ([`ConfiguredPlanner`]). The object must already rest on the table; the arm
 /// starts where it is (normally home). A convenience over [`GraspExecutor`], which keeps
 /// the planner's scratch data across trials.
 pub fn execute_grasp(
@@ -366,7 +366,8 @@ const CLOSED_TOLERANCE: f64 = 0.02;
 const SLIP_LAG_M: f64 = 0.02;
 
 impl GraspExecutor {
-    /// An executor for a world's robot, with the annotated planner and [`default_phases`].
+    /// An executor for a world's robot, with the configured planner ([`ConfiguredPlanner`])
+    /// and [`default_phases`].
     pub fn new(world: &dyn Physics) -> Self {
         GraspExecutor {
             planner: Box::new(ConfiguredPlanner::default()),
