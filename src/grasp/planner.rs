@@ -260,7 +260,7 @@ impl MotionPlanner {
             let reason = if ranked.filters.stages.is_empty() {
                 "the object has no grasp annotations".to_string()
             } else {
-                let counts: Vec<String> = ranked.filters.stages.iter().map(|(k, n)| format!("{k} {n}")).collect();
+                let counts = ranked.filters.listed();
                 let last = ranked.filters.stages.iter().rev().find(|(_, n)| *n > 0).map(|(k, _)| k.as_str());
                 let removed = ranked.filters.stages.iter().find(|(_, n)| *n == 0).map(|(k, _)| k.as_str());
                 format!(
@@ -314,13 +314,8 @@ impl MotionPlanner {
                 break;
             }
         }
-        let counts: Vec<String> = ranked
-            .filters
-            .stages
-            .iter()
-            .map(|(k, n)| format!("{k} {n}"))
-            .chain(rejected.iter().map(|(k, n)| format!("rejected by {k} {n}")))
-            .collect();
+        let mut counts = ranked.filters.listed();
+        counts.extend(rejected.iter().map(|(k, n)| format!("rejected by {k} {n}")));
         let reason = first_reason.unwrap_or_default();
         let reason = if counts.is_empty() { reason } else { format!("{reason}; candidates: {}", counts.join(", ")) };
         Err(PlanError::Unreachable { candidates: candidates.len(), reason })

@@ -53,7 +53,7 @@ pub fn primitive_wrenches(
     let mut out = Vec::with_capacity(contacts.len() * (edges + 2));
     for c in contacts {
         let n = c.normal.into_inner();
-        let t1 = n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let t1 = perpendicular(&n);
         let t2 = n.cross(&t1);
         let r = c.point - centre;
         let wrench = |f: Vector3<f64>, extra_moment: Vector3<f64>| {
@@ -72,6 +72,12 @@ pub fn primitive_wrenches(
         }
     }
     out
+}
+
+/// A unit vector perpendicular to `n` (unit), the same for the same `n`: the first axis of a
+/// tangent frame.
+pub fn perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
+    n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize()
 }
 
 /// The Ferrari–Canny ε of `contacts` on an object whose centre of mass is `centre`, moments

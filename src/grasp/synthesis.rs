@@ -27,7 +27,7 @@ use super::annotation::{ApproachPath, GraspAnnotation};
 use super::config::GraspConfig;
 use super::hand::FingerSet;
 use super::planner::rank_candidates;
-use super::quality::{Contact, ContactModel, epsilon};
+use super::quality::{Contact, ContactModel, epsilon, perpendicular};
 use super::strategy::{GraspPlanner, GraspRequest, RankedGrasps};
 use crate::geometry::mesh::{from_parry, to_parry};
 use crate::models::ObjectModel;
@@ -137,6 +137,11 @@ impl FilterCounts {
     pub fn push(&mut self, stage: &str, left: usize) {
         self.stages.push((stage.to_string(), left));
     }
+
+    /// Each stage as `name count`, in order (for failure messages).
+    pub fn listed(&self) -> Vec<String> {
+        self.stages.iter().map(|(k, n)| format!("{k} {n}")).collect()
+    }
 }
 
 /// A model's surface, prepared for queries (cached per model).
@@ -207,7 +212,7 @@ impl Surface {
     /// a pad's half width at which every probe lands on the surface within 2 mm, its normal
     /// within 25° of `n`.
     fn edge_margin(&self, p: &Point3<f64>, n: &Vector3<f64>) -> f64 {
-        let u = n.cross(&if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let u = perpendicular(n);
         let v = n.cross(&u);
         let cos_limit = 25f64.to_radians().cos();
         let mut margin = 0.0;
@@ -303,7 +308,7 @@ impl SynthesizedGrasps {
         }
         // Tripods: three rays towards an axis along straight down, at three heights and eight turns.
         let (lo, hi) = extent(&model.points, &down);
-        let u0 = down.cross(&if down.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() }).normalize();
+        let u0 = perpendicular(&down);
         let v0 = down.cross(&u0);
         let com = model.center_of_mass;
         let axis_point = com - down * down.dot(&com.coords);
