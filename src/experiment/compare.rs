@@ -78,11 +78,67 @@ pub struct Change {
     pub regressions: Vec<String>,
 }
 
+/// One side's outcome of a trial whose outcome differs between the runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    /// Succeeded.
+    pub success: bool,
+    /// Failure reason.
+    pub reason: Option<String>,
+    /// The phase it failed in.
+    pub failed_in: Option<String>,
+    /// The failure's account.
+    pub detail: Option<String>,
+}
+
+impl Outcome {
+    fn of(r: &TrialRecord) -> Self {
+        Outcome {
+            success: r.success,
+            reason: r.reason.clone(),
+            failed_in: r.failed_in.clone(),
+            detail: r.detail.clone(),
+        }
+    }
+}
+
+/// A trial (same index and seed in both runs) that succeeded in one run and failed in the other.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Flip {
+    /// Trial index.
+    pub trial: usize,
+    /// Object.
+    pub object: String,
+    /// Baseline outcome.
+    pub baseline: Outcome,
+    /// New outcome.
+    pub new: Outcome,
+}
+
+/// The object's drift in the hand over the hold, for trials that succeeded in both runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DriftGap {
+    /// Object.
+    pub object: String,
+    /// Trials that succeeded in both runs with a drift on record.
+    pub trials: usize,
+    /// Baseline drift: translation (metres) and rotation (radians), medians.
+    pub baseline: [f64; 2],
+    /// New drift, medians.
+    pub new: [f64; 2],
+    /// Median over trials of new − baseline drift, translation and rotation.
+    pub median_change: [f64; 2],
+}
+
 /// The comparison of two results folders.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// Per object, then `all`.
     pub changes: Vec<Change>,
+    /// Trials whose outcome differs (matched by trial index and seed).
+    pub flips: Vec<Flip>,
+    /// Per object, the drift in the hand over the hold where both runs succeeded.
+    pub drift: Vec<DriftGap>,
     /// Differences between the runs' settings and other caveats.
     pub notes: Vec<String>,
     /// Whether any change is a regression.
@@ -178,7 +234,66 @@ pub fn compare_dirs(baseline: &Path, new: &Path, opts: &CompareOptions) -> Resul
         .collect();
     changes.push(change("all", Side::of(r1.iter()), Side::of(r2.iter()), opts));
     let regressed = changes.iter().any(|c| !c.regressions.is_empty());
-    Ok(Comparison { changes, notes, regressed })
+    fn engines(r: &[TrialRecord]) -> BTreeSet<&str> {
+        r.iter().map(|r| r.engine.as_str()).collect()
+    }
+    let (e1, e2) = (engines(&r1), engines(&r2));
+    if e1 != e2 {
+        notes.push(format!(
+            "engines: baseline {}, new {}",
+            e1.into_iter().collect::<Vec<_>>().join(", "),
+            e2.into_iter().collect::<Vec<_>>().join(", ")
+        ));
+    }
+    let (flips, drift, unmatched) = paired(&m1.objects, &r1, &r2);
+    if unmatched > 0 {
+        notes.push(format!(
+            "{unmatched} trials of one run have no trial of the same index and seed in the other, so they are not paired"
+        ));
+    }
+    Ok(Comparison { changes, flips, drift, notes, regressed })
+}
+
+/// Pairs the trials of two runs by index and seed: the ones whose outcome differs, the drift
+/// per object where both succeeded, and how many trials found no partner.
+fn paired(objects: &[String], r1: &[TrialRecord], r2: &[TrialRecord]) -> (Vec<Flip>, Vec<DriftGap>, usize) {
+    use std::collections::BTreeMap;
+    let by_trial: BTreeMap<usize, &TrialRecord> = r2.iter().map(|r| (r.trial, r)).collect();
+    let mut flips = Vec::new();
+    let mut both: BTreeMap<&str, Vec<([f64; 2], [f64; 2])>> = BTreeMap::new();
+    let mut matched = 0;
+    for a in r1 {
+        let Some(b) = by_trial.get(&a.trial).filter(|b| b.seed == a.seed && b.object == a.object) else { continue };
+        matched += 1;
+        if a.success != b.success {
+            flips.push(Flip {
+                trial: a.trial,
+                object: a.object.clone(),
+                baseline: Outcome::of(a),
+                new: Outcome::of(b),
+            });
+        } else if let (true, Some(da), Some(db)) = (a.success, a.hold_drift, b.hold_drift) {
+            both.entry(a.object.as_str())
+                .or_default()
+                .push(([da.translation_m, da.rotation_rad], [db.translation_m, db.rotation_rad]));
+        }
+    }
+    let median = |v: Vec<f64>| crate::metrics::summary::Stats::new(&v).median;
+    let drift = objects
+        .iter()
+        .filter_map(|o| {
+            let pairs = both.get(o.as_str())?;
+            let col = |f: &dyn Fn(&([f64; 2], [f64; 2])) -> f64| median(pairs.iter().map(f).collect());
+            Some(DriftGap {
+                object: o.clone(),
+                trials: pairs.len(),
+                baseline: [col(&|p| p.0[0]), col(&|p| p.0[1])],
+                new: [col(&|p| p.1[0]), col(&|p| p.1[1])],
+                median_change: [col(&|p| p.1[0] - p.0[0]), col(&|p| p.1[1] - p.0[1])],
+            })
+        })
+        .collect();
+    (flips, drift, r1.len() + r2.len() - 2 * matched)
 }
 
 /// The comparison as text.
@@ -208,6 +323,48 @@ pub fn format_comparison(c: &Comparison) -> String {
                 format!("REGRESSION: {}", ch.regressions.join("; "))
             }
         );
+    }
+    if !c.drift.is_empty() {
+        let _ = writeln!(s, "\nobject in the hand over the hold, trials held in both (medians):");
+        let _ = writeln!(
+            s,
+            "{:<8} {:>7} {:>20} {:>20} {:>20}",
+            "object", "trials", "baseline mm / deg", "new mm / deg", "change mm / deg"
+        );
+        for d in &c.drift {
+            let pair = |v: [f64; 2]| format!("{:.2} / {:.2}", v[0] * 1e3, v[1].to_degrees());
+            let _ = writeln!(
+                s,
+                "{:<8} {:>7} {:>20} {:>20} {:>20}",
+                d.object,
+                d.trials,
+                pair(d.baseline),
+                pair(d.new),
+                pair(d.median_change)
+            );
+        }
+    }
+    if !c.flips.is_empty() {
+        let _ = writeln!(s, "\ntrials whose outcome differs ({}):", c.flips.len());
+        let side = |o: &Outcome| match (&o.reason, &o.failed_in) {
+            _ if o.success => "success".to_string(),
+            (Some(r), Some(p)) => format!("{r} in {p}"),
+            (Some(r), None) => r.clone(),
+            _ => "failed".into(),
+        };
+        for f in &c.flips {
+            let detail =
+                f.baseline.detail.as_ref().or(f.new.detail.as_ref()).map_or(String::new(), |d| format!(": {d}"));
+            let _ = writeln!(
+                s,
+                "  trial {:>5} {:<8} baseline {:<28} new {}{}",
+                f.trial,
+                f.object,
+                side(&f.baseline),
+                side(&f.new),
+                detail
+            );
+        }
     }
     for n in &c.notes {
         let _ = writeln!(s, "note: {n}");

@@ -9,10 +9,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::scenario::{MAX_TRIALS_PER_OBJECT, Scenario};
+use super::scenario::{Engine, MAX_TRIALS_PER_OBJECT, Scenario};
 use super::setup::{self, SetupError};
+use crate::names::Named;
+
 use super::trial::{
-    NoObserver, PerceptionMode, TrialContext, TrialObserver, TrialRecord, TrialWorker, run_trial, trial_seed,
+    NoObserver, PerceptionMode, TrialContext, TrialObserver, TrialRecord, TrialWorker, rapier_world, run_trial,
+    trial_seed,
 };
 use crate::estimator::Estimator;
 use crate::grasp::config::GraspConfig;
@@ -198,6 +201,18 @@ fn run_on_current_pool(
         .zip(&needed)
         .map(|(o, &need)| need.then(|| setup::build_scene(scenario, vec![o], models).map(Arc::new)).transpose())
         .collect::<Result<_, _>>()?;
+    let engine = scenario.physics.engine;
+    if engine == Engine::Rapier {
+        // Built once here so a scene rapier cannot build is a clear error before any trial,
+        // and every worker below builds the same world without failing.
+        for scene in scenes.iter().flatten() {
+            rapier_world(scene).map_err(|cause| SetupError::Engine {
+                object: scene.spec.objects[0].0.name.clone(),
+                engine: engine.name(),
+                cause,
+            })?;
+        }
+    }
     // Template sets load (or render) independently: in parallel, off the serial start-up.
     let estimators: Vec<Option<Estimator>> = scenes
         .par_iter()
@@ -221,8 +236,13 @@ fn run_on_current_pool(
             if workers.len() < scenes.len() {
                 workers.resize_with(scenes.len(), || None);
             }
-            let worker =
-                workers[object].get_or_insert_with(|| TrialWorker::mujoco(scene).with_protocol(&scenario.protocol));
+            let worker = workers[object].get_or_insert_with(|| {
+                let worker = match engine {
+                    Engine::Mujoco => TrialWorker::mujoco(scene),
+                    Engine::Rapier => TrialWorker::rapier(scene).expect("the scene was built in rapier above"),
+                };
+                worker.with_protocol(&scenario.protocol)
+            });
             let mut observer: Box<dyn TrialObserver> = match observer_for {
                 Some(f) => f(index),
                 None => Box::new(NoObserver),

@@ -64,9 +64,27 @@ pub struct Placement {
     pub settle_s: f64,
 }
 
+/// Which engine simulates a trial's world.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Engine {
+    /// MuJoCo (the reference).
+    #[default]
+    Mujoco,
+    /// Rapier, built from the same scene ([`crate::sim::rapier`]).
+    Rapier,
+}
+
+crate::names::named_enum!(Engine, "physics engine", {
+    Engine::Mujoco => "mujoco",
+    Engine::Rapier => "rapier",
+});
+
 /// Physics settings.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Physics {
+    /// The engine (`physics.engine`).
+    pub engine: Engine,
     /// Timestep, seconds.
     pub timestep: f64,
     /// Noslip solver iterations.
@@ -538,6 +556,7 @@ fn default_sensor() -> f64 {
 #[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 struct RawPhysics {
+    engine: Engine,
     timestep: f64,
     noslip_iterations: u32,
     friction: [f64; 2],
@@ -546,7 +565,13 @@ struct RawPhysics {
 
 impl Default for RawPhysics {
     fn default() -> Self {
-        RawPhysics { timestep: 0.002, noslip_iterations: 2, friction: [0.8, 0.8], mass_scale: [1.0, 1.0] }
+        RawPhysics {
+            engine: Engine::Mujoco,
+            timestep: 0.002,
+            noslip_iterations: 2,
+            friction: [0.8, 0.8],
+            mass_scale: [1.0, 1.0],
+        }
     }
 }
 
@@ -750,6 +775,7 @@ impl Scenario {
             placement,
             cameras,
             physics: Physics {
+                engine: ph.engine,
                 timestep: ph.timestep,
                 noslip_iterations: ph.noslip_iterations,
                 friction: ph.friction,

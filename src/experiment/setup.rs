@@ -30,6 +30,16 @@ pub enum SetupError {
     /// The model did not compile.
     #[error(transparent)]
     Compose(#[from] ComposeError),
+    /// The chosen engine cannot build an object's scene.
+    #[error("object '{object}': the {engine} engine cannot build its scene: {cause}")]
+    Engine {
+        /// Object name.
+        object: String,
+        /// The engine.
+        engine: &'static str,
+        /// Cause.
+        cause: crate::sim::rapier::RapierError,
+    },
     /// The pose estimator could not be set up for an object (templates, camera, cache).
     #[error("object '{object}': the pose estimator could not be set up: {cause}")]
     Estimator {

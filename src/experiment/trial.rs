@@ -62,6 +62,10 @@ pub struct TrialRecord {
     pub seed: u64,
     /// Object name.
     pub object: String,
+    /// The engine that simulated it ([`Physics::engine`]; records written before there was a
+    /// choice read as `mujoco`).
+    #[serde(default = "mujoco_engine")]
+    pub engine: String,
     /// Perception mode.
     pub perception: PerceptionMode,
     /// Object sliding friction drawn for this trial.
@@ -123,6 +127,9 @@ pub struct TrialRecord {
     /// Each pad at the end of the hold: force, active taxels, peak pressure.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pads_at_hold: Option<Vec<PadReading>>,
+    /// The object's motion in the hand over the hold ([`crate::grasp::trial::HandDrift`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hold_drift: Option<crate::grasp::trial::HandDrift>,
     /// Where each grasping finger touched the object when the grip was declared, object
     /// model frame at its true pose, metres.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -170,6 +177,14 @@ impl TrialWorker {
     /// A MuJoCo worker with its own copy of the compiled scene's model.
     pub fn mujoco(base: &Scene) -> Self {
         Self::new(Box::new(Sim::new(Arc::new(base.with_own_model()))))
+    }
+
+    /// A rapier worker over the same scene ([`rapier_world`]).
+    ///
+    /// # Errors
+    /// The scene cannot be described or rapier cannot build it.
+    pub fn rapier(base: &Scene) -> Result<Self, crate::sim::rapier::RapierError> {
+        Ok(Self::new(Box::new(rapier_world(base)?)))
     }
 
     /// The same worker running `protocol`'s phases.
@@ -272,6 +287,10 @@ pub struct TrialContext<'a> {
     pub seed: u64,
 }
 
+fn mujoco_engine() -> String {
+    "mujoco".into()
+}
+
 /// Runs one trial of object 0 of the worker's scene.
 pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
     let TrialContext { scenario, worker, segmenter, estimator, perception, grasp, observer, trial, seed } = ctx;
@@ -290,6 +309,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         trial,
         seed,
         object: model.name.clone(),
+        engine: world.engine().to_string(),
         perception,
         friction,
         mass_scale,
@@ -314,6 +334,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         slips: Vec::new(),
         slips_unanswered: 0,
         pads_at_hold: None,
+        hold_drift: None,
         achieved_contacts: Vec::new(),
         contact_error_m: Vec::new(),
         height_gain_m: 0.0,
@@ -434,6 +455,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
     record.slips = outcome.slips.clone();
     record.slips_unanswered = outcome.slips_unanswered;
     record.pads_at_hold = outcome.pads_at_hold.clone();
+    record.hold_drift = outcome.hold_drift;
     record.achieved_contacts = outcome.achieved_contacts.clone();
     record.contact_error_m = outcome.contact_error_m.clone();
     record.grasp = outcome.grasp.clone();
@@ -456,4 +478,19 @@ fn finish(
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// `scene` in rapier: the MJCF described ([`crate::sim::mujoco::describe`]) and built by
+/// [`RapierWorld`], with the MJCF's robot model as the controller's model.
+///
+/// # Errors
+/// The URDF cannot be written or rapier cannot build the world.
+pub fn rapier_world(scene: &Scene) -> Result<crate::sim::rapier::RapierWorld, crate::sim::rapier::RapierError> {
+    use crate::sim::rapier::{RapierError, RapierWorld};
+    let desc = crate::sim::mujoco::describe::describe(scene).map_err(|e| RapierError::Urdf(e.to_string()))?;
+    let own = Arc::new(scene.clone());
+    let factory: crate::sim::rapier::RobotModelFactory = Arc::new(move || {
+        Box::new(crate::sim::mujoco::MujocoRobot::new(own.clone())) as Box<dyn crate::sim::RobotModel>
+    });
+    RapierWorld::new(Arc::new(desc), factory)
 }

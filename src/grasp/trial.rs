@@ -242,6 +242,15 @@ impl PadReading {
     }
 }
 
+/// The object's motion in the hand (the TCP frame) over the hold.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct HandDrift {
+    /// Translation of the object's origin, metres.
+    pub translation_m: f64,
+    /// Rotation angle, radians.
+    pub rotation_rad: f64,
+}
+
 /// What a trial produced.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GraspOutcome {
@@ -282,6 +291,9 @@ pub struct GraspOutcome {
     pub slips_unanswered: usize,
     /// Each pad at the end of the hold (`None` if the hold was not reached).
     pub pads_at_hold: Option<Vec<PadReading>>,
+    /// How far the object moved in the hand from the grip's declaration to the end of the hold
+    /// (`None` if the hold was not reached).
+    pub hold_drift: Option<HandDrift>,
     /// Where each grasping finger touched the object when the grip was declared, object
     /// model frame at its true pose, metres (the force-weighted mean over the finger's pads).
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -317,6 +329,7 @@ impl GraspOutcome {
             slips: Vec::new(),
             slips_unanswered: 0,
             pads_at_hold: None,
+            hold_drift: None,
             achieved_contacts: Vec::new(),
             contact_error_m: Vec::new(),
             timings_s: WallTimings::default(),
@@ -560,6 +573,8 @@ pub struct PhaseRun<'a> {
     pub grasp_pressure: Option<f64>,
     /// Each grasping finger's contact when the grip was declared, model frame.
     achieved_contacts: Vec<[f64; 3]>,
+    /// The object in the TCP frame when the grip was declared.
+    tcp_from_object_at_grip: Option<Pose>,
 }
 
 impl<'a> PhaseRun<'a> {
@@ -601,6 +616,7 @@ impl<'a> PhaseRun<'a> {
             arm_hold,
             grasp_pressure: None,
             achieved_contacts: Vec::new(),
+            tcp_from_object_at_grip: None,
         }
     }
 
@@ -651,6 +667,7 @@ impl<'a> PhaseRun<'a> {
         let points = self.world.pad_object_contacts(self.object);
         let forces = self.world.pad_object_forces(self.object);
         let model_from_world = self.world.object_pose(self.object).inverse();
+        self.tcp_from_object_at_grip = Some(self.world.tcp_pose().inverse() * self.world.object_pose(self.object));
         let closing = self.plan.preshape.fingers.closing();
         self.achieved_contacts = (0..3)
             .filter(|&f| closing[f])
@@ -810,6 +827,17 @@ impl<'a> PhaseRun<'a> {
         })
     }
 
+    /// How far the object has moved in the hand since the grip was declared.
+    fn drift_in_hand(&self) -> Option<HandDrift> {
+        let at_grip = self.tcp_from_object_at_grip?;
+        let now = self.world.tcp_pose().inverse() * self.world.object_pose(self.object);
+        let d = at_grip.inverse() * now;
+        Some(HandDrift {
+            translation_m: (now.translation.vector - at_grip.translation.vector).norm(),
+            rotation_rad: d.rotation.angle(),
+        })
+    }
+
     /// Per phase, the mean of grip sum `k` (0 total pad force, 1 target, 2 per-finger force).
     fn phase_means(&self, k: usize) -> BTreeMap<String, f64> {
         self.grip_sums.iter().map(|(p, (sums, n))| (p.to_string(), sums[k] / (*n).max(1) as f64)).collect()
@@ -821,6 +849,7 @@ impl<'a> PhaseRun<'a> {
         let mut result = Ok(());
         let mut stages_passed = Vec::new();
         let mut pads_at_hold = None;
+        let mut hold_drift = None;
         for phase in phases.iter_mut() {
             self.phase = phase.phase();
             // A protocol stage counts only if the object is still held at its end.
@@ -830,6 +859,7 @@ impl<'a> PhaseRun<'a> {
             });
             if self.phase == Phase::HOLD {
                 pads_at_hold = Some(PadReading::of(&self.tactile));
+                hold_drift = self.drift_in_hand();
             }
             if result.is_err() {
                 break;
@@ -870,6 +900,7 @@ impl<'a> PhaseRun<'a> {
             slips: self.grip.slips.clone(),
             slips_unanswered: self.grip.slips_unanswered,
             pads_at_hold,
+            hold_drift,
             achieved_contacts: self.achieved_contacts.clone(),
             contact_error_m: Vec::new(),
             timings_s: WallTimings::default(),

@@ -11,9 +11,15 @@
 //!   [`Scene`], [`Sim`] (its [`Physics`]), the robot model, contacts, URDF export and, behind
 //!   the `mujoco-gl` feature, MuJoCo's own OpenGL renderer. Nothing else in the crate names
 //!   mujoco-rs.
+//! - [`description`]: a scene as a second engine builds it, read off the MJCF by
+//!   [`mujoco::describe`].
+//! - [`rapier`]: the rapier engine, [`rapier::RapierWorld`], built from a description. Nothing
+//!   else names the rapier crates.
 
+pub mod description;
 pub mod mujoco;
 pub mod physics;
+pub mod rapier;
 pub mod render;
 pub mod spec;
 pub mod tactile;

@@ -8,8 +8,8 @@
 //!   geometry for grasp planning. It never disturbs a running world.
 //!
 //! Both speak plain data in SI units and know nothing of any engine's types. MuJoCo
-//! ([`crate::sim::mujoco`]) implements them today. The shape was checked against rapier's
-//! API: a `Multibody`'s links give world poses and per-link Jacobians over its reduced
+//! ([`crate::sim::mujoco`]) and rapier ([`crate::sim::rapier`]) implement [`Physics`]; the
+//! controller's [`RobotModel`] stays the MJCF's in both. The shape fits rapier's API: a `Multibody`'s links give world poses and per-link Jacobians over its reduced
 //! coordinates (the IK's [`RobotModel::jacobian`]); `MultibodyJoint`'s motors take position
 //! targets with stiffness and damping (the arm servos) and velocity targets (the fingers); the
 //! narrow phase's `ContactPair`s hold manifolds whose points carry their normal impulse
@@ -185,6 +185,8 @@ pub struct RobotLink {
 
 /// One running world. Object `i` is the scene's `i`-th object (scenario order).
 pub trait Physics: Send {
+    /// The engine's name (`mujoco`, `rapier`), for records.
+    fn engine(&self) -> &'static str;
     /// What the scene holds.
     fn spec(&self) -> &SceneSpec;
     /// A fresh [`RobotModel`] of this world's robot, with scratch state of its own.

@@ -14,6 +14,7 @@ mod hardening;
 mod motion;
 mod physics_bugs;
 mod protocol;
+mod rapier;
 mod records;
 mod scenario_errors;
 mod scenario_fuzz;

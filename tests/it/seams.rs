@@ -15,8 +15,8 @@ use grasp_testbed::experiment::trial::{
 };
 use grasp_testbed::geometry::Camera;
 use grasp_testbed::grasp::{
-    AnnotatedGrasps, FailureReason, GraspConfig, GraspPlanner, GraspRequest, Phase, PhaseRun, PrincipalAxesGrasps,
-    RankedGrasps, Stop, TraceStep, TrialPhase,
+    FailureReason, GraspConfig, GraspPlanner, GraspRequest, Phase, PhaseRun, PrincipalAxesGrasps, RankedGrasps, Stop,
+    TraceStep, TrialPhase,
 };
 use grasp_testbed::render::{Frame, Outputs};
 use grasp_testbed::segmentation::{BackgroundDifference, FrameInput, GroundTruthSegmenter, Mask, Segmenter};
@@ -97,9 +97,10 @@ fn the_rendering_core_depends_on_geometry_alone() {
 }
 
 #[test]
-fn only_the_mujoco_engine_names_mujoco_rs_and_only_the_binary_names_clap_and_rerun() {
+fn only_each_engine_names_its_crate_and_only_the_binary_names_clap_and_rerun() {
     let src = repo().join("src");
     let engine = src.join("sim").join("mujoco");
+    let rapier = src.join("sim").join("rapier");
     let binary = repo().join("cli").join("src");
     let library = rust_files(&src);
     assert!(library.len() > 50 && !rust_files(&binary).is_empty());
@@ -107,6 +108,9 @@ fn only_the_mujoco_engine_names_mujoco_rs_and_only_the_binary_names_clap_and_rer
         let text = read(f);
         if !f.starts_with(&engine) {
             assert!(!text.contains("mujoco_rs"), "{} names mujoco_rs outside sim/mujoco/", f.display());
+        }
+        if !f.starts_with(&rapier) {
+            assert!(!text.contains("rapier3d"), "{} names rapier3d outside sim/rapier/", f.display());
         }
         if !f.starts_with(&binary) {
             for dep in ["clap", "indicatif", "ctrlc", "rerun"] {

@@ -8,10 +8,12 @@ use std::time::Instant;
 use clap::{Args, ValueEnum};
 
 use grasp_testbed::experiment::run::on_threads;
+use grasp_testbed::experiment::scenario::Engine;
 use grasp_testbed::experiment::trial::PerceptionMode;
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::geometry::Pose;
 use grasp_testbed::models::object::ObjectSpec;
+use grasp_testbed::names::Named;
 use grasp_testbed::sim::{Physics, Scene, Sim};
 
 /// Benchmarks. Figures depend on the machine; compare ratios within one run.
@@ -112,6 +114,25 @@ fn bench_run(scenario: &Scenario, models: &Path, trials: usize) -> anyhow::Resul
             println!("{:<8} {:>8} {:>14.1} {:>10.1}", threads, if with_rrd { "yes" } else { "no" }, rate, wall);
         }
     }
+    // The same trials in each engine, one thread, no recording: the physics' share of a trial.
+    let mut wall = Vec::new();
+    for engine in [Engine::Mujoco, Engine::Rapier] {
+        let mut s = scenario.clone();
+        s.physics.engine = engine;
+        let t0 = Instant::now();
+        let records = run_selected(&s, models, &opts(1), &all, &|_| {})?;
+        let w = t0.elapsed().as_secs_f64();
+        let ok = records.iter().filter(|r| r.success).count();
+        println!(
+            "engine {:<7} {:>8.2} s per trial  ({} trials, {} succeeded, 1 thread, no rrd)",
+            engine.name(),
+            w / all.len() as f64,
+            all.len(),
+            ok
+        );
+        wall.push(w);
+    }
+    println!("rapier / mujoco wall time per trial: {:.2}×", wall[1] / wall[0]);
     let size = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
     let _ = std::fs::remove_file(&rrd);
     println!(

@@ -14,11 +14,12 @@ use grasp_testbed::experiment::results::{self, Existing, RunError};
 use grasp_testbed::experiment::run::{
     MAX_THREADS_PER_CORE, PAPER_RATES, RunOptions, RunSummary, capped_threads, run_observed, run_selected, summarize,
 };
-use grasp_testbed::experiment::scenario::Override;
+use grasp_testbed::experiment::scenario::{Engine, Override};
 use grasp_testbed::experiment::sweep::{self, SweepIndex};
 use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
 use grasp_testbed::grasp::hand::FingerSet;
+use grasp_testbed::names::Named;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
 ///
@@ -34,6 +35,10 @@ pub struct RunArgs {
     /// Override a scenario key, e.g. `--set perception.cameras=1` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Physics engine (default: the scenario's `physics.engine`, itself `mujoco`); the same as
+    /// `--set physics.engine=NAME`, after any `--set`.
+    #[arg(long, value_parser = super::named::<Engine>())]
+    pub engine: Option<Engine>,
     /// Trials per object, 1 to 100000 (default: the scenario's).
     #[arg(long, value_parser = super::count_in(1, super::MAX_TRIALS))]
     pub trials: Option<usize>,
@@ -82,9 +87,11 @@ pub struct RunArgs {
 
 /// Runs the subcommand.
 pub fn run(args: RunArgs, models: &Path) -> anyhow::Result<ExitCode> {
+    let engine = args.engine.map(|e| format!("physics.engine={}", e.name()));
     let overrides: Vec<Override> = args
         .set
         .iter()
+        .chain(engine.iter())
         .map(|s| Override::parse(s))
         .collect::<Result<_, _>>()
         .map_err(|e| anyhow::anyhow!("--set {e}"))?;

@@ -8,6 +8,7 @@
 
 pub mod compose;
 pub(crate) mod contacts;
+pub mod describe;
 #[cfg(feature = "mujoco-gl")]
 pub mod gl;
 pub mod kinematics;

@@ -89,6 +89,10 @@ impl Sim {
 }
 
 impl Physics for Sim {
+    fn engine(&self) -> &'static str {
+        "mujoco"
+    }
+
     fn spec(&self) -> &SceneSpec {
         &self.scene.spec
     }
