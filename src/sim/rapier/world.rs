@@ -310,9 +310,9 @@ impl RapierWorld {
                 .collect::<Result<Vec<_>, _>>()?;
             v.try_into().expect("eight hand joints")
         };
+        // `slot` fails for fixed joints (no multibody joint), so this keeps the movable ones.
         let joint_slots = joint_names
             .iter()
-            .filter(|n| handles.joints[joint_names.iter().position(|m| m == *n).unwrap_or(0)].joint.is_some())
             .filter_map(|n| slot(&world, n).ok().map(|s| (n.clone(), s)))
             .filter(|(_, s)| {
                 world
@@ -586,6 +586,19 @@ impl RapierWorld {
             .collect()
     }
 
+    /// Per pad, the force-weighted sum of its contact points with object `object` (world) and
+    /// their total normal force.
+    fn pad_object_sums(&self, object: usize) -> [(Vector3<f64>, f64); PAD_COUNT] {
+        let mut sum = [(Vector3::zeros(), 0.0); PAD_COUNT];
+        for (k, _, other, world, f) in self.pad_contacts() {
+            if other == Part::Object(object) {
+                sum[k].0 += convert::vector3(world) * f;
+                sum[k].1 += f;
+            }
+        }
+        sum
+    }
+
     fn frame_pose(&self, frame: &LinkFrame) -> Pose {
         let body = self.links.iter().find(|(n, _)| *n == frame.link).map(|(_, b)| *b);
         body.map_or(Pose::identity(), |b| convert::from_pose(self.world.bodies[b].position()) * frame.link_from_frame)
@@ -804,13 +817,7 @@ impl Physics for RapierWorld {
     }
 
     fn pad_object_forces(&self, object: usize) -> [f64; PAD_COUNT] {
-        let mut out = [0.0; PAD_COUNT];
-        for (k, _, other, _, f) in self.pad_contacts() {
-            if other == Part::Object(object) {
-                out[k] += f;
-            }
-        }
-        out
+        self.pad_object_sums(object).map(|(_, f)| f)
     }
 
     fn robot_object_force(&self, object: usize) -> f64 {
@@ -824,14 +831,7 @@ impl Physics for RapierWorld {
     }
 
     fn pad_object_contacts(&self, object: usize) -> [Option<Point3<f64>>; PAD_COUNT] {
-        let mut sum = [(Vector3::zeros(), 0.0); PAD_COUNT];
-        for (k, _, other, world, f) in self.pad_contacts() {
-            if other == Part::Object(object) {
-                sum[k].0 += convert::vector3(world) * f;
-                sum[k].1 += f;
-            }
-        }
-        sum.map(|(p, f)| (f > 0.0).then(|| Point3::from(p / f)))
+        self.pad_object_sums(object).map(|(p, f)| (f > 0.0).then(|| Point3::from(p / f)))
     }
 
     fn camera(&self, i: usize) -> Camera {
