@@ -168,7 +168,7 @@ def run(
         indices: run only these global trial indices (``object * trials + t``).
         overrides: extra ``--set`` overrides applied to the scenario.
         orientation: ``"estimated"`` or ``"fixed"`` hand orientation (the CLI's --orientation).
-        fingers: ``"two"`` or ``"three"`` (the CLI's --fingers).
+        fingers: ``"two"``, ``"three"`` or ``"cylindrical"`` (the CLI's --fingers).
         models: robot and scene model folder (default: the CLI's).
         cache: template cache folder (None: the default, False: none).
 

@@ -891,14 +891,10 @@ fn objects_of(raw: &RawScenario, path: &Path, err: &KeyError<'_>) -> Result<Vec<
             if !(0.0..=0.15).contains(&g.tip_depth_m) {
                 return Err(err(&gkey("tip_depth_m"), format!("{} m is outside 0..=0.15", g.tip_depth_m)));
             }
-            let fingers = match g.fingers.as_deref() {
-                None => None,
-                Some("two") => Some(2),
-                Some("three") => Some(3),
-                Some(other) => {
-                    return Err(err(&gkey("fingers"), format!("unknown finger set '{other}' (allowed: two, three)")));
-                }
-            };
+            if let Some(name) = g.fingers.as_deref() {
+                crate::grasp::FingerSet::from_name(name).map_err(|e| err(&gkey("fingers"), e.to_string()))?;
+            }
+            let fingers = g.fingers.clone();
             grasps.push(crate::models::object::GraspSpec {
                 name: g.name.clone(),
                 point: g.point,

@@ -7,7 +7,12 @@ pub type Pose = Isometry3<f64>;
 
 /// Builds a pose from a row-major 3×3 rotation and a translation.
 pub fn pose_from_rt(r: &Matrix3<f64>, t: &Vector3<f64>) -> Pose {
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(r));
+    // Shepperd's quaternion is exact for an orthonormal matrix (MuJoCo's); one refinement
+    // step from it projects a slightly skewed one (a rotation read from text) onto SO(3).
+    // Starting the iteration at the identity instead costs many steps for a large turn.
+    let guess = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    let rot =
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_eps(r, 1e-12, 8, guess.to_rotation_matrix()));
     Isometry3::from_parts(Translation3::from(*t), rot)
 }
 

@@ -73,6 +73,12 @@ pub struct GraspAnnotation {
     /// hollow of the object.
     #[serde(default)]
     pub min_half_opening_m: Option<f64>,
+    /// The believed weight's lever about a two-finger grasp's planned contact line, metres,
+    /// which the grip must hold with the pads' torsion ([`super::grip::grip_target_n`]); `None`
+    /// where the contacts are not planned (hand annotations: their pinches may lean on links
+    /// other than the pads).
+    #[serde(default)]
+    pub weight_lever_m: Option<f64>,
 }
 
 impl GraspAnnotation {
@@ -94,6 +100,7 @@ impl GraspAnnotation {
             distal_only: false,
             max_raise_m: None,
             min_half_opening_m: None,
+            weight_lever_m: None,
         }
     }
 
@@ -107,11 +114,8 @@ impl GraspAnnotation {
             closing: Vector3::from(g.closing),
             tip_depth_m: g.tip_depth_m,
             path: ApproachPath::AlongApproach,
-            fingers: match g.fingers {
-                Some(3) => Some(FingerSet::Three),
-                Some(_) => Some(FingerSet::Two),
-                None => None,
-            },
+            // The scenario validated the name.
+            fingers: g.fingers.as_deref().and_then(|f| f.parse::<FingerSet>().ok()),
             flippable: true,
             use_symmetry: false,
             splay_rad: 0.0,
@@ -119,6 +123,7 @@ impl GraspAnnotation {
             distal_only: false,
             max_raise_m: None,
             min_half_opening_m: None,
+            weight_lever_m: None,
         }
     }
 
@@ -313,6 +318,7 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
                     distal_only: false,
                     max_raise_m: None,
                     min_half_opening_m: None,
+                    weight_lever_m: None,
                 });
             }
         }

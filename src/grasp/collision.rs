@@ -5,6 +5,8 @@
 //! is a slab under its top. A hand pose collides when any geom comes within a margin of an
 //! obstacle.
 
+use std::sync::Arc;
+
 use nalgebra::{UnitQuaternion, Vector3};
 use parry3d::math::{Pose as PPose, Rotation, Vector as PVector};
 use parry3d::query::distance;
@@ -27,7 +29,7 @@ pub enum Obstacle {
 
 /// The believed object's convex parts and the table, in parry3d.
 pub struct Obstacles {
-    parts: Vec<ConvexPolyhedron>,
+    parts: Arc<Vec<ConvexPolyhedron>>,
     world_from_model: PPose,
     table: Cuboid,
     world_from_table: PPose,
@@ -58,6 +60,23 @@ impl Obstacles {
     /// The object's collision parts at `world_from_model` (its surface's hull if it has none)
     /// and the table whose top is at `table_top_z`.
     pub fn new(model: &ObjectModel, world_from_model: &Pose, table_top_z: f64) -> Self {
+        Self::with_parts(Arc::new(Self::parts(model)), world_from_model, table_top_z)
+    }
+
+    /// As [`Self::new`], with the object's parts from [`Self::parts`] (hulls are costly: a
+    /// planner keeps them per model).
+    pub fn with_parts(parts: Arc<Vec<ConvexPolyhedron>>, world_from_model: &Pose, table_top_z: f64) -> Self {
+        let half = TABLE_HALF_WIDTH_M as f32;
+        Obstacles {
+            parts,
+            world_from_model: to_parry_pose(world_from_model),
+            table: Cuboid::new(PVector::new(half, half, TABLE_HALF_THICKNESS_M as f32)),
+            world_from_table: to_parry_pose(&Pose::translation(0.0, 0.0, table_top_z - TABLE_HALF_THICKNESS_M)),
+        }
+    }
+
+    /// The object's collision parts in its model frame (its surface's hull if it has none).
+    pub fn parts(model: &ObjectModel) -> Vec<ConvexPolyhedron> {
         let mut parts: Vec<ConvexPolyhedron> = model
             .collision
             .iter()
@@ -70,13 +89,7 @@ impl Obstacles {
             let pts: Vec<PVector> = model.points.iter().map(to_parry).collect();
             parts.extend(ConvexPolyhedron::from_convex_hull(&pts));
         }
-        let half = TABLE_HALF_WIDTH_M as f32;
-        Obstacles {
-            parts,
-            world_from_model: to_parry_pose(world_from_model),
-            table: Cuboid::new(PVector::new(half, half, TABLE_HALF_THICKNESS_M as f32)),
-            world_from_table: to_parry_pose(&Pose::translation(0.0, 0.0, table_top_z - TABLE_HALF_THICKNESS_M)),
-        }
+        parts
     }
 
     /// The first obstacle within `object_margin` (object) or `table_margin` (table) metres of

@@ -4,6 +4,11 @@
 //! Target per grasping finger (Coulomb, with n fingers sharing the load through friction):
 //! `F = max(F_min, s · m · g / (μ · n))`, with the believed mass m (the model's, not the
 //! simulated one), the believed pad friction μ and the safety factor s, capped at `F_max`.
+//! In a cylindrical grasp the thumb opposes two fingers and holds 2F, so n counts it twice.
+//! A two-finger pinch must also hold the weight's moment m·g·d about its axis (d: the centre
+//! of mass's lever across it) with the pads' torsion μ_t alone. Under the elliptic friction
+//! limit of each pad, (f/μN)² + (τ/μ_t·N)² ≤ 1 (MuJoCo's elliptic cone), with f = m·g/2 and
+//! τ = m·g·d/2 per pad, the target is `F = s · (m · g / 2) · √(1/μ² + (d/μ_t)²)`.
 //! The fingers' flexion joints run the paper's velocity law `v = k·(F − F_c)` on that target
 //! from first contact on, through lift, hold and the protocol's stages.
 //!
@@ -17,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::config::GraspConfig;
 use super::fingers::{joint_contact_forces, posture_command};
 use super::hand::{DISTAL, MAX_JOINT_SPEED, PROXIMAL, Preshape};
-use crate::sim::spec::STANDARD_GRAVITY;
+use crate::sim::spec::{STANDARD_GRAVITY, pad_torsional_friction};
 use crate::sim::tactile::{PAD_COUNT, Tactile};
 
 /// A slip the pressure images showed, and the grip's answer.
@@ -35,11 +40,25 @@ pub struct SlipEvent {
     pub target_n: f64,
 }
 
-/// The per-finger grip force target for a believed mass, newton.
-pub fn grip_target_n(config: &GraspConfig, believed_mass_kg: f64, grasping_fingers: usize) -> f64 {
-    let n = grasping_fingers.max(1) as f64;
-    let needed = config.grip_safety_factor * believed_mass_kg * STANDARD_GRAVITY / (config.grip_friction * n);
-    needed.clamp(config.min_grip_force_n, config.max_grip_force_n)
+/// The per-finger grip force target for a believed mass, newton; `grip_units` is the grip's
+/// total normal force in per-finger targets ([`super::hand::FingerSet::grip_units`]), and
+/// `weight_lever_m` the believed weight's lever about a two-finger pinch's axis (0 otherwise).
+pub fn grip_target_n(config: &GraspConfig, believed_mass_kg: f64, grip_units: usize, weight_lever_m: f64) -> f64 {
+    grip_need_n(config, believed_mass_kg, grip_units, weight_lever_m)
+        .clamp(config.min_grip_force_n, config.max_grip_force_n)
+}
+
+/// The per-finger normal force the weight needs, newton, before the floor and the cap of
+/// [`grip_target_n`].
+pub fn grip_need_n(config: &GraspConfig, believed_mass_kg: f64, grip_units: usize, weight_lever_m: f64) -> f64 {
+    let n = grip_units.max(1) as f64;
+    let mu = config.grip_friction.max(1e-6);
+    let share = config.grip_safety_factor * believed_mass_kg * STANDARD_GRAVITY / n;
+    let lever = weight_lever_m.max(0.0);
+    if lever == 0.0 {
+        return share / mu;
+    }
+    share * (1.0 / (mu * mu) + (lever / pad_torsional_friction(mu)).powi(2)).sqrt()
 }
 
 /// The grip controller's state through one trial.
@@ -92,13 +111,16 @@ impl GripRegulator {
         let closing = self.preshape.closing_joints();
         let forces = joint_contact_forces(tactile);
         let hold = posture_command(q, &self.preshape.joints());
+        let shares = self.preshape.fingers.force_shares();
         std::array::from_fn(|i| {
             if !closing[i] {
                 hold[i]
             } else if forces[i] <= self.contact_n {
                 self.closing_speed_rad_s
             } else {
-                (self.gain_rad_s_per_n * (self.target_n - forces[i])).clamp(-MAX_JOINT_SPEED, MAX_JOINT_SPEED)
+                // Flexion actuators come in (proximal, distal) pairs per finger after the knuckle.
+                let target = self.target_n * shares[(i - 1) / 2];
+                (self.gain_rad_s_per_n * (target - forces[i])).clamp(-MAX_JOINT_SPEED, MAX_JOINT_SPEED)
             }
         })
     }
@@ -111,28 +133,30 @@ impl GripRegulator {
         std::array::from_fn(|i| if closing[i] { 0.0 } else { hold[i] })
     }
 
-    /// Normal force per grasping finger as its regulated joint reads it, newton: the proximal
-    /// and distal pads where the proximal joint closes, the distal pad where only the distal
-    /// joint does.
+    /// Normal force per grasping finger as its regulated joint reads it, divided by the
+    /// finger's share of the grip (so comparable with the target), newton: the proximal and
+    /// distal pads where the proximal joint closes, the distal pad where only the distal joint
+    /// does.
     pub fn finger_forces(&self, tactile: &Tactile) -> Vec<f64> {
         let forces = joint_contact_forces(tactile);
         let closing = self.preshape.closing_joints();
+        let shares = self.preshape.fingers.force_shares();
         (0..3)
             .filter_map(|f| match (closing[PROXIMAL[f]], closing[DISTAL[f]]) {
-                (true, _) => Some(forces[PROXIMAL[f]]),
-                (false, true) => Some(forces[DISTAL[f]]),
+                (true, _) => Some(forces[PROXIMAL[f]] / shares[f]),
+                (false, true) => Some(forces[DISTAL[f]] / shares[f]),
                 (false, false) => None,
             })
             .collect()
     }
 
-    /// Mean normal force over the grasping fingers, newton.
+    /// Mean normal force over the grasping fingers per share of the grip, newton.
     pub fn measured_n(&self, tactile: &Tactile) -> f64 {
         let f = self.finger_forces(tactile);
         f.iter().sum::<f64>() / f.len().max(1) as f64
     }
 
-    /// Whether every grasping finger is within `tolerance` (a fraction) of the target.
+    /// Whether every grasping finger is within `tolerance` (a fraction) of its target.
     pub fn on_target(&self, tactile: &Tactile, tolerance: f64) -> bool {
         let f = self.finger_forces(tactile);
         !f.is_empty() && f.iter().all(|&v| (v - self.target_n).abs() <= tolerance * self.target_n)
@@ -183,12 +207,25 @@ mod tests {
     #[test]
     fn the_target_follows_coulomb_with_the_safety_factor() {
         let c = GraspConfig::default();
-        let t = grip_target_n(&c, 0.44, 2);
+        let t = grip_target_n(&c, 0.44, 2, 0.0);
         let expected = c.grip_safety_factor * 0.44 * STANDARD_GRAVITY / (c.grip_friction * 2.0);
         assert!((t - expected).abs() < 1e-12, "{t} vs {expected}");
-        assert!(grip_target_n(&c, 0.44, 3) < t, "three fingers share the load");
-        assert_eq!(grip_target_n(&c, 0.013, 2), c.min_grip_force_n, "a 13 g cup gets the floor");
-        assert_eq!(grip_target_n(&c, 50.0, 2), c.max_grip_force_n, "capped at the hand's force");
+        assert!(grip_target_n(&c, 0.44, 3, 0.0) < t, "three fingers share the load");
+        assert_eq!(grip_target_n(&c, 0.013, 2, 0.0), c.min_grip_force_n, "a 13 g cup gets the floor");
+        assert_eq!(grip_target_n(&c, 50.0, 2, 0.0), c.max_grip_force_n, "capped at the hand's force");
+    }
+
+    #[test]
+    fn a_pinch_off_the_centre_of_mass_needs_the_moment_in_its_grip() {
+        // 50 g held 3 cm off the pinch axis: per pad f = m·g/2 and τ = f·d; on the elliptic limit
+        // (f/μN)² + (τ/μ_t·N)² = 1/s² exactly.
+        let c = GraspConfig::default();
+        let (m, d) = (0.05, 0.03);
+        let n = grip_need_n(&c, m, 2, d);
+        let (f, mu_t) = (m * STANDARD_GRAVITY / 2.0, pad_torsional_friction(c.grip_friction));
+        let used = (f / (c.grip_friction * n)).powi(2) + (f * d / (mu_t * n)).powi(2);
+        assert!((used - 1.0 / c.grip_safety_factor.powi(2)).abs() < 1e-12, "{used}");
+        assert!(n > 8.0 * grip_need_n(&c, m, 2, 0.0), "a 3 cm lever dominates: {n} N");
     }
 
     #[test]

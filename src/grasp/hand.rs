@@ -32,9 +32,16 @@ pub enum FingerSet {
     Two,
     /// All three fingers close towards the palm axis (knuckle at 60°, pads 120° apart).
     Three,
+    /// Fingers 1 and 2 side by side face the thumb (knuckle at 0°): a cylindrical grasp, whose
+    /// two finger contacts 66 mm apart resist a moment about the thumb's line.
+    Cylindrical,
 }
 
-crate::names::named_enum!(FingerSet, "finger set", { FingerSet::Two => "two", FingerSet::Three => "three" });
+crate::names::named_enum!(FingerSet, "finger set", {
+    FingerSet::Two => "two",
+    FingerSet::Three => "three",
+    FingerSet::Cylindrical => "cylindrical",
+});
 
 impl FingerSet {
     /// The knuckle angle of this finger set, radians.
@@ -42,6 +49,7 @@ impl FingerSet {
         match self {
             FingerSet::Two => std::f64::consts::FRAC_PI_2,
             FingerSet::Three => std::f64::consts::FRAC_PI_3,
+            FingerSet::Cylindrical => 0.0,
         }
     }
 
@@ -49,13 +57,29 @@ impl FingerSet {
     pub fn closing(self) -> [bool; 3] {
         match self {
             FingerSet::Two => [true, true, false],
-            FingerSet::Three => [true, true, true],
+            FingerSet::Three | FingerSet::Cylindrical => [true, true, true],
         }
     }
 
     /// Number of closing fingers.
     pub fn count(self) -> usize {
         self.closing().iter().filter(|&&c| c).count()
+    }
+
+    /// Each finger's share of the grip (finger 1, finger 2, thumb), in per-finger targets:
+    /// opposite two fingers, the thumb carries both their forces.
+    pub fn force_shares(self) -> [f64; 3] {
+        match self {
+            FingerSet::Two => [1.0, 1.0, 0.0],
+            FingerSet::Three => [1.0, 1.0, 1.0],
+            FingerSet::Cylindrical => [1.0, 1.0, 2.0],
+        }
+    }
+
+    /// The grip's total normal force in per-finger targets (the friction that carries the
+    /// weight is μ times this times the target).
+    pub fn grip_units(self) -> usize {
+        self.force_shares().iter().sum::<f64>() as usize
     }
 }
 
@@ -152,14 +176,33 @@ impl HandGeom {
         self.palm_from_geom * Point3::from(p)
     }
 
+    /// Radius of a sphere about the geom's origin that holds it, metres.
+    pub fn bounding_radius(&self) -> f64 {
+        match self.shape {
+            Primitive::Box(h) => h.norm(),
+            Primitive::Cylinder(rad, half) => (rad * rad + half * half).sqrt(),
+            Primitive::Capsule(rad, half) => half + rad,
+            Primitive::Sphere(rad) => rad,
+        }
+    }
+
     /// Whether palm-frame point `p` lies within `margin` metres of the geom (or inside it).
     pub fn contains(&self, p: &Point3<f64>, margin: f64) -> bool {
+        // Most points tested lie far from any one geom: a sphere test rules them out cheaply.
+        let reach = self.bounding_radius() + margin;
+        if (p.coords - self.palm_from_geom.translation.vector).norm_squared() > reach * reach {
+            return false;
+        }
         let l = self.palm_from_geom.inverse_transform_point(p);
         let outside = match self.shape {
             Primitive::Box(h) => {
                 Vector3::new((l.x.abs() - h.x).max(0.0), (l.y.abs() - h.y).max(0.0), (l.z.abs() - h.z).max(0.0)).norm()
             }
-            Primitive::Cylinder(rad, half) => (l.x.hypot(l.y) - rad).max(0.0).hypot((l.z.abs() - half).max(0.0)),
+            // sqrt, not hypot: this runs for every point and geom of every opening tried.
+            Primitive::Cylinder(rad, half) => {
+                let (radial, axial) = (((l.x * l.x + l.y * l.y).sqrt() - rad).max(0.0), (l.z.abs() - half).max(0.0));
+                (radial * radial + axial * axial).sqrt()
+            }
             Primitive::Capsule(rad, half) => {
                 let z = l.z.clamp(-half, half);
                 ((l.coords - Vector3::z() * z).norm() - rad).max(0.0)
@@ -184,7 +227,8 @@ pub struct HandShape {
     /// The grasping fingers' tips: the largest palm z of their distal links.
     pub tip_z: f64,
     /// The point the grasping pads close towards at the height of their distal pad centres: the
-    /// mean of those pad centres, on the pinch axis (two fingers) or palm axis (three).
+    /// mean of those pad centres, on the pinch axis (two fingers) or palm axis (three); for a
+    /// cylindrical grasp, midway between the thumb's and the fingers' mean.
     pub pinch_centre: Point3<f64>,
     /// Distance of each grasping distal pad face from the pinch centre, across the closing
     /// direction (half the opening), metres.
@@ -230,7 +274,7 @@ impl HandShape {
             let p = c + along * t;
             let axis = Point3::new(self.pinch_centre.x, self.pinch_centre.y, p.z);
             let d = match self.fingers {
-                FingerSet::Two => (axis - p).dot(&normal),
+                FingerSet::Two | FingerSet::Cylindrical => (axis - p).dot(&normal),
                 FingerSet::Three => (axis - p).xy().norm(),
             };
             sum += d;
@@ -307,7 +351,12 @@ impl HandModel {
         let faces: Vec<(Point3<f64>, Vector3<f64>)> =
             (0..3).filter(|&f| closing[f]).map(|f| pad_faces[distal_pad(f)]).collect();
         let n = faces.len() as f64;
-        let centre = faces.iter().fold(Vector3::zeros(), |a, (p, _)| a + p.coords) / n;
+        // Midway between the thumb and its two opposing fingers, for a cylindrical grasp.
+        let weights = fingers.force_shares();
+        let centre = (0..3)
+            .filter(|&f| closing[f])
+            .fold(Vector3::zeros(), |a, f| a + pad_faces[distal_pad(f)].0.coords * weights[f])
+            / weights.iter().sum::<f64>();
         // Half opening: each face's distance from the centre along its own normal.
         let half_opening_m = faces.iter().map(|(p, nrm)| (centre - p.coords).dot(nrm)).sum::<f64>() / n;
         HandShape {

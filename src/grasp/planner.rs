@@ -17,8 +17,10 @@
 //! Nothing is forced: when no candidate passes, the error says why the best one failed.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use parry3d::shape::ConvexPolyhedron;
 
 use super::annotation::{ApproachPath, GraspAnnotation, flip};
 use super::cartesian::cartesian_line;
@@ -98,7 +100,14 @@ pub struct GraspPlan {
     /// Candidates the motion planner rejected before this one, by filter (opening, table,
     /// collision, ik).
     pub rejected: BTreeMap<String, usize>,
+    /// Lever of the believed weight about a two-finger grasp's planned contact line, metres
+    /// (the annotation's; 0 for three fingers, which hold a moment by their forces).
+    pub weight_lever_m: f64,
 }
+
+/// What identifies a model's convex parts: name, part and point counts, diameter (a rescaled
+/// mesh differs in the last).
+type PartsKey = (String, usize, usize, u64);
 
 /// What every candidate of one request is planned against.
 struct Setting<'a> {
@@ -149,6 +158,8 @@ pub struct MotionPlanner {
     hand: HandModel,
     home_palm: UnitQuaternion<f64>,
     palm_from_tcp: Pose,
+    /// The last model's convex parts, keyed by its name, sizes and diameter.
+    parts: Option<(PartsKey, Arc<Vec<ConvexPolyhedron>>)>,
 }
 
 impl std::fmt::Debug for MotionPlanner {
@@ -175,7 +186,20 @@ impl MotionPlanner {
         let home_palm = ik.forward_kinematics(&ARM_HOME).rotation
             * hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp.rotation.inverse();
         let palm_from_tcp = hand.shape(&[0.0; 7], FingerSet::Two).palm_from_tcp;
-        MotionPlanner { ik, hand, home_palm, palm_from_tcp }
+        MotionPlanner { ik, hand, home_palm, palm_from_tcp, parts: None }
+    }
+
+    /// The convex parts of `model`, built once while the planner plans for it.
+    fn parts_of(&mut self, model: &ObjectModel) -> Arc<Vec<ConvexPolyhedron>> {
+        let key = (model.name.clone(), model.collision.len(), model.points.len(), model.diameter.to_bits());
+        match &self.parts {
+            Some((k, parts)) if *k == key => parts.clone(),
+            _ => {
+                let parts = Arc::new(Obstacles::parts(model));
+                self.parts = Some((key, parts.clone()));
+                parts
+            }
+        }
     }
 
     /// The IK solver (for planning the lift from where the arm actually is).
@@ -290,7 +314,7 @@ impl MotionPlanner {
             q_start: world.arm_q(),
             dt: world.timestep(),
             config,
-            obstacles: Obstacles::new(model, world_from_model, world.table_top_z()),
+            obstacles: Obstacles::with_parts(self.parts_of(model), world_from_model, world.table_top_z()),
         };
         let mut first_reason: Option<String> = None;
         let mut ik_tries = 0;
@@ -426,6 +450,10 @@ impl MotionPlanner {
             approach,
             candidates: 0,
             rejected: BTreeMap::new(),
+            weight_lever_m: match fingers {
+                FingerSet::Two => ann.weight_lever_m.unwrap_or(0.0),
+                FingerSet::Three | FingerSet::Cylindrical => 0.0,
+            },
         })
     }
 }

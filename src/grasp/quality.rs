@@ -13,9 +13,7 @@
 //! points, so brute force over the facets is quick. The points are joggled by a few parts in
 //! 10⁸ first, as qhull's `QJ` does, so every facet is a simplex; ε moves by as much.
 
-use std::collections::HashMap;
-
-use nalgebra::{Matrix5, Point3, SVector, Unit, Vector3};
+use nalgebra::{Point3, SVector, Unit, Vector3};
 
 /// A wrench (force, moment / ρ).
 pub type Wrench = SVector<f64, 6>;
@@ -140,7 +138,8 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
         facets.push(HullFacet::new(v, &pts, &interior)?);
     }
     let tolerance = 1e-12 * scale;
-    let mut ridges: HashMap<[usize; 5], u32> = HashMap::new();
+    let mut ridges: Vec<[usize; 5]> = Vec::new();
+    let mut horizon: Vec<[usize; 5]> = Vec::new();
     for (i, p) in pts.iter().enumerate() {
         if simplex.contains(&i) {
             continue;
@@ -150,19 +149,26 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
         if visible.is_empty() {
             continue;
         }
-        // A ridge of exactly one visible facet is on the horizon (simplicial facets).
+        // A ridge of exactly one visible facet is on the horizon (simplicial facets): sorted,
+        // it is a run of length one.
         ridges.clear();
         for &f in &visible {
-            for r in facets[f].ridges() {
-                *ridges.entry(r).or_insert(0) += 1;
-            }
+            ridges.extend(facets[f].ridges());
         }
-        let mut horizon: Vec<[usize; 5]> = ridges.iter().filter(|&(_, &n)| n == 1).map(|(r, _)| *r).collect();
-        horizon.sort_unstable();
+        ridges.sort_unstable();
+        horizon.clear();
+        let mut k = 0;
+        while k < ridges.len() {
+            let run = ridges[k..].iter().take_while(|r| **r == ridges[k]).count();
+            if run == 1 {
+                horizon.push(ridges[k]);
+            }
+            k += run;
+        }
         for &f in visible.iter().rev() {
             facets.swap_remove(f);
         }
-        for r in horizon {
+        for &r in &horizon {
             let mut v = [0usize; 6];
             v[..5].copy_from_slice(&r);
             v[5] = i;
@@ -184,18 +190,12 @@ impl HullFacet {
     /// The facet through `vertices`, oriented away from `interior`; `None` if they are flat.
     fn new(vertices: [usize; 6], pts: &[Wrench], interior: &Wrench) -> Option<Self> {
         let p0 = pts[vertices[0]];
-        let rows: Vec<Wrench> = vertices[1..].iter().map(|&i| pts[i] - p0).collect();
-        // The normal by cofactors: component j is ± the minor without column j.
-        let mut normal = Wrench::zeros();
-        for j in 0..6 {
-            let minor = Matrix5::from_fn(|r, c| rows[r][if c < j { c } else { c + 1 }]);
-            normal[j] = if j % 2 == 0 { 1.0 } else { -1.0 } * minor.determinant();
+        let mut rows = [[0.0; 6]; 5];
+        for (row, &i) in rows.iter_mut().zip(&vertices[1..]) {
+            let d = pts[i] - p0;
+            row.copy_from_slice(d.as_slice());
         }
-        let norm = normal.norm();
-        if !(norm > 0.0) || !norm.is_finite() {
-            return None;
-        }
-        normal /= norm;
+        let mut normal = null_direction(rows)?;
         let mut offset = normal.dot(&p0);
         if normal.dot(interior) > offset {
             normal = -normal;
@@ -218,6 +218,47 @@ impl HullFacet {
             r
         })
     }
+}
+
+/// The unit direction orthogonal to five vectors in six dimensions (their null space), by
+/// Gaussian elimination with full pivoting; `None` if they are dependent. (One elimination
+/// instead of the six 5 × 5 cofactor determinants, which dominated planning time.)
+fn null_direction(mut a: [[f64; 6]; 5]) -> Option<Wrench> {
+    let mut cols = [0usize, 1, 2, 3, 4, 5];
+    for k in 0..5 {
+        let (mut pivot_row, mut pivot_col, mut best) = (k, k, 0.0);
+        for (r, row) in a.iter().enumerate().skip(k) {
+            for c in k..6 {
+                let v = row[cols[c]].abs();
+                if v > best {
+                    (pivot_row, pivot_col, best) = (r, c, v);
+                }
+            }
+        }
+        if !(best > 0.0) || !best.is_finite() {
+            return None;
+        }
+        a.swap(k, pivot_row);
+        cols.swap(k, pivot_col);
+        let pivot = a[k][cols[k]];
+        for r in k + 1..5 {
+            let f = a[r][cols[k]] / pivot;
+            if f != 0.0 {
+                for c in k..6 {
+                    a[r][cols[c]] -= f * a[k][cols[c]];
+                }
+            }
+        }
+    }
+    // The free coordinate is 1; back-substitute the pivots.
+    let mut n = Wrench::zeros();
+    n[cols[5]] = 1.0;
+    for k in (0..5).rev() {
+        let s: f64 = (k + 1..6).map(|c| a[k][cols[c]] * n[cols[c]]).sum();
+        n[cols[k]] = -s / a[k][cols[k]];
+    }
+    let norm = n.norm();
+    (norm > 0.0 && norm.is_finite()).then(|| n / norm)
 }
 
 /// Seven affinely independent points, greedily far apart; `None` if the points span less.
@@ -265,6 +306,20 @@ mod tests {
         let mu_e = mu * (std::f64::consts::PI / edges as f64).cos();
         let kappa = gamma / rho;
         1.0 / (1.0 / kappa.powi(2) + l / mu_e.powi(2)).max(1.0 + (l + s) / mu_e.powi(2)).sqrt()
+    }
+
+    #[test]
+    fn the_null_direction_is_orthogonal_to_its_five_vectors() {
+        let rows: [[f64; 6]; 5] = std::array::from_fn(|r| std::array::from_fn(|c| ((r * 7 + c * 3) % 11) as f64 - 5.0));
+        let n = null_direction(rows).expect("independent rows");
+        assert!((n.norm() - 1.0).abs() < 1e-12);
+        for row in &rows {
+            let dot: f64 = row.iter().zip(n.iter()).map(|(a, b)| a * b).sum();
+            assert!(dot.abs() < 1e-12, "{dot}");
+        }
+        let mut zero = rows;
+        zero[3] = [0.0; 6];
+        assert!(null_direction(zero).is_none(), "a zero vector leaves no unique direction");
     }
 
     #[test]

@@ -5,11 +5,16 @@
 //!   going straight in, kept when the line between them lies inside both friction cones
 //!   (an antipodal pair); the approach is the direction nearest straight down across it;
 //! - **tripod** (three fingers, knuckle 60°): three rays 120° apart towards an axis along the
-//!   approach, at several heights and turns, the contacts where they meet the surface.
+//!   approach, at several heights and turns, the contacts where they meet the surface;
+//! - **cylindrical** (three fingers, knuckle 0°): a pinch's thumb-side point, and the two points
+//!   its line meets on the far side shifted by the fingers' offset either way across it: two
+//!   fingers side by side against the thumb resist a moment about the line between them, which
+//!   one pad's torsion barely does.
 //!
 //! Each candidate is scored by the Ferrari–Canny ε of its contacts ([`super::quality`]) with
 //! the pads' friction and torsion, times how much of the grip its weight needs the fingers can
-//! give (a pinch of a heavy object saturates sooner than a tripod), times the margin of its
+//! give (a pinch of a heavy object saturates sooner than a tripod, and one far off the centre
+//! of mass must hold the weight's moment with the pads' torsion), times the margin of its
 //! contacts to the object's edges (a pad half off an edge loses its patch). Candidates whose
 //! contacts the pads cannot reach above the table are dropped. The planner sees the model and
 //! the believed pose only, never the true pose; the motion planner then filters the ranked
@@ -25,13 +30,14 @@ use serde::{Deserialize, Serialize};
 
 use super::annotation::{ApproachPath, GraspAnnotation};
 use super::config::GraspConfig;
+use super::grip::grip_need_n;
 use super::hand::FingerSet;
 use super::planner::rank_candidates;
 use super::quality::{Contact, ContactModel, epsilon, perpendicular};
 use super::strategy::{GraspPlanner, GraspRequest, RankedGrasps};
 use crate::geometry::mesh::{from_parry, to_parry};
 use crate::models::ObjectModel;
-use crate::sim::spec::{STANDARD_GRAVITY, pad_torsional_friction};
+use crate::sim::spec::pad_torsional_friction;
 
 /// Surface samples a pinch is sought from.
 const PINCH_SAMPLES: usize = 400;
@@ -49,15 +55,18 @@ const SPLAY_RAD: f64 = 0.4;
 const SPLAYED_CLEARANCE_M: f64 = 0.008;
 /// Narrowest object a pinch takes, metres.
 const MIN_PINCH_WIDTH_M: f64 = 0.003;
+/// Offset of fingers 1 and 2 from the thumb's plane in a cylindrical grasp, metres: their
+/// bases sit at y = ±0.033 m (models/schunk_sdh/README.md, derivation step 2).
+const CYLINDRICAL_FINGER_OFFSET_M: f64 = 0.033;
 /// Largest radius from the palm axis a tripod's pads reach, metres.
 const MAX_TRIPOD_RADIUS_M: f64 = 0.11;
 /// Planning uses this fraction of the pads' friction for the antipodal test: a candidate on
 /// the cone's edge would slip at the first pose error.
 const PLANNING_FRICTION_FRACTION: f64 = 0.5;
 /// Edges of the linearised friction cone.
-const CONE_EDGES: usize = 8;
+const CONE_EDGES: usize = 6;
 /// Candidates scored by ε at most (the best-spread subset of those generated).
-const MAX_SCORED: usize = 40;
+const MAX_SCORED: usize = 48;
 /// Candidates passed on to the motion planner.
 const MAX_RANKED: usize = 24;
 /// Half the width of a distal pad, metres: the edge margin that counts as full.
@@ -85,8 +94,8 @@ pub struct SynthesizedGrasp {
     pub annotation: GraspAnnotation,
     /// Its mode.
     pub mode: GraspMode,
-    /// Planned contacts, model frame (pinch: finger 1 then finger 2; tripod: thumb, finger 1,
-    /// finger 2).
+    /// Planned contacts, model frame (pinch: finger 1 then finger 2; tripod and cylindrical:
+    /// thumb, finger 1, finger 2).
     pub contacts: Vec<[f64; 3]>,
     /// Its scores.
     pub quality: GraspQuality,
@@ -113,6 +122,8 @@ pub enum GraspMode {
     Pinch,
     /// Three fingers 120° apart towards the palm axis (knuckle 60°).
     Tripod,
+    /// Fingers 1 and 2 side by side against the thumb (knuckle 0°).
+    Cylindrical,
 }
 
 impl GraspMode {
@@ -121,6 +132,7 @@ impl GraspMode {
         match self {
             GraspMode::Pinch => FingerSet::Two,
             GraspMode::Tripod => FingerSet::Three,
+            GraspMode::Cylindrical => FingerSet::Cylindrical,
         }
     }
 }
@@ -304,7 +316,13 @@ impl SynthesizedGrasps {
                 centre: Point3::from((p1.coords + p2.coords) * 0.5),
                 approach,
                 closing,
+                weight_lever_m: 0.0,
             });
+            if width <= MAX_PARALLEL_PINCH_M
+                && let Some(c) = cylindrical(&surface, p1, n1, &approach, cos_cone)
+            {
+                raw.push(c);
+            }
         }
         // Tripods: three rays towards an axis along straight down, at three heights and eight turns.
         let (lo, hi) = extent(&model.points, &down);
@@ -340,6 +358,7 @@ impl SynthesizedGrasps {
                         centre,
                         approach: down,
                         closing,
+                        weight_lever_m: 0.0,
                     });
                 }
             }
@@ -375,18 +394,23 @@ impl SynthesizedGrasps {
             cone_edges: CONE_EDGES,
             torsion_m: pad_torsional_friction(config.grip_friction),
         };
-        let weight = model.mass * STANDARD_GRAVITY;
         let mut scored: Vec<(Raw, GraspQuality)> = spread
             .into_iter()
-            .filter_map(|r| {
+            .filter_map(|mut r| {
                 let contacts: Vec<Contact> =
                     r.contacts.iter().map(|(p, n)| Contact { point: *p, normal: Unit::new_normalize(*n) }).collect();
                 let eps = epsilon(&contacts, &centre, radius, &contact_model);
                 if eps <= 0.0 {
                     return None;
                 }
-                let fingers = r.mode.fingers().count() as f64;
-                let need = config.grip_safety_factor * weight / (config.grip_friction.max(1e-6) * fingers);
+                let units = r.mode.fingers().grip_units();
+                // A pinch holds the weight's moment about its line with the pads' torsion.
+                let lever = match r.mode {
+                    GraspMode::Pinch => down.cross(&r.closing).dot(&(com - r.centre)).abs(),
+                    GraspMode::Tripod | GraspMode::Cylindrical => 0.0,
+                };
+                let need = grip_need_n(config, model.mass, units, lever);
+                r.weight_lever_m = lever;
                 let load_fraction = (config.max_grip_force_n / need.max(1e-9)).min(1.0);
                 Some((r, GraspQuality { epsilon: eps, edge_margin_m: 0.0, load_fraction, score: eps * load_fraction }))
             })
@@ -441,10 +465,13 @@ impl SynthesizedGrasps {
                                 match r.mode {
                                     GraspMode::Pinch => d.dot(&r.closing).abs(),
                                     GraspMode::Tripod => (d - r.approach * d.dot(&r.approach)).norm(),
+                                    // Across the thumb's line: palm x.
+                                    GraspMode::Cylindrical => d.dot(&r.closing.cross(&r.approach)).abs(),
                                 }
                             })
                             .fold(0.0, f64::max),
                     ),
+                    weight_lever_m: (r.mode == GraspMode::Pinch).then_some(r.weight_lever_m),
                 };
                 SynthesizedGrasp {
                     annotation,
@@ -464,6 +491,7 @@ impl GraspMode {
         match self {
             GraspMode::Pinch => "pinch",
             GraspMode::Tripod => "tripod",
+            GraspMode::Cylindrical => "cylindrical",
         }
     }
 }
@@ -478,13 +506,17 @@ struct Raw {
     centre: Point3<f64>,
     approach: Vector3<f64>,
     closing: Vector3<f64>,
+    /// The believed weight's lever about a pinch's contact line, metres (set when scored).
+    weight_lever_m: f64,
 }
 
 /// At most `n` of `raw`, spread evenly over the list (samples are spread over the surface, so
-/// this keeps coverage); both modes keep their share.
+/// this keeps coverage); every mode keeps its share (a quarter each for the three-finger ones).
 fn spread_subset(raw: Vec<Raw>, n: usize) -> Vec<Raw> {
-    let (pinch, tripod): (Vec<Raw>, Vec<Raw>) = raw.into_iter().partition(|r| r.mode == GraspMode::Pinch);
+    let (pinch, rest): (Vec<Raw>, Vec<Raw>) = raw.into_iter().partition(|r| r.mode == GraspMode::Pinch);
+    let (tripod, cylindrical): (Vec<Raw>, Vec<Raw>) = rest.into_iter().partition(|r| r.mode == GraspMode::Tripod);
     let tripod_share = tripod.len().min(n / 4);
+    let cylindrical_share = cylindrical.len().min(n / 4);
     let take = |v: Vec<Raw>, k: usize| -> Vec<Raw> {
         if v.len() <= k || k == 0 {
             return if k == 0 { vec![] } else { v };
@@ -493,9 +525,45 @@ fn spread_subset(raw: Vec<Raw>, n: usize) -> Vec<Raw> {
         let keep: Vec<usize> = (0..k).map(|i| (i as f64 * step) as usize).collect();
         v.into_iter().enumerate().filter(|(i, _)| keep.binary_search(i).is_ok()).map(|(_, r)| r).collect()
     };
-    let mut out = take(pinch, n - tripod_share);
+    let mut out = take(pinch, n - tripod_share - cylindrical_share);
     out.extend(take(tripod, tripod_share));
+    out.extend(take(cylindrical, cylindrical_share));
     out
+}
+
+/// A cylindrical grasp with the thumb at `thumb` (outward normal `n`, closing straight in),
+/// the fingers where the thumb's line, shifted by their offset either way across the
+/// approach, last leaves the surface; `None` where either line misses or a far-side normal
+/// lies outside the cone.
+fn cylindrical(
+    surface: &Surface,
+    thumb: &Point3<f64>,
+    n: &Vector3<f64>,
+    approach: &Vector3<f64>,
+    cos_cone: f64,
+) -> Option<Raw> {
+    let inward = -n;
+    // Palm y: finger 1's side (palm x runs from the thumb to the fingers).
+    let across = approach.cross(&inward).try_normalize(1e-9)?;
+    let mut contacts = vec![(*thumb, inward)];
+    for side in [1.0, -1.0] {
+        let from = thumb + across * (side * CYLINDRICAL_FINGER_OFFSET_M) + n * 0.02;
+        let (p, normal, _) = surface.last_crossing(&from, &inward, MAX_PARALLEL_PINCH_M + 0.02)?;
+        if normal.dot(&inward) < cos_cone || (p - thumb).dot(&inward) < MIN_PINCH_WIDTH_M {
+            return None;
+        }
+        contacts.push((p, -normal));
+    }
+    let fingers = (contacts[1].0.coords + contacts[2].0.coords) * 0.5;
+    Some(Raw {
+        mode: GraspMode::Cylindrical,
+        splayed: false,
+        centre: Point3::from((thumb.coords + fingers) * 0.5),
+        contacts,
+        approach: *approach,
+        closing: across,
+        weight_lever_m: 0.0,
+    })
 }
 
 /// The range of `points` along `d`.

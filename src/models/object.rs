@@ -77,8 +77,9 @@ pub struct GraspSpec {
     pub closing: [f64; 3],
     /// Fingertips past the point along the approach, metres.
     pub tip_depth_m: f64,
-    /// Grasping fingers: 2 or 3; `None` suits the run's finger set.
-    pub fingers: Option<u8>,
+    /// Grasping finger set by name (`two`, `three` or `cylindrical`, validated by the
+    /// scenario); `None` suits the run's finger set.
+    pub fingers: Option<String>,
 }
 
 impl ObjectSpec {

@@ -228,8 +228,11 @@ fn the_regulated_grip_holds_its_target_through_the_lift() {
     let o = GraspExecutor::new(&sim).execute(&mut sim, 0, &believed, &config);
     assert!(o.success, "{:?}", o.detail);
     let target = o.grip_initial_target_n.unwrap();
-    let fingers = o.grasp.as_ref().unwrap().fingers.count() as f64;
-    let expected = 2.0 * scene.spec.objects[0].0.mass * 9.81 / (0.8 * fingers);
+    // Three fingers (tripod or cylindrical) hold no moment with torsion: the weight alone.
+    let g = o.grasp.as_ref().unwrap();
+    assert_ne!(g.fingers, grasp_testbed::grasp::FingerSet::Two, "the bottle is taken with three fingers");
+    let units = g.fingers.grip_units() as f64;
+    let expected = 2.0 * scene.spec.objects[0].0.mass * 9.81 / (0.8 * units);
     assert!((target - expected.max(config.min_grip_force_n)).abs() < 1e-9, "{target} vs {expected}");
     let lift: Vec<_> = o.trace.as_ref().unwrap().iter().filter(|s| s.phase == Phase::LIFT).collect();
     assert!(lift.len() > 100);

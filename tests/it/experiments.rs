@@ -163,24 +163,24 @@ fn variation_knobs_change_trials_and_keep_them_thread_independent() {
     assert!(frictions.windows(2).any(|w| w[0] != w[1]), "friction is drawn per trial: {frictions:?}");
     assert!(one.iter().all(|r| (0.8..=1.5).contains(&r.mass_scale)));
 
-    // Very low friction and a heavy object must make the oracle's grasps slip.
+    // Very low friction and a heavy object must make the oracle's grasps slip. (Lift and hold:
+    // under the full protocol the synthesised box and bottle grasps already drop in some
+    // disturbances, README "Grasp synthesis".)
+    let paper = || Override::parse("protocol=paper").unwrap();
     let slippery = Scenario::load_with(
         &path,
         &[
             Override::parse("physics.friction=[0.1, 0.1]").unwrap(),
             Override::parse("physics.mass_scale=[4, 4]").unwrap(),
+            paper(),
         ],
     )
     .unwrap();
     let oracle = RunOptions { perception: Some(PerceptionMode::Oracle), ..Default::default() };
-    let base = run(&small(&path), &models, &oracle).unwrap();
+    let base = run(&Scenario::load_with(&path, &[paper()]).unwrap(), &models, &oracle).unwrap();
     let low = run(&slippery, &models, &oracle).unwrap();
     let rate = |rs: &[TrialRecord]| rs.iter().filter(|r| r.success).count();
     assert!(rate(&low) < rate(&base), "friction 0.1 and 4× mass: {} vs {} successes", rate(&low), rate(&base));
-}
-
-fn small(path: &Path) -> Scenario {
-    Scenario::load(path).unwrap()
 }
 
 #[test]

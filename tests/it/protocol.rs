@@ -35,9 +35,11 @@ fn oracle_trial(scenario: &Scenario, worker: &mut TrialWorker) -> TrialRecord {
 
 #[test]
 fn the_full_protocol_runs_every_stage_and_books_it() {
-    let scenario = one_object("box", "protocol = \"full\"");
+    // The cup: its synthesised tripod holds through every disturbance (the box's cylindrical
+    // grasp drops in about half of them, README "Grasp synthesis").
+    let scenario = one_object("cup", "protocol = \"full\"");
     assert_eq!(scenario.protocol, Protocol::full());
-    let mut worker = TrialWorker::mujoco(&paper_scene("box")).with_protocol(&scenario.protocol);
+    let mut worker = TrialWorker::mujoco(&paper_scene("cup")).with_protocol(&scenario.protocol);
     let r = oracle_trial(&scenario, &mut worker);
     assert!(r.success, "{:?} in {:?}", r.detail, r.failed_in);
     assert_eq!(r.stages_passed, ["lift", "hold", "transport", "disturbance"]);

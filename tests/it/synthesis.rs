@@ -31,8 +31,9 @@ fn synthesized_trial(scene: &Arc<grasp_testbed::sim::Scene>, seed: u64) -> grasp
 
 #[test]
 fn each_mode_grasps_a_suitable_primitive() {
-    // A box is pinched; a bottle (a body of revolution) is taken in a tripod.
-    for (name, mode) in [("box", GraspMode::Pinch), ("bottle", GraspMode::Tripod)] {
+    // A spoon's handle is pinched; a bottle (a body of revolution) is taken in a tripod (the
+    // cylindrical grasp has its own test below).
+    for (name, mode) in [("spoon", GraspMode::Pinch), ("bottle", GraspMode::Tripod)] {
         let o = synthesized_trial(&paper_scene(name), 3);
         println!("{name}: {}", summary(&o));
         assert!(o.success, "{name}: {}", summary(&o));
@@ -46,6 +47,35 @@ fn each_mode_grasps_a_suitable_primitive() {
         assert!(g.filters.first().is_some_and(|(k, n)| k == "generated" && *n > 0), "{:?}", g.filters);
         assert!(g.filters.windows(2).all(|w| w[1].1 <= w[0].1), "{:?}", g.filters);
     }
+}
+
+#[test]
+fn a_heavy_box_is_taken_in_a_cylindrical_grasp() {
+    // A 0.9 kg box, 20 × 6 × 14 cm, standing on its long edge: two fingers side by side
+    // against the thumb (knuckle 0) hold the weight's moment about the pinch line that a
+    // two-finger pinch leaves to the pads' torsion.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("heavy_box.stl");
+    grasp_testbed::geometry::shapes::cuboid([0.2, 0.06, 0.14]).write_stl(&path).unwrap();
+    let model = ObjectModel::build(&mesh_object("heavy_box", &path, 1.0, 0.9 / (0.2 * 0.06 * 0.14))).unwrap();
+    assert!((model.mass - 0.9).abs() < 1e-6, "{}", model.mass);
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let o = synthesized_trial(&scene, 2);
+    println!("heavy box: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+    let g = o.grasp.as_ref().unwrap();
+    assert_eq!(g.mode, Some(GraspMode::Cylindrical), "{}", summary(&o));
+    assert_eq!(g.preshape.knuckle_rad, 0.0);
+    assert_eq!(g.planned_contacts.len(), 3);
+    // The thumb carries both fingers' force: each finger holds the target, the thumb twice it.
+    let target = o.grip_target_n["hold"];
+    let config = GraspConfig::default();
+    let expected =
+        config.grip_safety_factor * 0.9 * grasp_testbed::sim::spec::STANDARD_GRAVITY / (config.grip_friction * 4.0);
+    let initial = o.grip_initial_target_n.unwrap();
+    // (The model's mass is the mesh volume's, equal to 0.9 kg to rounding.)
+    assert!((initial - expected.max(config.min_grip_force_n)).abs() < 1e-6, "{initial} N against {expected} N");
+    assert!((o.grip_measured_n["hold"] - target).abs() < 0.15 * target, "{:?}", o.grip_measured_n);
 }
 
 #[test]
@@ -205,12 +235,12 @@ fn a_users_own_grasps_in_the_scenario_are_used_and_checked() {
 
 #[test]
 fn the_record_sets_planned_contacts_against_achieved_ones() {
-    // The box pinched by its synthesised grasp: each finger lands within 2 cm of where it was
-    // planned (the pads spread a face contact over their patch), in the object's frame.
+    // The box in its synthesised grasp: each finger lands within 2 cm of where it was planned
+    // (the pads spread a face contact over their patch), in the object's frame.
     let o = synthesized_trial(&paper_scene("box"), 11);
     assert!(o.success, "{}", summary(&o));
     let g = o.grasp.as_ref().unwrap();
-    assert_eq!(o.achieved_contacts.len(), 2, "{:?}", o.achieved_contacts);
+    assert_eq!(o.achieved_contacts.len(), g.planned_contacts.len(), "{:?}", o.achieved_contacts);
     assert_eq!(o.contact_error_m.len(), g.planned_contacts.len());
     println!("planned {:?}, achieved {:?}, errors {:?}", g.planned_contacts, o.achieved_contacts, o.contact_error_m);
     assert!(o.contact_error_m.iter().all(|&e| e < 0.02), "{:?}", o.contact_error_m);
