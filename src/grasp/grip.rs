@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::GraspConfig;
 use super::fingers::{joint_contact_forces, posture_command};
-use super::hand::{DISTAL, MAX_JOINT_SPEED, PROXIMAL, Preshape};
+use super::hand::{DISTAL, FingerSet, MAX_JOINT_SPEED, PROXIMAL, Preshape};
 use crate::sim::spec::{STANDARD_GRAVITY, pad_torsional_friction};
 use crate::sim::tactile::{PAD_COUNT, Tactile};
 
@@ -40,12 +40,19 @@ pub struct SlipEvent {
     pub target_n: f64,
 }
 
-/// The per-finger grip force target for a believed mass, newton; `grip_units` is the grip's
-/// total normal force in per-finger targets ([`super::hand::FingerSet::grip_units`]), and
-/// `weight_lever_m` the believed weight's lever about a two-finger pinch's axis (0 otherwise).
-pub fn grip_target_n(config: &GraspConfig, believed_mass_kg: f64, grip_units: usize, weight_lever_m: f64) -> f64 {
-    grip_need_n(config, believed_mass_kg, grip_units, weight_lever_m)
-        .clamp(config.min_grip_force_n, config.max_grip_force_n)
+/// The per-finger grip force target for a believed mass and finger set, newton;
+/// `weight_lever_m` is the believed weight's lever about a two-finger pinch's axis (0
+/// otherwise). Capped so that no finger is asked for more than `max_grip_force_n`.
+pub fn grip_target_n(config: &GraspConfig, believed_mass_kg: f64, fingers: FingerSet, weight_lever_m: f64) -> f64 {
+    grip_need_n(config, believed_mass_kg, fingers.grip_units(), weight_lever_m)
+        .min(largest_target_n(config, fingers))
+        .max(config.min_grip_force_n)
+}
+
+/// The highest per-finger target of a finger set, newton: the hand's largest finger force
+/// over the largest share (a cylindrical grasp's thumb carries two).
+pub fn largest_target_n(config: &GraspConfig, fingers: FingerSet) -> f64 {
+    config.max_grip_force_n / fingers.largest_share().max(1.0)
 }
 
 /// The per-finger normal force the weight needs, newton, before the floor and the cap of
@@ -96,7 +103,7 @@ impl GripRegulator {
             gain_rad_s_per_n: config.finger_gain_rad_s_per_n,
             closing_speed_rad_s: config.closing_speed_rad_s.min(MAX_JOINT_SPEED),
             contact_n: config.pad_contact_n,
-            max_n: config.max_grip_force_n,
+            max_n: largest_target_n(config, preshape.fingers),
             slip_gain: config.slip_gain,
             slip_threshold_m: config.slip_threshold_m,
             references: [None; PAD_COUNT],
@@ -202,17 +209,18 @@ impl GripRegulator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::hand::FingerSet;
 
     #[test]
     fn the_target_follows_coulomb_with_the_safety_factor() {
         let c = GraspConfig::default();
-        let t = grip_target_n(&c, 0.44, 2, 0.0);
+        let t = grip_target_n(&c, 0.44, FingerSet::Two, 0.0);
         let expected = c.grip_safety_factor * 0.44 * STANDARD_GRAVITY / (c.grip_friction * 2.0);
         assert!((t - expected).abs() < 1e-12, "{t} vs {expected}");
-        assert!(grip_target_n(&c, 0.44, 3, 0.0) < t, "three fingers share the load");
-        assert_eq!(grip_target_n(&c, 0.013, 2, 0.0), c.min_grip_force_n, "a 13 g cup gets the floor");
-        assert_eq!(grip_target_n(&c, 50.0, 2, 0.0), c.max_grip_force_n, "capped at the hand's force");
+        assert!(grip_target_n(&c, 0.44, FingerSet::Three, 0.0) < t, "three fingers share the load");
+        assert_eq!(grip_target_n(&c, 0.013, FingerSet::Two, 0.0), c.min_grip_force_n, "a 13 g cup gets the floor");
+        assert_eq!(grip_target_n(&c, 50.0, FingerSet::Two, 0.0), c.max_grip_force_n, "capped at the hand's force");
+        // A cylindrical grasp's thumb gives twice the target: the target stops at half the cap.
+        assert_eq!(grip_target_n(&c, 50.0, FingerSet::Cylindrical, 0.0), c.max_grip_force_n / 2.0);
     }
 
     #[test]

@@ -81,6 +81,12 @@ impl FingerSet {
     pub fn grip_units(self) -> usize {
         self.force_shares().iter().sum::<f64>() as usize
     }
+
+    /// The largest share one finger carries: a per-finger target may be at most the force one
+    /// finger gives over this (a cylindrical grasp's thumb gives twice the target).
+    pub fn largest_share(self) -> f64 {
+        self.force_shares().into_iter().fold(0.0, f64::max)
+    }
 }
 
 /// An open hand posture before closing.

@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use super::annotation::{ApproachPath, GraspAnnotation};
 use super::config::GraspConfig;
-use super::grip::grip_need_n;
+use super::grip::{grip_need_n, largest_target_n};
 use super::hand::FingerSet;
 use super::planner::rank_candidates;
 use super::quality::{Contact, ContactModel, epsilon, perpendicular};
@@ -411,7 +411,7 @@ impl SynthesizedGrasps {
                 };
                 let need = grip_need_n(config, model.mass, units, lever);
                 r.weight_lever_m = lever;
-                let load_fraction = (config.max_grip_force_n / need.max(1e-9)).min(1.0);
+                let load_fraction = (largest_target_n(config, r.mode.fingers()) / need.max(1e-9)).min(1.0);
                 Some((r, GraspQuality { epsilon: eps, edge_margin_m: 0.0, load_fraction, score: eps * load_fraction }))
             })
             .collect();

@@ -591,7 +591,7 @@ impl<'a> PhaseRun<'a> {
         let rest_z = world.object_pose(object).translation.z;
         // The believed mass: the model's, not the simulated (scaled) one.
         let believed_mass = world.spec().objects.get(object).map_or(0.0, |(m, _)| m.mass);
-        let target = grip_target_n(config, believed_mass, plan.preshape.fingers.grip_units(), plan.weight_lever_m);
+        let target = grip_target_n(config, believed_mass, plan.preshape.fingers, plan.weight_lever_m);
         let grip = GripRegulator::new(config, plan.preshape, target);
         let tactile = world.tactile();
         PhaseRun {
