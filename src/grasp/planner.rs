@@ -32,6 +32,7 @@ use super::strategy::RankedGrasps;
 use super::trajectory::{JointLimits, JointTrajectory, point_to_point};
 use crate::geometry::Pose;
 use crate::models::ObjectModel;
+use crate::models::object::ModelKey;
 use crate::sim::physics::Physics;
 use crate::sim::spec::ARM_HOME;
 
@@ -105,10 +106,6 @@ pub struct GraspPlan {
     pub weight_lever_m: f64,
 }
 
-/// What identifies a model's convex parts: name, part and point counts, diameter (a rescaled
-/// mesh differs in the last).
-type PartsKey = (String, usize, usize, u64);
-
 /// What every candidate of one request is planned against.
 struct Setting<'a> {
     annotations: &'a [GraspAnnotation],
@@ -158,8 +155,8 @@ pub struct MotionPlanner {
     hand: HandModel,
     home_palm: UnitQuaternion<f64>,
     palm_from_tcp: Pose,
-    /// The last model's convex parts, keyed by its name, sizes and diameter.
-    parts: Option<(PartsKey, Arc<Vec<ConvexPolyhedron>>)>,
+    /// The last model's convex parts.
+    parts: Option<(ModelKey, Arc<Vec<ConvexPolyhedron>>)>,
 }
 
 impl std::fmt::Debug for MotionPlanner {
@@ -191,7 +188,7 @@ impl MotionPlanner {
 
     /// The convex parts of `model`, built once while the planner plans for it.
     fn parts_of(&mut self, model: &ObjectModel) -> Arc<Vec<ConvexPolyhedron>> {
-        let key = (model.name.clone(), model.collision.len(), model.points.len(), model.diameter.to_bits());
+        let key = model.cache_key();
         match &self.parts {
             Some((k, parts)) if *k == key => parts.clone(),
             _ => {

@@ -37,6 +37,7 @@ use super::quality::{Contact, ContactModel, epsilon, perpendicular};
 use super::strategy::{GraspPlanner, GraspRequest, RankedGrasps};
 use crate::geometry::mesh::{from_parry, to_parry};
 use crate::models::ObjectModel;
+use crate::models::object::ModelKey;
 use crate::sim::spec::pad_torsional_friction;
 
 /// Surface samples a pinch is sought from.
@@ -251,7 +252,7 @@ impl Surface {
 /// Synthesises grasps for any object from its model at the believed pose.
 #[derive(Default)]
 pub struct SynthesizedGrasps {
-    surfaces: Mutex<Vec<(String, usize, Arc<Surface>)>>,
+    surfaces: Mutex<Vec<(ModelKey, Arc<Surface>)>>,
 }
 
 impl std::fmt::Debug for SynthesizedGrasps {
@@ -262,13 +263,13 @@ impl std::fmt::Debug for SynthesizedGrasps {
 
 impl SynthesizedGrasps {
     fn surface(&self, model: &ObjectModel) -> Option<Arc<Surface>> {
-        let key = (model.name.clone(), model.mesh.triangles.len());
+        let key = model.cache_key();
         let mut cache = self.surfaces.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, _, s)) = cache.iter().find(|(n, t, _)| (n, t) == (&key.0, &key.1)) {
+        if let Some((_, s)) = cache.iter().find(|(k, _)| *k == key) {
             return Some(s.clone());
         }
         let s = Arc::new(Surface::new(model)?);
-        cache.push((key.0, key.1, s.clone()));
+        cache.push((key, s.clone()));
         Some(s)
     }
 

@@ -174,7 +174,16 @@ pub enum ObjectError {
     },
 }
 
+/// What tells two object models apart for a cache of geometry derived from them: name,
+/// triangle, part and point counts, and diameter (a rescaled mesh differs in the last).
+pub type ModelKey = (String, usize, usize, usize, u64);
+
 impl ObjectModel {
+    /// Its key for caches of derived geometry ([`ModelKey`]).
+    pub fn cache_key(&self) -> ModelKey {
+        (self.name.clone(), self.mesh.triangles.len(), self.collision.len(), self.points.len(), self.diameter.to_bits())
+    }
+
     /// Builds an object from its spec: loads or generates the mesh, decomposes it for
     /// collisions, computes mass properties from the density and samples the point cloud.
     pub fn build(spec: &ObjectSpec) -> Result<ObjectModel, ObjectError> {
