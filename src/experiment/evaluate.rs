@@ -61,6 +61,9 @@ pub struct Sample {
     pub masks: Vec<Mask>,
     /// Each camera's depth around the object, for VSD (`None`: the dataset has no depth).
     pub depth: Vec<Option<TestDepth>>,
+    /// With a segmenter on RGB: per camera, its mask's IoU against the ground-truth mask
+    /// (`None`: no ground truth, or ground-truth masks were used).
+    pub mask_iou: Vec<Option<f64>>,
 }
 
 /// A window of a test image's depth (metres; 0: no depth) around one object: the
@@ -440,17 +443,20 @@ impl EstimatorPool {
 
 /// Generates the paper's synthetic protocol in memory: per object `scenes` free poses, both
 /// cameras, masks from the renderer's segmentation (degraded by `noise`).
+///
+/// `segmenter` makes the masks: the renderer's ground truth with noise, or a network on the
+/// RGB frame (instance `i` is object `i` of the scene).
 pub fn synthetic_samples(
     scene: &Arc<Scene>,
     scenes: usize,
     seed: u64,
-    noise: &NoiseModel,
+    segmenter: &dyn Segmenter,
 ) -> Result<Vec<Sample>, EvalError> {
     let renderer = scene.renderer();
     let n_obj = scene.spec.objects.len();
     let jobs: Vec<(u32, usize)> =
         (0..n_obj).flat_map(|o| (0..scenes).map(move |s| ((o * scenes + s) as u32, o))).collect();
-    let segmenter = GroundTruthSegmenter { noise: noise.clone() };
+    let outputs = Outputs { rgb: segmenter.needs_rgb() };
     jobs.par_iter()
         .map_init(
             || Sim::new(scene.clone()),
@@ -466,12 +472,16 @@ pub fn synthetic_samples(
                 sim.forward();
                 let mut masks = Vec::new();
                 let mut depth = Vec::new();
+                let mut mask_iou = Vec::new();
                 for (c, cam) in cameras.iter().enumerate() {
-                    let frame = renderer.render_with(sim, cam, Outputs::default());
+                    let frame = renderer.render_with(sim, cam, outputs);
                     let mask = segmenter
                         .segment(&FrameInput::from_frame(&frame, c), object + 1, &mut rng)
                         .and_then(|mut found| found.swap_remove(object))
                         .map_or_else(|_| Mask::empty(frame.width, frame.height), |d| d.mask);
+                    let truth =
+                        Mask::from_labels(&frame.seg, frame.width, frame.height, crate::render::seg::object_id(object));
+                    mask_iou.push(segmenter.needs_rgb().then(|| truth.ok().and_then(|t| mask.iou(&t).ok())).flatten());
                     depth.push(Some(TestDepth::around(&frame.depth, frame.width, frame.height, &mask)));
                     masks.push(mask);
                 }
@@ -484,6 +494,7 @@ pub fn synthetic_samples(
                     cameras,
                     masks,
                     depth,
+                    mask_iou,
                 })
             },
         )
@@ -554,6 +565,7 @@ pub fn load_bop(
     use_visib: bool,
     noise: &NoiseModel,
     seed: u64,
+    model: Option<&dyn crate::segmentation::learned::ClassMapModel>,
 ) -> Result<(Vec<Sample>, BTreeMap<u32, EvalObject>), EvalError> {
     let models_dir = dir.join("models");
     let infos: bop::ModelsInfoFile = bop::load_json(&models_dir.join("models_info.json"))?;
@@ -627,6 +639,7 @@ pub fn load_bop(
     };
     let mut samples = Vec::new();
     let segmenter = GroundTruthSegmenter { noise: noise.clone() };
+    let mut maps_cache: MapsCache = None;
     for group in groups {
         let load = |sid: u32| -> Result<(bop::SceneCameraFile, bop::SceneGtFile), EvalError> {
             let sdir = split_dir.join(format!("{sid:06}"));
@@ -678,6 +691,7 @@ pub fn load_bop(
                 let mut cams = Vec::new();
                 let mut masks = Vec::new();
                 let mut depth = Vec::new();
+                let mut mask_iou = Vec::new();
                 for (k, (camfile, _)) in scenes.iter().enumerate() {
                     let sc = camfile.get(im_id).ok_or_else(|| {
                         EvalError::Dataset(format!("scene {}: no camera for image {im_id}", group[k]))
@@ -685,7 +699,17 @@ pub fn load_bop(
                     let sub = if use_visib { "mask_visib" } else { "mask" };
                     let path =
                         split_dir.join(format!("{:06}", group[k])).join(sub).join(bop::mask_file_name(*im_id, gt_id));
-                    let (data, w, h) = crate::render::io::read_mask(&path)?;
+                    let scene_dir = split_dir.join(format!("{:06}", group[k]));
+                    let predicted = match model {
+                        None => None,
+                        Some(m) => {
+                            Some(segment_bop_image(m, &mut maps_cache, &scene_dir, *im_id, &objects[&gt.obj_id].name)?)
+                        }
+                    };
+                    let (data, w, h) = match (&predicted, path.is_file()) {
+                        (Some((p, _)), false) => (vec![false; p.width * p.height], p.width, p.height),
+                        _ => crate::render::io::read_mask(&path)?,
+                    };
                     let k_cam = sc.k();
                     let (cx, cy) = (k_cam[(0, 2)], k_cam[(1, 2)]);
                     if !(cx >= 0.0 && cx < w as f64 && cy >= 0.0 && cy < h as f64) {
@@ -716,9 +740,22 @@ pub fn load_bop(
                         k: sc.k(),
                         camera_from_world,
                     });
-                    let labels: Vec<u16> = data.iter().map(|&m| m as u16).collect();
-                    let mut rng = image_rng(seed, *im_id * 1000 + gt_id as u32 + 1_000_000 * k as u32);
-                    masks.push(segmenter.mask_of(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)));
+                    let truth = Mask { width: w, height: h, data };
+                    match predicted {
+                        Some((mask, _)) => {
+                            let has_truth = path.is_file();
+                            mask_iou.push(has_truth.then(|| mask.iou(&truth).ok()).flatten());
+                            masks.push(mask);
+                        }
+                        None => {
+                            let labels: Vec<u16> = truth.data.iter().map(|&m| m as u16).collect();
+                            let mut rng = image_rng(seed, *im_id * 1000 + gt_id as u32 + 1_000_000 * k as u32);
+                            masks.push(
+                                segmenter.mask_of(&labels, w, h, 1, &mut rng).unwrap_or_else(|_| Mask::empty(w, h)),
+                            );
+                            mask_iou.push(None);
+                        }
+                    }
                     let depth_path =
                         split_dir.join(format!("{:06}", group[k])).join("depth").join(format!("{im_id:06}.png"));
                     depth.push(
@@ -736,6 +773,7 @@ pub fn load_bop(
                     cameras: cams,
                     masks,
                     depth,
+                    mask_iou,
                 });
             }
         }
@@ -750,6 +788,43 @@ pub fn load_bop(
         return Err(EvalError::Dataset(format!("{}: nothing to evaluate: {why}", split_dir.display())));
     }
     Ok((samples, objects))
+}
+
+/// The last image a segmenter saw: its folder, id, RGB, size and class maps (several objects
+/// share an image).
+type MapsCache =
+    Option<(std::path::PathBuf, u32, Vec<u8>, (usize, usize), crate::segmentation::postprocess::ClassMaps)>;
+
+/// The mask of object `name` that `model` finds in image `im_id` of BOP scene folder
+/// `scene_dir` (`rgb/` PNG or JPEG), with its confidence; an empty mask where it finds
+/// nothing.
+fn segment_bop_image(
+    model: &dyn crate::segmentation::learned::ClassMapModel,
+    cache: &mut MapsCache,
+    scene_dir: &Path,
+    im_id: u32,
+    name: &str,
+) -> Result<(Mask, f64), EvalError> {
+    use crate::segmentation::postprocess::{RefineParams, class_mask};
+    let fresh = !matches!(cache, Some((d, i, ..)) if d == scene_dir && *i == im_id);
+    if fresh {
+        let path = ["png", "jpg"]
+            .iter()
+            .map(|ext| scene_dir.join("rgb").join(format!("{im_id:06}.{ext}")))
+            .find(|p| p.is_file())
+            .ok_or_else(|| {
+                EvalError::Dataset(format!("{}: no rgb/{im_id:06}.png or .jpg for the segmenter", scene_dir.display()))
+            })?;
+        let (rgb, w, h) = crate::render::io::read_rgb(&path).map_err(|e| EvalError::Dataset(e.to_string()))?;
+        let maps = model.class_maps(&rgb, w, h).map_err(|e| EvalError::Dataset(format!("{}: {e}", path.display())))?;
+        *cache = Some((scene_dir.to_path_buf(), im_id, rgb, (w, h), maps));
+    }
+    let (_, _, rgb, (w, h), maps) = cache.as_ref().expect("filled above");
+    let class = model.class_of(name).map_err(|e| EvalError::Dataset(e.to_string()))?;
+    Ok(match class_mask(maps, class, rgb, *w, *h, &RefineParams::default()) {
+        Some(found) => (found.mask, found.score),
+        None => (Mask::empty(*w, *h), 0.0),
+    })
 }
 
 /// A BOP depth PNG (values × `depth_scale` = millimetres) as metres, in the window around

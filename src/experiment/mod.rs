@@ -28,10 +28,12 @@ pub mod report;
 pub mod results;
 pub mod run;
 pub mod scenario;
+pub mod seg_data;
 pub mod setup;
 pub mod streams;
 pub mod sweep;
 pub mod tolerance;
+pub mod train_seg;
 pub mod trial;
 
 pub use scenario::{Scenario, ScenarioError};

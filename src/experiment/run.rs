@@ -20,7 +20,7 @@ use super::trial::{
 use crate::estimator::Estimator;
 use crate::grasp::config::GraspConfig;
 use crate::metrics::summary::{Z_95, wilson_interval};
-use crate::segmentation::GroundTruthSegmenter;
+use crate::segmentation::Segmenter;
 use crate::sim::Scene;
 
 /// The paper's robot success rates (10 grasps each) and DOPE's on comparable YCB objects.
@@ -224,7 +224,16 @@ fn run_on_current_pool(
             setup::build_estimator(scenario, scene, opts.cache_dir.as_deref()).map(Some)
         })
         .collect::<Result<_, _>>()?;
-    let segmenter = GroundTruthSegmenter { noise: scenario.perception.noise.clone() };
+    let model = if opts.perception_for(scenario) == PerceptionMode::Estimated {
+        setup::load_segmentation_model(scenario)?
+    } else {
+        None
+    };
+    let segmenters: Vec<Box<dyn Segmenter>> = scenario
+        .objects
+        .iter()
+        .map(|o| setup::segmenter_for(scenario, model.as_ref(), &[o.name.as_str()]))
+        .collect::<Result<_, _>>()?;
     let records: Vec<Option<TrialRecord>> = trials
         .par_iter()
         .map_init(Vec::<Option<TrialWorker>>::new, |workers, &index| {
@@ -250,7 +259,7 @@ fn run_on_current_pool(
             let record = run_trial(TrialContext {
                 scenario,
                 worker,
-                segmenter: &segmenter,
+                segmenter: segmenters[object].as_ref(),
                 estimator: estimators[object].as_ref(),
                 perception: opts.perception_for(scenario),
                 grasp: &opts.grasp,

@@ -289,6 +289,34 @@ pub struct Perception {
     pub mode: super::trial::PerceptionMode,
     /// The error `perturbed` perception injects.
     pub error: super::perturb::PoseErrorSpec,
+    /// Which segmenter makes the estimator's masks (`perception.segmenter`).
+    pub segmenter: SegmenterKind,
+    /// Its model (`perception.segmenter_model`, relative to the scenario file), for `learned`
+    /// and `onnx`.
+    pub segmenter_model: Option<std::path::PathBuf>,
+}
+
+/// The segmenter of estimated perception.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmenterKind {
+    /// The renderer's ids (with `perception.noise`).
+    GroundTruth,
+    /// The project's network ([`crate::segmentation::learned`]) on the RGB frame.
+    Learned,
+    /// A user's ONNX network ([`crate::segmentation::onnx`]) on the RGB frame.
+    Onnx,
+}
+
+impl SegmenterKind {
+    /// The scenario's spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            SegmenterKind::GroundTruth => "ground_truth",
+            SegmenterKind::Learned => "learned",
+            SegmenterKind::Onnx => "onnx",
+        }
+    }
 }
 
 #[derive(Deserialize, Serialize)]
@@ -303,6 +331,8 @@ struct RawPerception {
     upright_prior: bool,
     mode: String,
     error: RawPoseError,
+    segmenter: String,
+    segmenter_model: Option<std::path::PathBuf>,
 }
 
 #[derive(Deserialize, Serialize)]
@@ -337,6 +367,8 @@ impl Default for RawPerception {
             upright_prior: true,
             mode: "estimated".into(),
             error: RawPoseError::default(),
+            segmenter: "ground_truth".into(),
+            segmenter_model: None,
         }
     }
 }
@@ -761,7 +793,7 @@ impl Scenario {
         let cameras = cameras_of(&raw.cameras, &err)?;
         let ph = &raw.physics;
         check_physics(ph, &err)?;
-        let perception = perception_of(&raw.perception, cameras.len(), placement.rest, &err)?;
+        let perception = perception_of(&raw.perception, cameras.len(), placement.rest, path, &err)?;
         let protocol = protocol_of(raw.protocol.as_ref(), &err)?;
         let grasp = grasp_of(raw.grasp.as_ref(), &err)?;
         let config = serde_json::to_value(&raw).expect("scenario settings serialize");
@@ -1113,8 +1145,50 @@ fn perception_of(
     pc: &RawPerception,
     n_cameras: usize,
     rest: RestMode,
+    scenario_path: &Path,
     err: &KeyError<'_>,
 ) -> Result<Perception, ScenarioError> {
+    let segmenter = match pc.segmenter.as_str() {
+        "ground_truth" => SegmenterKind::GroundTruth,
+        "learned" => SegmenterKind::Learned,
+        "onnx" => SegmenterKind::Onnx,
+        other => {
+            return Err(err(
+                "perception.segmenter",
+                format!("unknown segmenter '{other}' (allowed: ground_truth, learned, onnx)"),
+            ));
+        }
+    };
+    let base_dir = scenario_path.parent().unwrap_or(Path::new("."));
+    let segmenter_model =
+        pc.segmenter_model.as_ref().map(|m| if m.is_absolute() { m.clone() } else { base_dir.join(m) });
+    match (segmenter, &segmenter_model) {
+        (SegmenterKind::GroundTruth, Some(_)) => {
+            return Err(err(
+                "perception.segmenter_model",
+                "is only read by perception.segmenter = \"learned\" or \"onnx\"; remove it or choose one".into(),
+            ));
+        }
+        (SegmenterKind::Learned | SegmenterKind::Onnx, None) => {
+            return Err(err(
+                "perception.segmenter_model",
+                format!(
+                    "is required with perception.segmenter = \"{}\" (a model folder from `grasp-testbed train-seg`, or an .onnx file)",
+                    segmenter.name()
+                ),
+            ));
+        }
+        (SegmenterKind::Learned | SegmenterKind::Onnx, Some(_)) if pc.noise != "perfect" => {
+            return Err(err(
+                "perception.noise",
+                format!(
+                    "'{}' degrades ground-truth masks only; with a learned segmenter the network makes the errors (use \"perfect\")",
+                    pc.noise
+                ),
+            ));
+        }
+        _ => {}
+    }
     if !(1..=2).contains(&pc.cameras) || pc.cameras > n_cameras {
         return Err(err(
             "perception.cameras",
@@ -1178,6 +1252,8 @@ fn perception_of(
             principal_px: cal.principal_px,
         },
         upright_prior: pc.upright_prior && rest == RestMode::Upright,
+        segmenter,
+        segmenter_model,
     })
 }
 

@@ -40,6 +40,9 @@ pub enum SetupError {
         /// Cause.
         cause: crate::sim::rapier::RapierError,
     },
+    /// The scenario's segmentation model cannot be used (`perception.segmenter_model`).
+    #[error("perception.segmenter_model: {0}")]
+    Segmenter(#[from] crate::segmentation::learned::ModelError),
     /// The pose estimator could not be set up for an object (templates, camera, cache).
     #[error("object '{object}': the pose estimator could not be set up: {cause}")]
     Estimator {
@@ -48,6 +51,40 @@ pub enum SetupError {
         /// Cause.
         cause: crate::estimator::EstimateError,
     },
+}
+
+/// The scenario's segmentation model, loaded once (`None` for ground truth).
+pub fn load_segmentation_model(
+    scenario: &Scenario,
+) -> Result<Option<std::sync::Arc<dyn crate::segmentation::learned::ClassMapModel>>, SetupError> {
+    use super::scenario::SegmenterKind;
+    use crate::segmentation::learned::{ClassMapModel, LearnedModel};
+    let perception = &scenario.perception;
+    let path = || perception.segmenter_model.clone().expect("the scenario requires a model for this segmenter");
+    let model: std::sync::Arc<dyn ClassMapModel> = match perception.segmenter {
+        SegmenterKind::GroundTruth => return Ok(None),
+        SegmenterKind::Learned => std::sync::Arc::new(LearnedModel::load(&path())?),
+        SegmenterKind::Onnx => std::sync::Arc::new(crate::segmentation::onnx::OnnxModel::load(&path())?),
+    };
+    // Every object must be a class of the model: an error now, not a failed trial each.
+    for o in &scenario.objects {
+        model.class_of(&o.name)?;
+    }
+    Ok(Some(model))
+}
+
+/// The segmenter of a scene holding `objects` (scenario order): the scenario's model, or the
+/// renderer's ground truth with the scenario's noise.
+pub fn segmenter_for(
+    scenario: &Scenario,
+    model: Option<&std::sync::Arc<dyn crate::segmentation::learned::ClassMapModel>>,
+    objects: &[&str],
+) -> Result<Box<dyn crate::segmentation::Segmenter>, SetupError> {
+    use crate::segmentation::learned::ClassMapSegmenter;
+    Ok(match model {
+        None => Box::new(crate::segmentation::GroundTruthSegmenter { noise: scenario.perception.noise.clone() }),
+        Some(m) => Box::new(ClassMapSegmenter::new(m.clone(), objects, scenario.perception.segmenter.name())?),
+    })
 }
 
 /// Builds every object model of a scenario (in parallel, in scenario order).

@@ -138,12 +138,28 @@ pub struct TrialRecord {
     /// distance to the nearest achieved one, metres.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub contact_error_m: Vec<f64>,
+    /// Estimated perception: per camera, what the segmenter gave the estimator.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segmentation: Vec<CameraSegmentation>,
     /// Height the object gained, metres.
     pub height_gain_m: f64,
     /// Pads touching the object at the end.
     pub pads_in_contact: usize,
     /// Wall times.
     pub timings_s: TrialTimings,
+}
+
+/// What the segmenter made of one camera's frame.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraSegmentation {
+    /// Scene camera, 1-based.
+    pub camera: usize,
+    /// The segmenter's name (`ground_truth`, `learned`, `onnx`).
+    pub segmenter: String,
+    /// IoU of its mask against the renderer's visible-pixel ground truth (`None`: no mask).
+    pub iou: Option<f64>,
+    /// Its confidence, 0–1 (`None`: no mask).
+    pub score: Option<f64>,
 }
 
 crate::names::named_enum!(PerceptionMode, "perception", {
@@ -337,6 +353,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         hold_drift: None,
         achieved_contacts: Vec::new(),
         contact_error_m: Vec::new(),
+        segmentation: Vec::new(),
         height_gain_m: 0.0,
         pads_in_contact: 0,
         timings_s: TrialTimings::default(),
@@ -390,6 +407,13 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                 let found = segmenter
                     .segment(&FrameInput::from_frame(&frame, c), 1, &mut segmentation_rng)
                     .and_then(|mut instances| instances.swap_remove(0));
+                let truth = Mask::from_labels(&frame.seg, frame.width, frame.height, crate::render::seg::object_id(0));
+                record.segmentation.push(CameraSegmentation {
+                    camera: c + 1,
+                    segmenter: segmenter.name().to_string(),
+                    iou: found.as_ref().ok().zip(truth.ok()).and_then(|(d, t)| d.mask.iou(&t).ok()),
+                    score: found.as_ref().ok().map(|d| d.score),
+                });
                 let mask = found.map(|d| d.mask);
                 observer.camera(world, c, &cam, &frame, mask.as_ref().ok());
                 match mask {

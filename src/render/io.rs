@@ -54,6 +54,13 @@ pub fn read_mask(path: &Path) -> Result<(Vec<bool>, usize, usize), ImageError> {
     Ok((img.into_raw().into_iter().map(|v| v > 0).collect(), w as usize, h as usize))
 }
 
+/// Reads an RGB image (PNG or JPEG, as BOP datasets hold them) as RGB8.
+pub fn read_rgb(path: &Path) -> Result<(Vec<u8>, usize, usize), ImageError> {
+    let img = image::open(path).map_err(|e| err(path, e))?.to_rgb8();
+    let (w, h) = img.dimensions();
+    Ok((img.into_raw(), w as usize, h as usize))
+}
+
 /// Reads a 16-bit depth PNG (raw values).
 pub fn read_depth_raw(path: &Path) -> Result<(Vec<u16>, usize, usize), ImageError> {
     let img = image::open(path).map_err(|e| err(path, e))?.to_luma16();

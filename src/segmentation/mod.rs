@@ -22,8 +22,11 @@ pub mod background;
 pub mod components;
 pub mod contour;
 mod distance;
+pub mod learned;
 pub mod mask;
 pub mod noise;
+pub mod onnx;
+pub mod postprocess;
 
 pub use background::BackgroundDifference;
 pub use components::{Component, Labeling, components, label_components, largest_component};
@@ -47,6 +50,18 @@ pub enum SegmentationError {
     MissingChannel {
         /// `rgb`, `depth` or `ids`.
         channel: &'static str,
+    },
+    /// A segmentation model found no pixel of the object's class.
+    #[error("the segmenter finds no pixel of '{class}' in the image")]
+    NotFound {
+        /// The object's name.
+        class: String,
+    },
+    /// A segmentation model could not run on the frame.
+    #[error("{detail}")]
+    ModelFailed {
+        /// The model's error, naming its file.
+        detail: String,
     },
     /// A pixel buffer whose length is not `width * height`.
     #[error("{what} has {len} pixels but the image is {width}×{height}; the length must be width × height")]

@@ -64,6 +64,27 @@ impl SceneRenderer {
         rasterize(camera, &self.items(world, |_| true), &world.lighting(), outputs)
     }
 
+    /// Renders the current state in another style: `lighting`, each visual in the colour
+    /// `colour` gives it, and `extra` items drawn with the scene (domain randomisation).
+    pub fn render_styled(
+        &self,
+        world: &dyn Physics,
+        camera: &Camera,
+        lighting: &Lighting,
+        colour: impl Fn(&Visual) -> [f32; 3],
+        extra: &[DrawItem<'_>],
+        outputs: Outputs,
+    ) -> Frame {
+        let mut items: Vec<DrawItem<'_>> = self
+            .visuals
+            .iter()
+            .zip(world.visual_poses())
+            .map(|(v, pose)| DrawItem { mesh: &v.mesh, world_from_local: pose, seg_id: v.seg_id, color: colour(v) })
+            .collect();
+        items.extend_from_slice(extra);
+        rasterize(camera, &items, lighting, outputs)
+    }
+
     /// The visuals `keep` accepts, at their current poses.
     fn items(&self, world: &dyn Physics, keep: impl Fn(&Visual) -> bool) -> Vec<DrawItem<'_>> {
         self.visuals

@@ -59,13 +59,13 @@ fn a_single_scene_dataset_with_two_objects_per_image_evaluates_with_one_camera()
     let dir = tempfile::tempdir().unwrap();
     let ds = single_scene_two_objects(dir.path());
     assert_eq!(declared_camera_pair(&ds), None);
-    let (samples, objects) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    let (samples, objects) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).unwrap();
     assert_eq!(objects.len(), 2);
     let ids: Vec<(u32, u32)> = samples.iter().map(|s| (s.im_id, s.obj_id)).collect();
     assert_eq!(ids, [(0, 1), (0, 2)]);
     assert!(samples.iter().all(|s| s.cameras.len() == 1));
     // Two cameras without a declared pair: refused with the way out.
-    let e = load_bop(&ds, 2, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    let e = load_bop(&ds, 2, None, None, true, &NoiseModel::perfect(), 0, None).err().unwrap().to_string();
     assert!(e.contains("--pair-scenes"), "{e}");
     // The CLI's default is one camera here, and it estimates both instances.
     let csv = dir.path().join("res.csv");
@@ -93,23 +93,23 @@ fn targets_follow_bop_and_none_is_an_error() {
     // Under BOP's 10 % visibility, the bottle is no target.
     info["0"][1]["visib_fract"] = serde_json::json!(0.05);
     save(&info_path, &info);
-    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).unwrap();
     assert_eq!(samples.iter().map(|s| s.obj_id).collect::<Vec<_>>(), [1]);
     // A target list overrides the rule: only what it names.
     save(
         &ds.join("test_targets_bop19.json"),
         &serde_json::json!([{"scene_id": 1, "im_id": 0, "obj_id": 2, "inst_count": 1}]),
     );
-    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).unwrap();
     assert_eq!(samples.iter().map(|s| s.obj_id).collect::<Vec<_>>(), [2]);
     // Zero targets: an error naming why, not an empty success.
     save(&ds.join("test_targets_bop19.json"), &serde_json::json!([]));
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().unwrap().to_string();
     assert!(e.contains("nothing to evaluate") && e.contains("test_targets_bop19.json"), "{e}");
     std::fs::remove_file(ds.join("test_targets_bop19.json")).unwrap();
     info["0"][0]["visib_fract"] = serde_json::json!(0.0);
     save(&info_path, &info);
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().unwrap().to_string();
     assert!(e.contains("nothing to evaluate") && e.contains("visib_fract"), "{e}");
 }
 
@@ -120,7 +120,7 @@ fn this_tools_datasets_declare_their_camera_pair() {
     let opts = DatasetOptions { scenes_per_object: 1, mode: PoseMode::Free, seed: 2, ..Default::default() };
     write_dataset(&paper_scenario(), paper_scene("cup"), &opts, &out).unwrap();
     assert_eq!(declared_camera_pair(&out), Some((1, 2)));
-    let (samples, _) = load_bop(&out, 2, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    let (samples, _) = load_bop(&out, 2, None, None, true, &NoiseModel::perfect(), 0, None).unwrap();
     assert!(samples.iter().all(|s| s.cameras.len() == 2));
     // What bop_toolkit's scripts read besides: evaluation models and the target list.
     assert!(out.join("models_eval/obj_000001.ply").is_file() && out.join("models_eval/models_info.json").is_file());
@@ -199,7 +199,7 @@ fn vsd_is_scored_from_the_datasets_depth_and_bad_files_are_named() {
     use grasp_testbed::experiment::evaluate::{EstimatorPool, evaluate, summarize};
     let dir = tempfile::tempdir().unwrap();
     let ds = single_scene_two_objects(dir.path());
-    let (samples, objects) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    let (samples, objects) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).unwrap();
     assert!(samples.iter().all(|s| s.depth.len() == 1 && s.depth[0].is_some()), "depth/ is read");
     let pool = EstimatorPool::new(EstimatorConfig::default(), None);
     let results = evaluate(&samples, &objects, &pool, 1);
@@ -217,14 +217,14 @@ fn vsd_is_scored_from_the_datasets_depth_and_bad_files_are_named() {
     // A depth image of another size is named.
     let depth = ds.join("test/000001/depth/000000.png");
     image::GrayImage::new(8, 8).save(&depth).unwrap();
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().unwrap().to_string();
     assert!(e.contains("depth/000000.png") && e.contains("8×8"), "{e}");
     // Without depth/, the evaluation runs and VSD is left out.
     std::fs::remove_dir_all(ds.join("test/000001/depth")).unwrap();
-    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).unwrap();
+    let (samples, _) = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).unwrap();
     assert!(samples.iter().all(|s| s.depth.iter().all(Option::is_none)));
     // A missing scene_camera.json is named.
     std::fs::remove_file(ds.join("test/000001/scene_camera.json")).unwrap();
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().unwrap().to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().unwrap().to_string();
     assert!(e.contains("scene_camera.json"), "{e}");
 }

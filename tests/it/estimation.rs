@@ -117,7 +117,16 @@ fn samples_for(
     let scenario = paper_scenario();
     let objs = objects.iter().map(|n| paper_scene(n).spec.objects[0].0.clone()).collect();
     let scene = Arc::new(scene_with(&scenario, objs));
-    (synthetic_samples(&scene, per_object, 3, noise).unwrap(), scene)
+    (
+        synthetic_samples(
+            &scene,
+            per_object,
+            3,
+            &grasp_testbed::segmentation::GroundTruthSegmenter { noise: noise.clone() },
+        )
+        .unwrap(),
+        scene,
+    )
 }
 
 #[test]

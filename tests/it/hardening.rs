@@ -62,7 +62,7 @@ fn an_obj_id_missing_from_models_info_is_an_error_naming_both_files() {
     let gt_path = ds.join("test/000001/scene_gt.json");
     let text = std::fs::read_to_string(&gt_path).unwrap().replace("\"obj_id\": 1", "\"obj_id\": 99");
     std::fs::write(&gt_path, text).unwrap();
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().expect("an error").to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().expect("an error").to_string();
     assert!(e.contains("scene_gt.json") && e.contains("models_info.json") && e.contains("99"), "{e}");
     let (_, err) = expect_exit(&["eval", "--dataset", ds.to_str().unwrap(), "--cameras", "1"], 1);
     assert!(err.contains("obj_id 99") && !err.contains("panicked"), "{err}");
@@ -268,14 +268,14 @@ fn bop_ground_truth_must_be_a_rotation_and_diameters_positive() {
         per_image[0]["cam_R_m2c"] = serde_json::json!([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
     }
     std::fs::write(&gt_path, gts.to_string()).unwrap();
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().expect("an error").to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().expect("an error").to_string();
     assert!(e.contains("scene_gt.json") && e.contains("not a rotation"), "{e}");
     std::fs::write(&gt_path, original).unwrap();
     let info_path = ds.join("models/models_info.json");
     let mut info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&info_path).unwrap()).unwrap();
     info["1"]["diameter"] = serde_json::json!(-5.0);
     std::fs::write(&info_path, info.to_string()).unwrap();
-    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0).err().expect("an error").to_string();
+    let e = load_bop(&ds, 1, None, None, true, &NoiseModel::perfect(), 0, None).err().expect("an error").to_string();
     assert!(e.contains("models_info.json") && e.contains("diameter"), "{e}");
 }
 

@@ -19,6 +19,7 @@ mod records;
 mod scenario_errors;
 mod scenario_fuzz;
 mod seams;
+mod segmentation;
 mod synthesis;
 mod tolerance;
 mod trials;

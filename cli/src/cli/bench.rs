@@ -37,6 +37,9 @@ pub struct BenchArgs {
     /// scenario's objects (default: `../shared/objects` beside the checkout, when present).
     #[arg(long)]
     pub scans: Option<PathBuf>,
+    /// Model folder for `segment` (default: the scenario's `perception.segmenter_model`).
+    #[arg(long)]
+    pub segmenter_model: Option<PathBuf>,
 }
 
 /// A benchmark.
@@ -53,6 +56,9 @@ pub enum BenchKind {
     /// Grasp planning per trial (candidates, filters, IK, trajectories), one core: synthesis
     /// against the annotations, per object.
     Plan,
+    /// The learned segmenter per 1024×736 frame, one core: the network, then the
+    /// post-processing (`--segmenter-model`, default the scenario's).
+    Segment,
 }
 
 /// Runs the subcommand.
@@ -70,9 +76,55 @@ pub fn run(args: BenchArgs, models: &Path) -> anyhow::Result<ExitCode> {
             BenchKind::Estimate => bench_estimate(&scenario, models, args.scans.as_deref())?,
             BenchKind::Run => bench_run(&scenario, models, args.trials)?,
             BenchKind::Plan => bench_plan(&scenario, models)?,
+            BenchKind::Segment => bench_segment(&scenario, models, args.segmenter_model.as_deref())?,
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The learned segmenter on one core: network and post-processing per frame, median over
+/// domain-randomised validation frames of the scenario's objects.
+fn bench_segment(scenario: &Scenario, models: &Path, model: Option<&Path>) -> anyhow::Result<()> {
+    use grasp_testbed::experiment::seg_data::{FrameGenerator, Split};
+    use grasp_testbed::segmentation::learned::{ClassMapModel, LearnedModel};
+    use grasp_testbed::segmentation::postprocess::{RefineParams, class_mask};
+    let path = model
+        .map(Path::to_path_buf)
+        .or_else(|| scenario.perception.segmenter_model.clone())
+        .ok_or_else(|| anyhow::anyhow!("bench segment: give --segmenter-model (the scenario names none)"))?;
+    let net = LearnedModel::load(&path)?;
+    let scene = Arc::new(setup::build_scene(scenario, setup::build_objects(scenario)?, models)?);
+    let generator = FrameGenerator::new(scenario, scene, 99);
+    let frames = generator.frames(Split::Validation, 0..12, None, &|| {})?;
+    let (mut network, mut post) = (Vec::new(), Vec::new());
+    on_threads(Some(1), || -> anyhow::Result<()> {
+        for f in &frames {
+            let t = Instant::now();
+            let maps = net.class_maps(&f.rgb, f.width, f.height)?;
+            network.push(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            // A trial's segmenter refines its one object; the frame's first class stands in.
+            let class = f.labels.iter().copied().find(|&l| l > 0).unwrap_or(1) as usize;
+            let _ = class_mask(&maps, class, &f.rgb, f.width, f.height, &RefineParams::default());
+            post.push(t.elapsed().as_secs_f64());
+        }
+        Ok(())
+    })?;
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2] * 1e3
+    };
+    let (n, p) = (median(&mut network), median(&mut post));
+    println!(
+        "bench segment ({}, {} parameters): {}×{} frame, one core, median of {}: network {n:.1} ms, post-processing {p:.1} ms, total {:.1} ms",
+        path.display(),
+        net.net().parameter_count(),
+        frames[0].width,
+        frames[0].height,
+        frames.len(),
+        n + p
+    );
+    Ok(())
 }
 
 /// Whole runs (estimated perception): trials per minute on 1 and 2 threads, without and with
@@ -360,7 +412,12 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
     let mut scenario = scenario.clone();
     scenario.objects.extend(scan_specs(scans, models)?);
     let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
-    let samples = synthetic_samples(&scene, POSES, 7, &NoiseModel::perfect())?;
+    let samples = synthetic_samples(
+        &scene,
+        POSES,
+        7,
+        &grasp_testbed::segmentation::GroundTruthSegmenter { noise: NoiseModel::perfect() },
+    )?;
     println!(
         "bench estimate: 1024×736 masks, 200 templates, median over {POSES} free poses per object (template build: median of 3, no cache)"
     );

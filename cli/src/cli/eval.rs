@@ -80,6 +80,27 @@ pub struct EvalArgs {
     /// Template cache folder.
     #[arg(long, default_value = ".cache/templates")]
     pub cache: PathBuf,
+    /// Where the masks come from: the dataset's (or renderer's) ground truth, or a network on
+    /// the RGB images (`learned`: a `train-seg` model folder; `onnx`: an ONNX file).
+    #[arg(long, default_value = "ground_truth", value_parser = ["ground_truth", "learned", "onnx"])]
+    pub segmenter: String,
+    /// The segmenter's model, for `--segmenter learned|onnx`.
+    #[arg(long, required_if_eq_any = [("segmenter", "learned"), ("segmenter", "onnx")])]
+    pub segmenter_model: Option<PathBuf>,
+}
+
+/// The `--segmenter` model, if one was asked for.
+fn segmentation_model(
+    args: &EvalArgs,
+) -> anyhow::Result<Option<Arc<dyn grasp_testbed::segmentation::learned::ClassMapModel>>> {
+    use grasp_testbed::segmentation::learned::LearnedModel;
+    use grasp_testbed::segmentation::onnx::OnnxModel;
+    let path = || args.segmenter_model.clone().expect("clap requires the model with this segmenter");
+    Ok(match args.segmenter.as_str() {
+        "learned" => Some(Arc::new(LearnedModel::load(&path())?)),
+        "onnx" => Some(Arc::new(OnnxModel::load(&path())?)),
+        _ => None,
+    })
 }
 
 /// `METHOD_DATASET-test.csv`: BOP's name for a results file (no `_` inside either part).
@@ -123,12 +144,30 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
         usize::from,
     );
     args.cameras = Some(cameras_wanted as u8);
+    let model = segmentation_model(&args)?;
     let (samples, objects) = if let Some(dir) = &args.dataset {
-        evaluate::load_bop(dir, cameras_wanted, args.pair_scenes, None, !args.full_masks, &noise, args.seed)?
+        evaluate::load_bop(
+            dir,
+            cameras_wanted,
+            args.pair_scenes,
+            None,
+            !args.full_masks,
+            &noise,
+            args.seed,
+            model.as_deref(),
+        )?
     } else if args.synthetic {
         let scenario = Scenario::load(&args.scenario)?;
         let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
-        let samples = evaluate::synthetic_samples(&scene, args.scenes, args.seed, &noise)?;
+        let names: Vec<String> = scene.objects().map(|o| o.name.clone()).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        let segmenter: Box<dyn grasp_testbed::segmentation::Segmenter> = match &model {
+            None => Box::new(grasp_testbed::segmentation::GroundTruthSegmenter { noise: noise.clone() }),
+            Some(m) => {
+                Box::new(grasp_testbed::segmentation::learned::ClassMapSegmenter::new(m.clone(), &names, "learned")?)
+            }
+        };
+        let samples = evaluate::synthetic_samples(&scene, args.scenes, args.seed, segmenter.as_ref())?;
         (samples, evaluate::scene_objects(&scene))
     } else {
         anyhow::bail!("give --dataset DIR or --synthetic");
@@ -178,7 +217,36 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
     } else {
         print_table(&report, &args, cameras);
     }
+    if model.is_some() {
+        print_mask_iou(&samples, &objects, &args.segmenter);
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Mean mask IoU per object of the segmenter's masks against the ground truth (BOP's
+/// `mask_visib/`, or the renderer's visible pixels), where there is ground truth.
+fn print_mask_iou(
+    samples: &[evaluate::Sample],
+    objects: &std::collections::BTreeMap<u32, evaluate::EvalObject>,
+    segmenter: &str,
+) {
+    let mut per: std::collections::BTreeMap<&str, (usize, f64)> = std::collections::BTreeMap::new();
+    for s in samples {
+        let name = objects.get(&s.obj_id).map_or("?", |o| o.name.as_str());
+        for iou in s.mask_iou.iter().flatten() {
+            let e = per.entry(name).or_default();
+            e.0 += 1;
+            e.1 += iou;
+        }
+    }
+    if per.is_empty() {
+        println!("mask IoU: no ground-truth masks to compare the {segmenter} segmenter with");
+        return;
+    }
+    println!("mask IoU of the {segmenter} segmenter against the ground truth:");
+    for (name, (n, sum)) in per {
+        println!("  {name:<20} {:.3}  ({n} masks)", sum / n as f64);
+    }
 }
 
 fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {

@@ -13,6 +13,7 @@ pub mod render;
 pub mod report;
 pub mod run;
 pub mod scene;
+pub mod train_seg;
 
 /// Simulated grasp experiments: a Kuka LWR 4+ with an SDH hand, two cameras, 6D pose from 2D silhouettes.
 #[derive(Parser, Debug)]
@@ -45,6 +46,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Benchmarks (simulation, rendering).
     Bench(bench::BenchArgs),
+    /// Train the learned segmenter on domain-randomised renders of a scenario's objects.
+    TrainSeg(train_seg::TrainSegArgs),
 }
 
 /// A clap parser for a library choice enum: its names as the possible values (shown in
@@ -115,5 +118,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Report(a) => report::run(a, &models),
         Command::Compare(a) => compare::run(a, &models),
         Command::Bench(a) => bench::run(a, &models),
+        Command::TrainSeg(a) => train_seg::run(a, &models),
     }
 }

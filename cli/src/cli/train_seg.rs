@@ -1,0 +1,140 @@
+//! `grasp-testbed train-seg`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use grasp_testbed::experiment::seg_data::Split;
+use grasp_testbed::experiment::train_seg::{TrainProgress, TrainSegOptions, train_segmenter};
+use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::segmentation::learned::train::EpochStats;
+
+/// Train the learned segmenter on domain-randomised renders of a scenario's objects.
+///
+/// Renders `--images` training frames and `--validation-images` frames from a separate random
+/// stream (the scenario's table, robot and cameras; one to three of its objects; random
+/// colours, textures, lights, camera pose, distractors, occluders, noise, blur and JPEG),
+/// then trains with a progress bar showing the loss. After every epoch the model
+/// (`OUT/model.json`, `OUT/weights.safetensors`) and a checkpoint (`OUT/checkpoint/`) are
+/// written, with the validation IoU; `--resume` continues from the checkpoint. At the end the
+/// model is scored at full resolution on the validation frames (IoU and boundary error per
+/// object), and the card records it.
+///
+/// Example: `grasp-testbed train-seg scenarios/paper.toml --out models/segmentation/paper`
+#[derive(Args, Debug)]
+pub struct TrainSegArgs {
+    /// Scenario file (its objects are the classes).
+    pub scenario: PathBuf,
+    /// Model folder to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Training frames.
+    #[arg(long, default_value_t = TrainSegOptions::default().images, value_parser = super::count_in(1, 100_000))]
+    pub images: usize,
+    /// Validation frames (never trained on).
+    #[arg(long, default_value_t = TrainSegOptions::default().validation_images, value_parser = super::count_in(1, 10_000))]
+    pub validation_images: usize,
+    /// Epochs.
+    #[arg(long, default_value_t = TrainSegOptions::default().epochs, value_parser = super::count_in(1, 1000))]
+    pub epochs: usize,
+    /// Frames per step.
+    #[arg(long, default_value_t = TrainSegOptions::default().batch, value_parser = super::count_in(1, 256))]
+    pub batch: usize,
+    /// Channels of the network's first layer.
+    #[arg(long, default_value_t = TrainSegOptions::default().base_channels, value_parser = super::count_in(2, 128))]
+    pub base_channels: usize,
+    /// Adam's initial step size.
+    #[arg(long, default_value_t = TrainSegOptions::default().learning_rate, value_parser = super::number_in(1e-6, 1.0))]
+    pub learning_rate: f64,
+    /// Seed of frames, weights and shuffles.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Continue the checkpoint in `--out`.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+struct Bars {
+    render: ProgressBar,
+    train: ProgressBar,
+}
+
+impl TrainProgress for Bars {
+    fn frame_rendered(&self, _split: Split) {
+        self.render.inc(1);
+    }
+
+    fn step(&self, epoch: usize, step: usize, steps: usize, loss: f64) {
+        if self.train.length() != Some(steps as u64) {
+            self.train.set_length(steps as u64);
+        }
+        self.train.set_position(step as u64);
+        self.train.set_message(format!("epoch {epoch}, loss {loss:.4}"));
+    }
+
+    fn epoch(&self, stats: &EpochStats) {
+        let iou: Vec<String> = stats.validation_iou.iter().map(|v| format!("{v:.3}")).collect();
+        self.train.println(format!(
+            "epoch {:>3}: loss {:.4}, validation IoU (coarse grid) [{}], {:.0} s",
+            stats.epoch,
+            stats.loss,
+            iou.join(", "),
+            stats.seconds
+        ));
+    }
+}
+
+/// Runs the subcommand.
+pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
+    let scenario = Scenario::load(&args.scenario)?;
+    let objects = setup::build_objects(&scenario)?;
+    let scene = Arc::new(setup::build_scene(&scenario, objects, models)?);
+    let stop = Arc::new(AtomicBool::new(false));
+    super::on_interrupt(stop.clone(), "finishing the epoch, then saving the model and checkpoint");
+    let options = TrainSegOptions {
+        images: args.images,
+        validation_images: args.validation_images,
+        epochs: args.epochs,
+        batch: args.batch,
+        base_channels: args.base_channels,
+        input_scale: TrainSegOptions::default().input_scale,
+        learning_rate: args.learning_rate,
+        crop: TrainSegOptions::default().crop,
+        seed: args.seed,
+        resume: args.resume,
+    };
+    let style = |t: &str| ProgressStyle::with_template(t).expect("a valid template");
+    let bars = Bars {
+        render: ProgressBar::new((args.images + args.validation_images) as u64)
+            .with_style(style("rendering {bar:30} {pos}/{len} frames {elapsed}"))
+            .with_message(""),
+        train: ProgressBar::new(0).with_style(style("training  {bar:30} {pos}/{len} steps {msg} {elapsed}")),
+    };
+    let summary = train_segmenter(&scenario, scene, &args.out, &options, &bars, Some(&stop))?;
+    bars.render.finish_and_clear();
+    bars.train.finish_and_clear();
+    println!(
+        "{} epochs; frames rendered in {:.0} s, trained in {:.0} s; model in {}",
+        summary.epochs,
+        summary.render_s,
+        summary.train_s,
+        args.out.display()
+    );
+    println!("validation at full resolution ({} frames):", args.validation_images);
+    let width = super::name_width(summary.validation.iter().map(|s| &s.object), 8);
+    for s in &summary.validation {
+        println!(
+            "  {:<width$}  IoU {:.3}  boundary {:.2} px  ({} frames, {} missed)",
+            s.object, s.mean_iou, s.mean_boundary_px, s.frames, s.missed
+        );
+    }
+    if summary.interrupted {
+        eprintln!("interrupted: the model and checkpoint of the last finished epoch are saved; --resume continues");
+        return Ok(ExitCode::from(130));
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,410 @@
+//! Domain-randomised training frames for the learned segmenter: the scenario's own scene
+//! (table, robot, cameras), one to three of its objects at rest on the table, and everything
+//! a real camera varies drawn at random, so the network learns shapes rather than the
+//! testbed's shading (Tobin et al., "Domain randomization", IROS 2017).
+//!
+//! Per frame: the table's and floor's colours and an image-space texture on the table, the
+//! background, the robot's colours, a colour jitter of the objects, one to three directional
+//! lights (direction, intensity) and the ambient term, the light's colour, the camera's pose
+//! (about 1.5° and 1 cm), up to four distractor primitives, a random occluding patch, sensor
+//! noise, blur and JPEG artefacts. Labels are the renderer's ids: class `i + 1` for object
+//! `i` of the scene, 0 for everything else.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+
+use super::Scenario;
+use super::placement::separated_table_poses;
+use crate::geometry::{Camera, Pose, shapes};
+use crate::render::raster::{DrawItem, Lighting, Outputs, RenderMesh};
+use crate::render::seg;
+use crate::sim::mujoco::{Scene, Sim};
+use crate::sim::physics::{Physics, SimError};
+
+/// One randomised frame and its class labels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelledFrame {
+    /// Width, pixels.
+    pub width: usize,
+    /// Height, pixels.
+    pub height: usize,
+    /// RGB8, row-major.
+    pub rgb: Vec<u8>,
+    /// Class per pixel: 0 background, `i + 1` object `i` of the scene.
+    pub labels: Vec<u8>,
+}
+
+impl LabelledFrame {
+    /// The mask of class `class`.
+    pub fn mask(&self, class: u8) -> crate::segmentation::Mask {
+        crate::segmentation::Mask {
+            width: self.width,
+            height: self.height,
+            data: self.labels.iter().map(|&l| l == class).collect(),
+        }
+    }
+}
+
+/// Which frames of a generator: training and validation draw from separate streams, so a
+/// validation frame is never a training frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    /// Frames to learn from.
+    Training,
+    /// Frames to measure on.
+    Validation,
+}
+
+/// Renders randomised frames of a scene holding every object of a scenario.
+pub struct FrameGenerator<'a> {
+    scenario: &'a Scenario,
+    scene: Arc<Scene>,
+    renderer: crate::sim::SceneRenderer,
+    seed: u64,
+}
+
+fn frame_seed(seed: u64, split: Split, index: u64) -> u64 {
+    // SplitMix64 of (seed, split, index): independent streams per frame.
+    let tag = match split {
+        Split::Training => 0x7A1Au64,
+        Split::Validation => 0x5A11u64,
+    };
+    let mut z = seed ^ (tag << 48) ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl<'a> FrameGenerator<'a> {
+    /// A generator for `scene` (built with every object of `scenario`), seeded.
+    pub fn new(scenario: &'a Scenario, scene: Arc<Scene>, seed: u64) -> Self {
+        let renderer = scene.renderer();
+        FrameGenerator { scenario, scene, renderer, seed }
+    }
+
+    /// The scene's object names, in class order.
+    pub fn classes(&self) -> Vec<String> {
+        self.scene.objects().map(|o| o.name.clone()).collect()
+    }
+
+    /// Frames `indices` of `split`, in parallel; `on_frame` is called after each. Stops early
+    /// (returning what was rendered) when `stop` is set.
+    pub fn frames(
+        &self,
+        split: Split,
+        indices: std::ops::Range<u64>,
+        stop: Option<&AtomicBool>,
+        on_frame: &(dyn Fn() + Sync),
+    ) -> Result<Vec<LabelledFrame>, SimError> {
+        let frames: Vec<Option<LabelledFrame>> = indices
+            .into_par_iter()
+            .map_init(
+                || Sim::new(self.scene.clone()),
+                |sim, i| {
+                    if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                        return Ok(None);
+                    }
+                    let f = self.frame(sim, split, i)?;
+                    on_frame();
+                    Ok(Some(f))
+                },
+            )
+            .collect::<Result<_, SimError>>()?;
+        Ok(frames.into_iter().flatten().collect())
+    }
+
+    /// Frame `index` of `split`.
+    pub fn frame(&self, sim: &mut Sim, split: Split, index: u64) -> Result<LabelledFrame, SimError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(frame_seed(self.seed, split, index));
+        let placement = &self.scenario.placement;
+        sim.reset();
+        sim.park_objects_except(None);
+        let n_objects = self.scene.spec.objects.len();
+        let shown = match rng.random_range(0.0..1.0) {
+            p if p < 0.5 => 1,
+            p if p < 0.8 => 2,
+            _ => 3,
+        }
+        .min(n_objects);
+        let mut chosen: Vec<usize> = (0..n_objects).collect();
+        for i in 0..shown {
+            let j = rng.random_range(i..n_objects);
+            chosen.swap(i, j);
+        }
+        chosen.truncate(shown);
+        let models: Vec<_> = chosen.iter().map(|&o| &self.scene.spec.objects[o].0).collect();
+        let poses = separated_table_poses(&models, placement, &mut rng);
+        for (&o, pose) in chosen.iter().zip(&poses) {
+            sim.set_object_pose(o, pose);
+        }
+        sim.forward();
+        sim.settle(placement.settle_s.max(0.5), 2e-3)?;
+        // The table top: the lowest point of a resting object.
+        let table_z = chosen.iter().map(|&o| sim.object_min_z(o)).fold(f64::INFINITY, f64::min);
+
+        let camera = jittered_camera(&sim.camera(rng.random_range(0..self.scene.cameras().len())), &mut rng);
+        let lighting = random_lighting(&mut rng);
+        let table_colour = random_colour(&mut rng, 0.05, 0.95);
+        let floor_colour = random_colour(&mut rng, 0.05, 0.95);
+        let grey = rng.random_range(0.2..0.9);
+        let robot_tint = random_colour(&mut rng, 0.9, 1.1);
+        let object_gain = random_colour(&mut rng, 0.8, 1.2);
+        let colour = |v: &crate::sim::physics::Visual| -> [f32; 3] {
+            match v.seg_id {
+                seg::TABLE => table_colour,
+                seg::FLOOR | seg::FIXTURE => floor_colour,
+                id if seg::object_index(id).is_some() => {
+                    std::array::from_fn(|k| (v.color[k] * object_gain[k]).min(1.0))
+                }
+                _ => std::array::from_fn(|k| (grey * robot_tint[k]).min(1.0)),
+            }
+        };
+        let distractors = random_distractors(&mut rng);
+        let distractor_items: Vec<DrawItem<'_>> = distractors
+            .iter()
+            .map(|(mesh, half_height)| {
+                let x = rng.random_range(placement.x[0] - 0.15..placement.x[1] + 0.15);
+                let y = rng.random_range(placement.y[0] - 0.15..placement.y[1] + 0.15);
+                let yaw =
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(0.0..std::f64::consts::TAU));
+                DrawItem {
+                    mesh,
+                    world_from_local: Pose::from_parts(Translation3::new(x, y, table_z + half_height), yaw),
+                    seg_id: seg::FIXTURE,
+                    color: random_colour(&mut rng, 0.05, 0.95),
+                }
+            })
+            .collect();
+        let frame =
+            self.renderer.render_styled(sim, &camera, &lighting, colour, &distractor_items, Outputs { rgb: true });
+        let (w, h) = (frame.width, frame.height);
+        let mut rgb = frame.rgb.expect("RGB was asked for");
+        let mut labels: Vec<u8> =
+            frame.seg.iter().map(|&id| seg::object_index(id).map_or(0, |i| (i + 1).min(255) as u8)).collect();
+        paint_background(&mut rgb, &frame.seg, w, h, &mut rng);
+        texture_table(&mut rgb, &frame.seg, w, h, &mut rng);
+        if rng.random_bool(0.25) {
+            occlude(&mut rgb, &mut labels, w, h, &mut rng);
+        }
+        let light = random_colour(&mut rng, 0.8, 1.2);
+        for px in rgb.chunks_exact_mut(3) {
+            for k in 0..3 {
+                px[k] = (px[k] as f32 * light[k]).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        if rng.random_bool(0.3) {
+            box_blur(&mut rgb, w, h);
+        }
+        let sigma = rng.random_range(0.0..8.0f32);
+        let normal = Normal::new(0.0f32, 1.0).expect("unit deviation");
+        for v in rgb.iter_mut() {
+            *v = (*v as f32 + sigma * normal.sample(&mut rng)).round().clamp(0.0, 255.0) as u8;
+        }
+        if rng.random_bool(0.3) {
+            rgb = jpeg_round_trip(&rgb, w, h, rng.random_range(40..95));
+        }
+        Ok(LabelledFrame { width: w, height: h, rgb, labels })
+    }
+}
+
+fn random_colour(rng: &mut ChaCha8Rng, lo: f32, hi: f32) -> [f32; 3] {
+    std::array::from_fn(|_| rng.random_range(lo..hi))
+}
+
+/// The camera moved by about 1.5° and 1 cm: a rig that is not where its calibration says.
+fn jittered_camera(camera: &Camera, rng: &mut ChaCha8Rng) -> Camera {
+    let angle = Normal::new(0.0, 1.5f64.to_radians()).expect("positive");
+    let shift = Normal::new(0.0, 0.01).expect("positive");
+    let axis = Vector3::new(angle.sample(rng), angle.sample(rng), angle.sample(rng));
+    let delta = Pose::from_parts(
+        Translation3::new(shift.sample(rng), shift.sample(rng), shift.sample(rng)),
+        UnitQuaternion::from_scaled_axis(axis),
+    );
+    Camera { camera_from_world: delta * camera.camera_from_world, ..camera.clone() }
+}
+
+fn random_lighting(rng: &mut ChaCha8Rng) -> Lighting {
+    let n = rng.random_range(1..=3);
+    let total = rng.random_range(0.4..0.9f32);
+    let lights = (0..n)
+        .map(|_| {
+            let d = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), -rng.random_range(0.3..1.0));
+            (d.normalize(), total / n as f32 * rng.random_range(0.5..1.5))
+        })
+        .collect();
+    Lighting { ambient: rng.random_range(0.1..0.5), lights }
+}
+
+/// Up to four boxes, cylinders and spheres of 2–10 cm, with the height of their centre above
+/// their base.
+fn random_distractors(rng: &mut ChaCha8Rng) -> Vec<(RenderMesh, f64)> {
+    let n = rng.random_range(0..=4);
+    (0..n)
+        .map(|_| {
+            let (mesh, half) = match rng.random_range(0..3) {
+                0 => {
+                    let s = [rng.random_range(0.02..0.1), rng.random_range(0.02..0.1), rng.random_range(0.02..0.1)];
+                    (shapes::cuboid(s), s[2] / 2.0)
+                }
+                1 => {
+                    let (r, h) = (rng.random_range(0.01..0.05), rng.random_range(0.02..0.1));
+                    (shapes::lathe(&[(0.0, -h / 2.0), (r, -h / 2.0), (r, h / 2.0), (0.0, h / 2.0)], 24), h / 2.0)
+                }
+                _ => {
+                    let r: f64 = rng.random_range(0.01..0.05);
+                    let profile: Vec<(f64, f64)> = (0..=12)
+                        .map(|i| {
+                            let a = std::f64::consts::PI * (i as f64 / 12.0 - 0.5);
+                            (r * a.cos(), r * a.sin())
+                        })
+                        .collect();
+                    (shapes::lathe(&profile, 24), r)
+                }
+            };
+            (RenderMesh::from(&mesh), half)
+        })
+        .collect()
+}
+
+/// Where nothing was drawn: a gradient between two random colours, with coarse blotches.
+fn paint_background(rgb: &mut [u8], ids: &[u16], w: usize, h: usize, rng: &mut ChaCha8Rng) {
+    let (a, b) = (random_colour(rng, 0.0, 255.0), random_colour(rng, 0.0, 255.0));
+    let angle = rng.random_range(0.0..std::f64::consts::TAU);
+    let (dx, dy) = (angle.cos(), angle.sin());
+    let noise = ValueNoise::new(rng, 12, 40.0);
+    let span = (w as f64 * dx.abs() + h as f64 * dy.abs()).max(1.0);
+    for y in 0..h {
+        for x in 0..w {
+            if ids[y * w + x] != seg::BACKGROUND {
+                continue;
+            }
+            let t = (((x as f64 * dx + y as f64 * dy) / span).rem_euclid(1.0)) as f32;
+            let n = noise.at(x as f64 / w as f64, y as f64 / h as f64);
+            for k in 0..3 {
+                let v = a[k] * (1.0 - t) + b[k] * t + n;
+                rgb[3 * (y * w + x) + k] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// The table's pixels modulated by stripes, a checkerboard or blotches (or left plain).
+fn texture_table(rgb: &mut [u8], ids: &[u16], w: usize, h: usize, rng: &mut ChaCha8Rng) {
+    let kind = rng.random_range(0..4);
+    if kind == 0 {
+        return;
+    }
+    let amplitude = rng.random_range(0.1..0.4f32);
+    let period = rng.random_range(8.0..60.0f64);
+    let angle = rng.random_range(0.0..std::f64::consts::PI);
+    let (c, s) = (angle.cos(), angle.sin());
+    let noise = ValueNoise::new(rng, 16, 1.0);
+    for y in 0..h {
+        for x in 0..w {
+            if ids[y * w + x] != seg::TABLE {
+                continue;
+            }
+            let (u, v) = ((x as f64 * c + y as f64 * s) / period, (-(x as f64) * s + y as f64 * c) / period);
+            let m = match kind {
+                1 => ((u * std::f64::consts::TAU).sin() * 0.5) as f32,
+                2 => {
+                    if (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0 {
+                        0.5
+                    } else {
+                        -0.5
+                    }
+                }
+                _ => noise.at(x as f64 / w as f64, y as f64 / h as f64) - 0.5,
+            };
+            for k in 0..3 {
+                let px = &mut rgb[3 * (y * w + x) + k];
+                *px = (*px as f32 * (1.0 + amplitude * m)).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Coarse value noise: a random grid of `cells`² values in `0..amplitude`, bilinear.
+struct ValueNoise {
+    cells: usize,
+    values: Vec<f32>,
+}
+
+impl ValueNoise {
+    fn new(rng: &mut ChaCha8Rng, cells: usize, amplitude: f32) -> Self {
+        let values = (0..(cells + 1) * (cells + 1)).map(|_| rng.random_range(0.0..amplitude)).collect();
+        ValueNoise { cells, values }
+    }
+
+    /// The noise at (u, v) in 0..1.
+    fn at(&self, u: f64, v: f64) -> f32 {
+        let (gx, gy) = (u.clamp(0.0, 1.0) * self.cells as f64, v.clamp(0.0, 1.0) * self.cells as f64);
+        let (x0, y0) = ((gx as usize).min(self.cells - 1), (gy as usize).min(self.cells - 1));
+        let (tx, ty) = ((gx - x0 as f64) as f32, (gy - y0 as f64) as f32);
+        let g = |x: usize, y: usize| self.values[y * (self.cells + 1) + x];
+        let top = g(x0, y0) * (1.0 - tx) + g(x0 + 1, y0) * tx;
+        let bottom = g(x0, y0 + 1) * (1.0 - tx) + g(x0 + 1, y0 + 1) * tx;
+        top * (1.0 - ty) + bottom * ty
+    }
+}
+
+/// A flat patch of random colour over part of an object: partial occlusion the network must
+/// not fill in.
+fn occlude(rgb: &mut [u8], labels: &mut [u8], w: usize, h: usize, rng: &mut ChaCha8Rng) {
+    let object_pixels: Vec<usize> = (0..w * h).filter(|&i| labels[i] != 0).collect();
+    if object_pixels.is_empty() {
+        return;
+    }
+    let centre = object_pixels[rng.random_range(0..object_pixels.len())];
+    let (cx, cy) = ((centre % w) as i64, (centre / w) as i64);
+    let (hw, hh) = (rng.random_range(5..40i64), rng.random_range(5..40i64));
+    let colour = random_colour(rng, 0.0, 255.0);
+    for y in (cy - hh).max(0)..(cy + hh).min(h as i64) {
+        for x in (cx - hw).max(0)..(cx + hw).min(w as i64) {
+            let i = y as usize * w + x as usize;
+            labels[i] = 0;
+            for k in 0..3 {
+                rgb[3 * i + k] = colour[k] as u8;
+            }
+        }
+    }
+}
+
+/// A 3×3 box blur: a slightly defocused lens.
+fn box_blur(rgb: &mut [u8], w: usize, h: usize) {
+    let src = rgb.to_vec();
+    for y in 0..h {
+        for x in 0..w {
+            for k in 0..3 {
+                let (mut sum, mut n) = (0u32, 0u32);
+                for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                    for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                        sum += src[3 * (yy * w + xx) + k] as u32;
+                        n += 1;
+                    }
+                }
+                rgb[3 * (y * w + x) + k] = ((sum + n / 2) / n) as u8;
+            }
+        }
+    }
+}
+
+/// The image through a JPEG encoder at `quality` and back.
+fn jpeg_round_trip(rgb: &[u8], w: usize, h: usize, quality: u8) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    let encoder = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, quality);
+    let ok = image::ImageEncoder::write_image(encoder, rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8).is_ok();
+    if !ok {
+        return rgb.to_vec();
+    }
+    match image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg) {
+        Ok(img) => img.to_rgb8().into_raw(),
+        Err(_) => rgb.to_vec(),
+    }
+}

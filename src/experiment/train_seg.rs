@@ -1,0 +1,253 @@
+//! Training the learned segmenter on a scenario's objects, and measuring a segmentation model
+//! on frames it never saw: mask IoU and boundary error per object, at full resolution,
+//! after the post-processing a trial uses.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::Scenario;
+use super::seg_data::{FrameGenerator, LabelledFrame, Split};
+use crate::segmentation::learned::train::{EpochStats, TrainConfig, TrainSample, Trainer};
+use crate::segmentation::learned::{ClassMapModel, LearnedModel, ModelError};
+use crate::segmentation::postprocess::{RefineParams, boundary_error_px, class_mask};
+use crate::sim::mujoco::Scene;
+
+/// Settings of `train-seg`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainSegOptions {
+    /// Training frames rendered (each one to three objects).
+    pub images: usize,
+    /// Validation frames, from a separate random stream.
+    pub validation_images: usize,
+    /// Epochs in all (a resumed run continues to this many).
+    pub epochs: usize,
+    /// Frames per step.
+    pub batch: usize,
+    /// The network's width.
+    pub base_channels: usize,
+    /// Frame pixels per network input pixel.
+    pub input_scale: usize,
+    /// Adam's initial step size.
+    pub learning_rate: f64,
+    /// Training crop side, network input pixels ([`TrainConfig::crop`]).
+    pub crop: usize,
+    /// Seed of frames, weights and shuffles.
+    pub seed: u64,
+    /// Continue the checkpoint in the output folder.
+    pub resume: bool,
+}
+
+impl Default for TrainSegOptions {
+    fn default() -> Self {
+        TrainSegOptions {
+            images: 1200,
+            validation_images: 100,
+            epochs: 8,
+            batch: 8,
+            base_channels: 16,
+            input_scale: 4,
+            learning_rate: 3e-3,
+            crop: 128,
+            seed: 0,
+            resume: false,
+        }
+    }
+}
+
+/// What a training run reports as it goes.
+pub trait TrainProgress: Sync {
+    /// A frame was rendered (`split` says which set).
+    fn frame_rendered(&self, split: Split);
+    /// Epoch `epoch` (1-based) made step `step` of `steps` with loss `loss`.
+    fn step(&self, epoch: usize, step: usize, steps: usize, loss: f64);
+    /// An epoch ended.
+    fn epoch(&self, stats: &EpochStats);
+}
+
+/// One object's segmentation scores on a set of frames.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ObjectSegScore {
+    /// Object name.
+    pub object: String,
+    /// Frames where it is visible (at least [`MIN_VISIBLE_PX`] pixels).
+    pub frames: usize,
+    /// Frames where the segmenter found no mask.
+    pub missed: usize,
+    /// Mean IoU against the visible-pixel ground truth (a miss counts 0).
+    pub mean_iou: f64,
+    /// Mean symmetric boundary distance, pixels, over the frames with a mask.
+    pub mean_boundary_px: f64,
+}
+
+/// Training frames rendered at once before they are reduced to samples.
+const FRAME_CHUNK: usize = 64;
+
+/// Pixels an object needs in a frame to be scored.
+pub const MIN_VISIBLE_PX: usize = 100;
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainSegError {
+    /// A frame could not be simulated.
+    #[error("rendering a training frame: {0}")]
+    Sim(#[from] crate::sim::physics::SimError),
+    /// The model or checkpoint could not be read or written.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The network failed.
+    #[error("training: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// Wrong settings.
+    #[error("{0}")]
+    Input(String),
+}
+
+/// What a finished (or stopped) run did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainSegSummary {
+    /// Epochs done in all (including resumed ones).
+    pub epochs: usize,
+    /// Full-resolution scores on the validation frames.
+    pub validation: Vec<ObjectSegScore>,
+    /// Seconds spent rendering frames in this call.
+    pub render_s: f64,
+    /// Seconds spent training in this call.
+    pub train_s: f64,
+    /// True when `stop` ended it early (the last finished epoch is saved).
+    pub interrupted: bool,
+}
+
+/// Trains a segmenter for every object of `scene` (built with all of `scenario`'s objects)
+/// into model folder `out`, saving the model and a checkpoint after every epoch.
+pub fn train_segmenter(
+    scenario: &Scenario,
+    scene: Arc<Scene>,
+    out: &Path,
+    options: &TrainSegOptions,
+    progress: &dyn TrainProgress,
+    stop: Option<&AtomicBool>,
+) -> Result<TrainSegSummary, TrainSegError> {
+    if options.images == 0 || options.validation_images == 0 || options.batch == 0 || options.epochs == 0 {
+        return Err(TrainSegError::Input("images, validation images, batch and epochs must be positive".into()));
+    }
+    let camera = scene.cameras().first().ok_or_else(|| TrainSegError::Input("the scenario has no camera".into()))?;
+    let frame_size = [camera.width as usize, camera.height as usize];
+    let generator = FrameGenerator::new(scenario, scene.clone(), options.seed);
+    let classes = generator.classes();
+    let config = TrainConfig {
+        classes: classes.clone(),
+        base_channels: options.base_channels,
+        input_scale: options.input_scale,
+        frame_size,
+        epochs: options.epochs,
+        batch: options.batch,
+        learning_rate: options.learning_rate,
+        crop: options.crop,
+        seed: options.seed,
+    };
+    let mut trainer = match options.resume {
+        true => Trainer::resume(out, &config)?.unwrap_or(Trainer::new(config.clone())?),
+        false => {
+            if out.join(crate::segmentation::learned::CARD_FILE).exists() {
+                return Err(TrainSegError::Input(format!(
+                    "{} already holds a model; pass --resume to continue its training, or choose another folder",
+                    out.display()
+                )));
+            }
+            Trainer::new(config.clone())?
+        }
+    };
+    let t = std::time::Instant::now();
+    let render = |split, range| generator.frames(split, range, stop, &|| progress.frame_rendered(split));
+    let n_classes = classes.len() + 1;
+    let to_samples = |frames: &[LabelledFrame]| -> Vec<TrainSample> {
+        frames
+            .iter()
+            .map(|f| TrainSample::from_frame(&f.rgb, &f.labels, f.width, f.height, options.input_scale, n_classes))
+            .collect()
+    };
+    let validation_frames = render(Split::Validation, 0..options.validation_images as u64)?;
+    let validation = to_samples(&validation_frames);
+    // Training frames become samples a chunk at a time: full frames are 25 times larger.
+    let mut training = Vec::with_capacity(options.images);
+    for start in (0..options.images as u64).step_by(FRAME_CHUNK) {
+        let end = (start + FRAME_CHUNK as u64).min(options.images as u64);
+        training.extend(to_samples(&render(Split::Training, start..end)?));
+    }
+    let render_s = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let stopped = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
+    let notes = |trainer: &Trainer, scores: Option<&[ObjectSegScore]>| {
+        serde_json::json!({
+            "scenario": scenario.path.display().to_string(),
+            "images": options.images,
+            "validation_images": options.validation_images,
+            "seed": options.seed,
+            "epochs": trainer.history.len(),
+            "parameters": trainer.net().parameter_count(),
+            "history": trainer.history,
+            "validation": scores,
+        })
+    };
+    while trainer.history.len() < options.epochs && !stopped() {
+        let epoch = trainer.history.len() + 1;
+        let stats = trainer.train_epoch(&training, &validation, |s, n, loss| progress.step(epoch, s, n, loss))?;
+        trainer.save(out, notes(&trainer, None))?;
+        progress.epoch(&stats);
+    }
+    let train_s = t.elapsed().as_secs_f64();
+    // Scored as a trial loads it: from the saved files.
+    trainer.save(out, notes(&trainer, None))?;
+    let scores = evaluate_segmentation(&LearnedModel::load(out)?, &classes, &validation_frames);
+    trainer.save(out, notes(&trainer, Some(&scores)))?;
+    Ok(TrainSegSummary { epochs: trainer.history.len(), validation: scores, render_s, train_s, interrupted: stopped() })
+}
+
+/// IoU and boundary error per object of `model` on `frames` (labels: class `i + 1` is
+/// `objects[i]`), after the trial's post-processing.
+pub fn evaluate_segmentation(
+    model: &dyn ClassMapModel,
+    objects: &[String],
+    frames: &[LabelledFrame],
+) -> Vec<ObjectSegScore> {
+    let params = RefineParams::default();
+    let model_classes: Vec<Option<usize>> = objects.iter().map(|o| model.class_of(o).ok()).collect();
+    // Per object: frames, misses, IoU sum, boundary sum, frames with a boundary.
+    let mut sums = vec![(0usize, 0usize, 0f64, 0f64, 0usize); objects.len()];
+    for f in frames {
+        let maps = model.class_maps(&f.rgb, f.width, f.height).ok();
+        for (i, s) in sums.iter_mut().enumerate() {
+            let truth = f.mask((i + 1) as u8);
+            if truth.area() < MIN_VISIBLE_PX {
+                continue;
+            }
+            s.0 += 1;
+            let found = maps
+                .as_ref()
+                .zip(model_classes[i])
+                .and_then(|(maps, c)| class_mask(maps, c, &f.rgb, f.width, f.height, &params));
+            match found {
+                None => s.1 += 1,
+                Some(m) => {
+                    s.2 += m.mask.iou(&truth).unwrap_or(0.0);
+                    if let Some(b) = boundary_error_px(&m.mask, &truth) {
+                        s.3 += b;
+                        s.4 += 1;
+                    }
+                }
+            }
+        }
+    }
+    objects
+        .iter()
+        .zip(sums)
+        .map(|(name, (n, missed, iou, boundary, boundary_n))| ObjectSegScore {
+            object: name.clone(),
+            frames: n,
+            missed,
+            mean_iou: iou / n.max(1) as f64,
+            mean_boundary_px: if boundary_n > 0 { boundary / boundary_n as f64 } else { f64::NAN },
+        })
+        .collect()
+}

@@ -1,0 +1,296 @@
+//! The network: a small fully convolutional encoder–decoder on candle's CPU backend.
+//!
+//! Three stride-2 convolutions take the input to 1/8, two dilated residual convolutions
+//! widen the context to about 110 input pixels, and two decoder stages with skip connections
+//! come back to 1/2 of the input, where a 1×1 head gives one logit per class. Every
+//! convolution but the head is followed by group normalisation (Wu and He, ECCV 2018; groups
+//! of four channels, so it does not depend on the batch) and a ReLU. At the default
+//! input (a quarter of the frame) an output cell is 8×8 frame pixels; the post-processing
+//! ([`crate::segmentation::postprocess`]) refines the boundary at full resolution.
+
+use candle_core::{DType, Device, Tensor, Var};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+/// Input pixels per output cell.
+pub const OUTPUT_STRIDE: usize = 2;
+/// The input's sides must be multiples of this (three stride-2 stages).
+pub const INPUT_MULTIPLE: usize = 8;
+
+/// One convolution: name, input and output channels, kernel side, stride, dilation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Layer {
+    name: &'static str,
+    input: usize,
+    output: usize,
+    kernel: usize,
+    stride: usize,
+    dilation: usize,
+}
+
+impl Layer {
+    fn padding(&self) -> usize {
+        self.dilation * (self.kernel - 1) / 2
+    }
+}
+
+/// The layers of a network with `c` base channels and `classes` outputs, in forward order.
+fn layers(c: usize, classes: usize) -> [Layer; 10] {
+    let l = |name, input, output, kernel, stride, dilation| Layer { name, input, output, kernel, stride, dilation };
+    [
+        l("enc1", 3, c, 3, 2, 1),
+        l("enc2", c, 2 * c, 3, 2, 1),
+        l("enc3", 2 * c, 3 * c, 3, 2, 1),
+        l("ctx1", 3 * c, 3 * c, 3, 1, 2),
+        l("ctx2", 3 * c, 3 * c, 3, 1, 4),
+        l("dec2_mix", 5 * c, 2 * c, 1, 1, 1),
+        l("dec2", 2 * c, 2 * c, 3, 1, 1),
+        l("dec1_mix", 3 * c, c, 1, 1, 1),
+        l("dec1", c, c, 3, 1, 1),
+        l("head", c, classes, 1, 1, 1),
+    ]
+}
+
+/// Channels per normalisation group.
+const GROUP_CHANNELS: usize = 4;
+/// The group normalisation's ε.
+const NORM_EPS: f64 = 1e-5;
+
+/// The weights of a network: per layer a kernel `[out, in, k, k]`, a bias `[out]`, and but
+/// for the head a normalisation scale and shift `[out]`.
+#[derive(Debug)]
+pub struct SegNet {
+    layers: [Layer; 10],
+    /// Per layer in layer order: kernel, bias, then (not the head) scale and shift.
+    params: Vec<Var>,
+    /// Index of each layer's kernel in `params`.
+    first: Vec<usize>,
+}
+
+/// The tensors of layer `layer` by suffix and shape.
+fn layer_tensors(layer: &Layer, normalised: bool) -> Vec<(&'static str, Vec<usize>)> {
+    let mut v =
+        vec![("weight", vec![layer.output, layer.input, layer.kernel, layer.kernel]), ("bias", vec![layer.output])];
+    if normalised {
+        v.push(("norm_scale", vec![layer.output]));
+        v.push(("norm_shift", vec![layer.output]));
+    }
+    v
+}
+
+impl SegNet {
+    /// A freshly initialised network (He-normal kernels, zero biases, unit scales), from `rng`.
+    pub fn new(base_channels: usize, classes: usize, rng: &mut impl Rng) -> candle_core::Result<Self> {
+        let layers = layers(base_channels, classes);
+        let mut params = Vec::new();
+        let mut first = Vec::new();
+        for (i, layer) in layers.iter().enumerate() {
+            first.push(params.len());
+            let fan_in = layer.input * layer.kernel * layer.kernel;
+            let normal = Normal::new(0.0, (2.0 / fan_in as f64).sqrt()).expect("a positive deviation");
+            let w: Vec<f32> = (0..layer.output * fan_in).map(|_| normal.sample(rng) as f32).collect();
+            let shape = (layer.output, layer.input, layer.kernel, layer.kernel);
+            params.push(Var::from_tensor(&Tensor::from_vec(w, shape, &Device::Cpu)?)?);
+            params.push(Var::zeros(layer.output, DType::F32, &Device::Cpu)?);
+            if i + 1 < layers.len() {
+                params.push(Var::ones(layer.output, DType::F32, &Device::Cpu)?);
+                params.push(Var::zeros(layer.output, DType::F32, &Device::Cpu)?);
+            }
+        }
+        Ok(SegNet { layers, params, first })
+    }
+
+    /// The network with the named tensors of a weights file; errors name the missing or
+    /// misshapen tensor.
+    pub fn from_tensors(
+        base_channels: usize,
+        classes: usize,
+        tensors: &std::collections::HashMap<String, Tensor>,
+    ) -> Result<Self, String> {
+        let layers = layers(base_channels, classes);
+        let mut params = Vec::new();
+        let mut first = Vec::new();
+        for (i, layer) in layers.iter().enumerate() {
+            first.push(params.len());
+            for (suffix, shape) in layer_tensors(layer, i + 1 < layers.len()) {
+                let name = format!("{}.{suffix}", layer.name);
+                let t = tensors.get(&name).ok_or_else(|| format!("has no tensor '{name}'"))?;
+                if t.dims() != shape.as_slice() {
+                    return Err(format!("tensor '{name}' has shape {:?}, the network needs {shape:?}", t.dims()));
+                }
+                let t = t.to_dtype(DType::F32).map_err(|e| e.to_string())?;
+                params.push(Var::from_tensor(&t).map_err(|e| e.to_string())?);
+            }
+        }
+        Ok(SegNet { layers, params, first })
+    }
+
+    /// Starts the head at a constant prediction: zero kernel, and the bias the logarithm of
+    /// `prior` (class probabilities). Training then starts from the best constant predictor
+    /// instead of from noise, as RetinaNet's prior initialisation does.
+    pub fn start_from_prior(&self, prior: &[f64]) -> candle_core::Result<()> {
+        let head = self.layers.len() - 1;
+        let p = self.first[head];
+        self.params[p].set(&self.params[p].zeros_like()?)?;
+        let bias: Vec<f32> = prior.iter().map(|q| q.max(1e-6).ln() as f32).collect();
+        self.params[p + 1].set(&Tensor::from_vec(bias, prior.len(), &Device::Cpu)?)
+    }
+
+    /// Every trainable tensor, kernels and biases in layer order.
+    pub fn vars(&self) -> &[Var] {
+        &self.params
+    }
+
+    /// The named tensors, for a weights file.
+    pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
+        let n = self.layers.len();
+        self.layers
+            .iter()
+            .enumerate()
+            .flat_map(|(i, l)| {
+                layer_tensors(l, i + 1 < n).into_iter().enumerate().map(move |(k, (suffix, _))| {
+                    (format!("{}.{suffix}", l.name), self.params[self.first[i] + k].as_tensor().clone())
+                })
+            })
+            .collect()
+    }
+
+    /// Number of scalar parameters.
+    pub fn parameter_count(&self) -> usize {
+        self.params.iter().map(|p| p.elem_count()).sum()
+    }
+
+    fn conv(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
+        let l = &self.layers[i];
+        let p = self.first[i];
+        let y = x.conv2d(self.params[p].as_tensor(), l.padding(), l.stride, l.dilation, 1)?;
+        y.broadcast_add(&self.params[p + 1].as_tensor().reshape((1, l.output, 1, 1))?)
+    }
+
+    /// Convolution `i`, group normalisation and ReLU.
+    fn block(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
+        let y = self.conv(i, x)?;
+        let l = &self.layers[i];
+        let p = self.first[i];
+        let (b, c, h, w) = y.dims4()?;
+        let groups = (c / GROUP_CHANNELS).max(1);
+        let g = y.reshape((b, groups, (c / groups) * h * w))?;
+        let mean = g.mean_keepdim(2)?;
+        let centred = g.broadcast_sub(&mean)?;
+        let var = centred.sqr()?.mean_keepdim(2)?;
+        let normed = centred.broadcast_div(&(var + NORM_EPS)?.sqrt()?)?.reshape((b, c, h, w))?;
+        let scale = self.params[p + 2].as_tensor().reshape((1, l.output, 1, 1))?;
+        let shift = self.params[p + 3].as_tensor().reshape((1, l.output, 1, 1))?;
+        normed.broadcast_mul(&scale)?.broadcast_add(&shift)?.relu()
+    }
+
+    /// Class logits `[batch, classes, h/2, w/2]` of a normalised input `[batch, 3, h, w]`
+    /// (h and w multiples of [`INPUT_MULTIPLE`]).
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let e1 = self.block(0, x)?;
+        let e2 = self.block(1, &e1)?;
+        let e3 = self.block(2, &e2)?;
+        let e3 = (&e3 + self.block(3, &e3)?)?;
+        let e3 = (&e3 + self.block(4, &e3)?)?;
+        let (_, _, h2, w2) = e2.dims4()?;
+        let d2 = Tensor::cat(&[&e3.upsample_nearest2d(h2, w2)?, &e2], 1)?;
+        let d2 = self.block(5, &d2)?;
+        let d2 = self.block(6, &d2)?;
+        let (_, _, h1, w1) = e1.dims4()?;
+        let d1 = Tensor::cat(&[&d2.upsample_nearest2d(h1, w1)?, &e1], 1)?;
+        let d1 = self.block(7, &d1)?;
+        let d1 = self.block(8, &d1)?;
+        self.conv(9, &d1)
+    }
+}
+
+/// Mean and deviation the input is normalised with (RGB in 0–1).
+const INPUT_MEAN: f32 = 0.5;
+const INPUT_STD: f32 = 0.25;
+
+/// A `width`×`height` RGB8 frame averaged over `scale`×`scale` blocks (the last row and
+/// column of blocks over the pixels they have), rounded to RGB8: the network's view of a frame,
+/// the same in training and inference. Returns the pixels and their (width, height).
+pub fn block_average(rgb: &[u8], width: usize, height: usize, scale: usize) -> (Vec<u8>, usize, usize) {
+    let (iw, ih) = (width.div_ceil(scale), height.div_ceil(scale));
+    let mut out = vec![0u8; 3 * iw * ih];
+    let mut sums = vec![[0u32; 3]; iw];
+    let mut counts = vec![0u32; iw];
+    for by in 0..ih {
+        sums.iter_mut().for_each(|s| *s = [0; 3]);
+        counts.iter_mut().for_each(|c| *c = 0);
+        for y in by * scale..((by + 1) * scale).min(height) {
+            let row = &rgb[3 * y * width..3 * (y + 1) * width];
+            for x in 0..width {
+                let b = x / scale;
+                for k in 0..3 {
+                    sums[b][k] += row[3 * x + k] as u32;
+                }
+                counts[b] += 1;
+            }
+        }
+        for bx in 0..iw {
+            for k in 0..3 {
+                out[3 * (by * iw + bx) + k] = ((sums[bx][k] + counts[bx] / 2) / counts[bx]) as u8;
+            }
+        }
+    }
+    (out, iw, ih)
+}
+
+/// Planar normalised values of small RGB8 pixels, padded at the right and bottom (with the
+/// mean) to multiples of [`INPUT_MULTIPLE`]. Returns the values and the padded (width, height).
+pub fn normalise(small: &[u8], width: usize, height: usize) -> (Vec<f32>, usize, usize) {
+    let (pw, ph) = (width.next_multiple_of(INPUT_MULTIPLE), height.next_multiple_of(INPUT_MULTIPLE));
+    let mut out = vec![0f32; 3 * pw * ph];
+    for y in 0..height {
+        for x in 0..width {
+            for k in 0..3 {
+                let v = small[3 * (y * width + x) + k] as f32 / 255.0;
+                out[k * pw * ph + y * pw + x] = (v - INPUT_MEAN) / INPUT_STD;
+            }
+        }
+    }
+    (out, pw, ph)
+}
+
+/// The network's input of a frame: [`block_average`], then [`normalise`].
+pub fn network_input(rgb: &[u8], width: usize, height: usize, scale: usize) -> (Vec<f32>, usize, usize) {
+    let (small, iw, ih) = block_average(rgb, width, height, scale);
+    normalise(&small, iw, ih)
+}
+
+/// Training targets of full-resolution class labels (`width`×`height`, class per pixel):
+/// each class's fraction of every `cell`×`cell` block, ×255, class-major on the padded output
+/// grid `grid_w`×`grid_h` (cells beyond the frame are background).
+pub fn cell_fractions(
+    labels: &[u8],
+    width: usize,
+    height: usize,
+    classes: usize,
+    cell: usize,
+    grid_w: usize,
+    grid_h: usize,
+) -> Vec<u8> {
+    let n = grid_w * grid_h;
+    let mut counts = vec![0u32; classes * n];
+    let mut totals = vec![0u32; n];
+    for y in 0..height.min(grid_h * cell) {
+        for x in 0..width.min(grid_w * cell) {
+            let i = (y / cell) * grid_w + x / cell;
+            counts[labels[y * width + x] as usize * n + i] += 1;
+            totals[i] += 1;
+        }
+    }
+    let mut out = vec![0u8; classes * n];
+    for i in 0..n {
+        if totals[i] == 0 {
+            out[i] = 255;
+            continue;
+        }
+        for c in 0..classes {
+            out[c * n + i] = ((counts[c * n + i] * 255 + totals[i] / 2) / totals[i]) as u8;
+        }
+    }
+    out
+}

@@ -1,0 +1,314 @@
+//! The learned and ONNX segmenters: training, inference, model files, scenario keys, trials.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use grasp_testbed::experiment::seg_data::{FrameGenerator, Split};
+use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::segmentation::learned::train::{
+    TrainConfig, TrainSample, Trainer, constant_predictor_loss, mean_loss,
+};
+use grasp_testbed::segmentation::learned::{ClassMapModel, ClassMapSegmenter, LearnedModel, ModelError};
+use grasp_testbed::segmentation::onnx::OnnxModel;
+use grasp_testbed::segmentation::{FrameInput, Mask, Segmenter};
+use prost::Message;
+use rand::SeedableRng;
+use tract_onnx::pb;
+
+use super::common;
+
+fn all_paper_objects_scene(scenario: &Scenario) -> Arc<grasp_testbed::sim::mujoco::Scene> {
+    let objects = setup::build_objects(scenario).expect("paper objects");
+    Arc::new(common::scene_with(scenario, objects))
+}
+
+const EPOCHS: usize = 6;
+
+#[test]
+fn a_tiny_network_trains_beats_a_constant_predictor_and_resumes_exactly() {
+    let scenario = common::paper_scenario();
+    let scene = all_paper_objects_scene(&scenario);
+    let generator = FrameGenerator::new(&scenario, scene, 7);
+    let classes = generator.classes();
+    let n = classes.len() + 1;
+    let frames = |split, count: u64| generator.frames(split, 0..count, None, &|| {}).expect("frames render");
+    let to_samples = |f: &[grasp_testbed::experiment::seg_data::LabelledFrame]| -> Vec<TrainSample> {
+        f.iter().map(|f| TrainSample::from_frame(&f.rgb, &f.labels, f.width, f.height, 4, n)).collect()
+    };
+    let training = to_samples(&frames(Split::Training, 24));
+    let validation = to_samples(&frames(Split::Validation, 6));
+    assert!(
+        training
+            .iter()
+            .all(|s| s.target.len() == n * (s.width.next_multiple_of(8) / 2) * (s.height.next_multiple_of(8) / 2)),
+        "targets on the padded output grid"
+    );
+    let config = TrainConfig {
+        classes: classes.clone(),
+        base_channels: 4,
+        input_scale: 4,
+        frame_size: [1024, 736],
+        epochs: EPOCHS,
+        batch: 4,
+        learning_rate: 3e-3,
+        crop: 96,
+        seed: 3,
+    };
+    let mut straight = Trainer::new(config.clone()).unwrap();
+    for _ in 0..EPOCHS {
+        straight.train_epoch(&training, &validation, |_, _, _| {}).unwrap();
+    }
+    let after = mean_loss(straight.net(), &validation, n).unwrap();
+    // Training starts from the constant predictor (the head's prior), so this is what it
+    // learned from the images.
+    let constant = constant_predictor_loss(&training, &validation, n);
+    assert!(after < constant, "the network ({after}) beats the best constant predictor ({constant})");
+
+    // All but one epoch, a checkpoint, then the last from the checkpoint: the same network.
+    let dir = tempfile::tempdir().unwrap();
+    let mut first = Trainer::new(config.clone()).unwrap();
+    for _ in 0..EPOCHS - 1 {
+        first.train_epoch(&training, &validation, |_, _, _| {}).unwrap();
+    }
+    first.save(dir.path(), serde_json::json!({})).unwrap();
+    let mut resumed = Trainer::resume(dir.path(), &config).unwrap().expect("a checkpoint");
+    assert_eq!(resumed.history.len(), EPOCHS - 1);
+    resumed.train_epoch(&training, &validation, |_, _, _| {}).unwrap();
+    let resumed_loss = mean_loss(resumed.net(), &validation, n).unwrap();
+    assert!((resumed_loss - after).abs() < 1e-4 * after, "resumed {resumed_loss} against straight {after}");
+    // Other settings than the checkpoint's are refused, naming the file.
+    let other = TrainConfig { base_channels: 6, ..config };
+    let err = Trainer::resume(dir.path(), &other).unwrap_err().to_string();
+    assert!(err.contains("state.json") && err.contains("other settings"), "{err}");
+    // The saved model loads and gives maps of the frame's grid.
+    let model = LearnedModel::load(dir.path()).unwrap();
+    let f = &frames(Split::Validation, 1)[0];
+    let maps = model.class_maps(&f.rgb, f.width, f.height).unwrap();
+    assert_eq!((maps.width, maps.height, maps.classes, maps.scale), (128, 92, n, 8.0));
+}
+
+/// A 1024 × 736 frame of a magenta disc on grey, and its mask.
+fn magenta_disc_frame() -> (Vec<u8>, Mask) {
+    let (w, h) = (1024usize, 736usize);
+    let truth = Mask::from_fn(w, h, |x, y| (x as f64 - 500.3).hypot(y as f64 - 371.8) <= 83.4);
+    let rgb = truth.data.iter().flat_map(|&on| if on { [230u8, 20, 230] } else { [110, 112, 115] }).collect();
+    (rgb, truth)
+}
+
+/// A dimension: its size, or (0) a named free one.
+fn dim(v: i64, name: &str) -> pb::tensor_shape_proto::Dimension {
+    use pb::tensor_shape_proto::dimension::Value;
+    let value = if v > 0 { Value::DimValue(v) } else { Value::DimParam(name.into()) };
+    pb::tensor_shape_proto::Dimension { value: Some(value), ..Default::default() }
+}
+
+/// A float tensor value; `dims` empty leaves its shape undeclared, a 0 is a free dimension.
+fn tensor_value(name: &str, dims: &[i64]) -> pb::ValueInfoProto {
+    let names = ["N", "C", "H", "W"];
+    pb::ValueInfoProto {
+        name: name.into(),
+        r#type: Some(pb::TypeProto {
+            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                elem_type: 1,
+                shape: (!dims.is_empty())
+                    .then(|| pb::TensorShapeProto { dim: dims.iter().zip(names).map(|(&d, n)| dim(d, n)).collect() }),
+            })),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+fn ints(name: &str, v: &[i64]) -> pb::AttributeProto {
+    pb::AttributeProto { name: name.into(), r#type: 7, ints: v.to_vec(), ..Default::default() }
+}
+
+/// A two-class ONNX network: a 4×4 average pool, then a 1×1 convolution whose object score
+/// is 10·(R + B − 2G) − 12 (saturated magenta, which nothing in the testbed's scene is) against a background score of 0. `metadata` are its
+/// `metadata_props`; `input` its input's dims (0: free).
+fn magenta_detector(metadata: &[(&str, &str)], input: &[i64]) -> Vec<u8> {
+    let weights = pb::TensorProto {
+        name: "w".into(),
+        dims: vec![2, 3, 1, 1],
+        data_type: 1,
+        float_data: vec![0.0, 0.0, 0.0, 10.0, -20.0, 10.0],
+        ..Default::default()
+    };
+    let bias = pb::TensorProto {
+        name: "b".into(),
+        dims: vec![2],
+        data_type: 1,
+        float_data: vec![0.0, -12.0],
+        ..Default::default()
+    };
+    let pool = pb::NodeProto {
+        input: vec!["image".into()],
+        output: vec!["pooled".into()],
+        op_type: "AveragePool".into(),
+        attribute: vec![ints("kernel_shape", &[4, 4]), ints("strides", &[4, 4])],
+        ..Default::default()
+    };
+    let conv = pb::NodeProto {
+        input: vec!["pooled".into(), "w".into(), "b".into()],
+        output: vec!["scores".into()],
+        op_type: "Conv".into(),
+        attribute: vec![ints("kernel_shape", &[1, 1])],
+        ..Default::default()
+    };
+    let model = pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto { domain: String::new(), version: 13 }],
+        graph: Some(pb::GraphProto {
+            node: vec![pool, conv],
+            name: "red".into(),
+            initializer: vec![weights, bias],
+            input: vec![tensor_value("image", input)],
+            output: vec![tensor_value("scores", &[])],
+            ..Default::default()
+        }),
+        metadata_props: metadata
+            .iter()
+            .map(|(k, v)| pb::StringStringEntryProto { key: k.to_string(), value: v.to_string() })
+            .collect(),
+        ..Default::default()
+    };
+    model.encode_to_vec()
+}
+
+/// A one-box scenario in `dir` whose segmenter is the ONNX file `onnx`.
+fn box_scenario_with_onnx(dir: &Path, onnx: &Path) -> Scenario {
+    let path = dir.join("s.toml");
+    let text = format!(
+        "name = \"s\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"box\"]\n[perception]\nsegmenter = \"onnx\"\nsegmenter_model = \"{}\"\n",
+        onnx.display()
+    );
+    std::fs::write(&path, text).unwrap();
+    Scenario::load(&path).unwrap()
+}
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+#[test]
+fn an_onnx_network_built_here_segments_through_the_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rgb, truth) = magenta_disc_frame();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    for (file, meta, input) in [
+        ("fixed.onnx", vec![("grasp_testbed.classes", "disc")], vec![1i64, 3, 736, 1024]),
+        // Dynamic sides, a half-resolution input.
+        ("dynamic.onnx", vec![("grasp_testbed.classes", "disc"), ("grasp_testbed.input_scale", "2")], vec![1, 3, 0, 0]),
+    ] {
+        let path = write(dir.path(), file, &magenta_detector(&meta, &input));
+        let model = Arc::new(OnnxModel::load(&path).unwrap());
+        assert_eq!(model.classes(), ["disc".to_string()]);
+        let segmenter = ClassMapSegmenter::new(model.clone(), &["disc"], "onnx").unwrap();
+        let frame = FrameInput { camera: 0, width: 1024, height: 736, rgb: Some(&rgb), depth: None, ids: None };
+        let found = segmenter.segment(&frame, 1, &mut rng).unwrap().remove(0).expect("the disc is found");
+        let iou = found.mask.iou(&truth).unwrap();
+        let boundary = grasp_testbed::segmentation::postprocess::boundary_error_px(&found.mask, &truth).unwrap();
+        assert!(iou > 0.98 && boundary < 1.0, "{file}: IoU {iou}, boundary {boundary} px");
+        assert!(found.score > 0.8, "{file}: confidence {}", found.score);
+        // A frame with nothing magenta: not found, never a panic.
+        let grey = vec![110u8; rgb.len()];
+        let frame = FrameInput { rgb: Some(&grey), ..frame };
+        let err = segmenter.segment(&frame, 1, &mut rng).unwrap().remove(0).unwrap_err().to_string();
+        assert!(err.contains("no pixel of 'disc'"), "{err}");
+        // The wrong channel count.
+        let frame = FrameInput { rgb: Some(&grey[..grey.len() / 3 * 2]), ..frame };
+        assert!(segmenter.segment(&frame, 1, &mut rng).is_err());
+    }
+    // A frame of another size than a fixed-size model takes.
+    let path = dir.path().join("fixed.onnx");
+    let model = OnnxModel::load(&path).unwrap();
+    let big = vec![0u8; 3 * 1280 * 960];
+    let err = model.class_maps(&big, 1280, 960).unwrap_err().to_string();
+    assert!(err.contains("fixed.onnx") && err.contains("1024×736"), "{err}");
+}
+
+#[test]
+fn bad_segmentation_models_are_errors_that_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let expect = |r: Result<OnnxModel, ModelError>, file: &str, words: &str| {
+        let err = r.expect_err("a bad model").to_string();
+        assert!(err.contains(file) && err.contains(words), "{err}");
+    };
+    expect(OnnxModel::load(&dir.path().join("absent.onnx")), "absent.onnx", "cannot read");
+    expect(OnnxModel::load(&write(dir.path(), "junk.onnx", b"not a protobuf at all")), "junk.onnx", "ONNX");
+    let unnamed = write(dir.path(), "unnamed.onnx", &magenta_detector(&[], &[1, 3, 736, 1024]));
+    expect(OnnxModel::load(&unnamed), "unnamed.onnx", "grasp_testbed.classes");
+    let bad_output = write(
+        dir.path(),
+        "output.onnx",
+        &magenta_detector(&[("grasp_testbed.classes", "a"), ("grasp_testbed.output", "odds")], &[1, 3, 0, 0]),
+    );
+    expect(OnnxModel::load(&bad_output), "output.onnx", "logits, probabilities");
+
+    let learned = |p: &Path| LearnedModel::load(p).expect_err("a bad model").to_string();
+    let err = learned(&dir.path().join("nothing"));
+    assert!(err.contains("model.json") && err.contains("cannot read"), "{err}");
+    let folder = dir.path().join("m");
+    std::fs::create_dir_all(&folder).unwrap();
+    std::fs::write(folder.join("model.json"), "{\"format\": 1}").unwrap();
+    let err = learned(&folder);
+    assert!(err.contains("model.json") && err.contains("not a model card"), "{err}");
+    let card = serde_json::json!({"format": 1, "classes": ["box"], "base_channels": 4, "input_scale": 4, "frame_size": [1024, 736]});
+    std::fs::write(folder.join("model.json"), card.to_string()).unwrap();
+    let err = learned(&folder);
+    assert!(err.contains("weights.safetensors") && err.contains("cannot read"), "{err}");
+    std::fs::write(folder.join("weights.safetensors"), b"garbage").unwrap();
+    let err = learned(&folder);
+    assert!(err.contains("weights.safetensors") && err.contains("safetensors"), "{err}");
+
+    // A model for other objects than the scenario's.
+    let onnx =
+        write(dir.path(), "magenta.onnx", &magenta_detector(&[("grasp_testbed.classes", "disc")], &[1, 3, 0, 0]));
+    let scenario = box_scenario_with_onnx(dir.path(), &onnx);
+    let err = setup::load_segmentation_model(&scenario).err().expect("the model lacks the box").to_string();
+    assert!(err.contains("magenta.onnx") && err.contains("'box'") && err.contains("disc"), "{err}");
+}
+
+#[test]
+fn segmenter_keys_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let load = |perception: &str| {
+        let p = dir.path().join("s.toml");
+        std::fs::write(
+            &p,
+            format!("name = \"s\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"box\"]\n[perception]\n{perception}\n"),
+        )
+        .unwrap();
+        Scenario::load(&p).map(|_| ()).map_err(|e| e.to_string())
+    };
+    let err = load("segmenter = \"magic\"").unwrap_err();
+    assert!(err.contains("perception.segmenter") && err.contains("ground_truth, learned, onnx"), "{err}");
+    let err = load("segmenter = \"learned\"").unwrap_err();
+    assert!(err.contains("perception.segmenter_model") && err.contains("required"), "{err}");
+    let err = load("segmenter_model = \"m\"").unwrap_err();
+    assert!(err.contains("perception.segmenter_model") && err.contains("only read"), "{err}");
+    let err = load("segmenter = \"onnx\"\nsegmenter_model = \"m.onnx\"\nnoise = \"realistic\"").unwrap_err();
+    assert!(err.contains("perception.noise"), "{err}");
+    assert!(load("segmenter = \"learned\"\nsegmenter_model = \"m\"").is_ok(), "the model is read when a run starts");
+}
+
+#[test]
+fn a_frame_where_the_network_finds_nothing_fails_the_trial_as_perception_failed() {
+    let dir = tempfile::tempdir().unwrap();
+    // Nothing in the testbed's scene is saturated magenta, so this network finds no box.
+    let onnx = write(dir.path(), "magenta.onnx", &magenta_detector(&[("grasp_testbed.classes", "box")], &[1, 3, 0, 0]));
+    let scenario = box_scenario_with_onnx(dir.path(), &onnx);
+    let opts = grasp_testbed::experiment::run::RunOptions {
+        perception: Some(grasp_testbed::experiment::trial::PerceptionMode::Estimated),
+        ..Default::default()
+    };
+    let records = grasp_testbed::experiment::run::run(&scenario, &common::repo().join("models"), &opts).unwrap();
+    let r = &records[0];
+    assert!(!r.success);
+    assert_eq!(r.reason.as_deref(), Some("perception_failed"), "{r:?}");
+    assert!(r.detail.as_deref().unwrap_or("").contains("no pixel of 'box'"), "{:?}", r.detail);
+    assert_eq!(r.segmentation.len(), 2);
+    assert!(r.segmentation.iter().all(|c| c.segmenter == "onnx" && c.iou.is_none()));
+}
