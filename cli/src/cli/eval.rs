@@ -164,7 +164,8 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
         let segmenter: Box<dyn grasp_testbed::segmentation::Segmenter> = match &model {
             None => Box::new(grasp_testbed::segmentation::GroundTruthSegmenter { noise: noise.clone() }),
             Some(m) => {
-                Box::new(grasp_testbed::segmentation::learned::ClassMapSegmenter::new(m.clone(), &names, "learned")?)
+                let name = if args.segmenter == "onnx" { "onnx" } else { "learned" };
+                Box::new(grasp_testbed::segmentation::learned::ClassMapSegmenter::new(m.clone(), &names, name)?)
             }
         };
         let samples = evaluate::synthetic_samples(&scene, args.scenes, args.seed, segmenter.as_ref())?;
