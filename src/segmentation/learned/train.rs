@@ -319,6 +319,12 @@ struct Checkpoint {
 /// few per cent of a frame, and without the weight the network first learns to see none.
 const OBJECT_WEIGHT: f64 = 4.0;
 
+/// The loss weight of a cell whose background fraction is `background` (×255, as targets
+/// hold it): the same weight [`soft_cross_entropy`] gives it.
+fn cell_weight(background: u8) -> f64 {
+    1.0 + OBJECT_WEIGHT * (1.0 - background as f64 / 255.0)
+}
+
 /// The soft cross-entropy −Σ t·log softmax(z), each cell weighted by 1 + [`OBJECT_WEIGHT`] ×
 /// its object fraction, averaged over cells.
 fn soft_cross_entropy(logits: &Tensor, target: &Tensor) -> candle_core::Result<Tensor> {
@@ -452,7 +458,7 @@ pub fn weighted_prior(set: &[TrainSample], classes: usize) -> Vec<f64> {
     for s in set {
         let n = s.target.len() / classes;
         for i in 0..n {
-            let w = 1.0 + OBJECT_WEIGHT * (1.0 - s.target[i] as f64 / 255.0);
+            let w = cell_weight(s.target[i]);
             for (c, fc) in f.iter_mut().enumerate() {
                 *fc += w * s.target[c * n + i] as f64 / 255.0;
             }
@@ -471,7 +477,7 @@ pub fn constant_predictor_loss(reference: &[TrainSample], samples: &[TrainSample
         let n = s.target.len() / classes;
         cells += n;
         for i in 0..n {
-            let w = 1.0 + OBJECT_WEIGHT * (1.0 - s.target[i] as f64 / 255.0);
+            let w = cell_weight(s.target[i]);
             let sum: f64 = (0..classes).map(|c| s.target[c * n + i] as f64).sum::<f64>().max(1e-9);
             for (c, p) in prior.iter().enumerate() {
                 let t = s.target[c * n + i] as f64 / sum;
