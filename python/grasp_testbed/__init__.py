@@ -142,7 +142,7 @@ def run(
     resume: bool = False,
     overwrite: bool = False,
     orientation: str = "estimated",
-    fingers: str = "two",
+    fingers: str = "auto",
     models: Optional[PathLike] = None,
     cache: Union[None, bool, PathLike] = None,
 ) -> List[Record]:
@@ -168,7 +168,7 @@ def run(
         indices: run only these global trial indices (``object * trials + t``).
         overrides: extra ``--set`` overrides applied to the scenario.
         orientation: ``"estimated"`` or ``"fixed"`` hand orientation (the CLI's --orientation).
-        fingers: ``"two"``, ``"three"`` or ``"cylindrical"`` (the CLI's --fingers).
+        fingers: ``"auto"`` (the planner chooses), or only ``"two"``, ``"three"`` or ``"cylindrical"`` (the CLI's --fingers).
         models: robot and scene model folder (default: the CLI's).
         cache: template cache folder (None: the default, False: none).
 

@@ -350,7 +350,7 @@ def run(
     resume: bool = False,
     overwrite: bool = False,
     orientation: str = "estimated",
-    fingers: str = "two",
+    fingers: str = "auto",
     models: Optional[_PathLike] = None,
     cache: Union[None, bool, _PathLike] = None,
 ) -> List[_Record]:
@@ -364,7 +364,7 @@ def write_records(
     perception: Optional[str] = None,
     seed: Optional[int] = None,
     orientation: str = "estimated",
-    fingers: str = "two",
+    fingers: str = "auto",
 ) -> Dict[str, Any]:
     """Write a results folder from records gathered elsewhere; returns the summary."""
 

@@ -127,7 +127,7 @@ def run_trials(
     threads_per_task: int = 1,
     progress: Any = None,
     orientation: str = "estimated",
-    fingers: str = "two",
+    fingers: str = "auto",
     models: Optional[PathLike] = None,
     cache: Union[None, bool, PathLike] = None,
 ) -> List[Record]:
@@ -186,7 +186,7 @@ def run_sweep(
     threads_per_task: int = 1,
     progress: Any = None,
     orientation: str = "estimated",
-    fingers: str = "two",
+    fingers: str = "auto",
     models: Optional[PathLike] = None,
     cache: Union[None, bool, PathLike] = None,
 ) -> Dict[str, List[Record]]:

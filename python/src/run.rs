@@ -14,7 +14,7 @@ use grasp_testbed::experiment::run::{RunOptions, run_selected, summarize as rs_s
 use grasp_testbed::experiment::scenario::Scenario;
 use grasp_testbed::experiment::trial::{self, PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
-use grasp_testbed::grasp::hand::FingerSet;
+use grasp_testbed::grasp::hand::FingerChoice;
 use grasp_testbed::names::Named;
 
 use crate::convert::{json_loads, py_to_json};
@@ -75,7 +75,7 @@ fn options(
     cache_dir: Option<PathBuf>,
 ) -> PyResult<RunOptions> {
     let orientation: OrientationMode = named(orientation)?;
-    let fingers: FingerSet = named(fingers)?;
+    let fingers: FingerChoice = named(fingers)?;
     if threads == Some(0) {
         return Err(PyValueError::new_err("threads: at least 1 (None = all cores)"));
     }
@@ -124,7 +124,7 @@ enum Outcome {
 
 /// run(scenario, trials=None, perception=None, seed=None, out=None, threads=None,
 ///     progress=None, indices=None, resume=False, overwrite=False, orientation="estimated",
-///     fingers="two", models=None, cache=None) -> list[dict]
+///     fingers="auto", models=None, cache=None) -> list[dict]
 ///
 /// Runs a scenario's grasp trials (the CLI's `run`), GIL released, and returns one dict per
 /// trial, in trial order, equal to the lines of `trials.jsonl`.
@@ -142,7 +142,7 @@ enum Outcome {
 #[pyo3(signature = (
     scenario, trials = None, perception = None, seed = None, out = None, threads = None,
     progress = None, indices = None, resume = false, overwrite = false, orientation = "estimated",
-    fingers = "two", models = None, cache = None
+    fingers = "auto", models = None, cache = None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
@@ -255,7 +255,7 @@ pub fn run<'py>(
 }
 
 /// write_records(out, scenario, records, trials=None, perception=None, seed=None,
-///               orientation="estimated", fingers="two") -> dict
+///               orientation="estimated", fingers="auto") -> dict
 ///
 /// Writes a complete results folder (run.json, trials.jsonl sorted by trial, summary.json)
 /// from records gathered elsewhere (e.g. Ray tasks), for the run these options describe (the
@@ -263,7 +263,7 @@ pub fn run<'py>(
 #[pyfunction]
 #[pyo3(signature = (
     out, scenario, records, trials = None, perception = None, seed = None,
-    orientation = "estimated", fingers = "two"
+    orientation = "estimated", fingers = "auto"
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn write_records<'py>(

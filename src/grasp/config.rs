@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::hand::FingerSet;
+use super::hand::FingerChoice;
 
 /// How the hand's orientation is chosen.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -48,8 +48,9 @@ pub struct GraspConfig {
     pub planner: PlannerKind,
     /// How the hand's orientation is chosen.
     pub orientation: OrientationMode,
-    /// Grasping fingers; annotations made for the other set are used only if none fits.
-    pub fingers: FingerSet,
+    /// Fingers a grasp may close. Synthesis keeps only candidates of the chosen set; annotations
+    /// made for another set are used only if none fits (`auto`: the two-finger pinch's).
+    pub fingers: FingerChoice,
     /// The grip counts once every grasping finger has been within this fraction of its force
     /// target for [`Self::grasp_confirm_s`].
     pub grip_tolerance: f64,
@@ -120,7 +121,7 @@ impl Default for GraspConfig {
         GraspConfig {
             planner: PlannerKind::Synthesis,
             orientation: OrientationMode::Estimated,
-            fingers: FingerSet::Two,
+            fingers: FingerChoice::Auto,
             grip_tolerance: 0.1,
             grasp_confirm_s: 0.1,
             finger_gain_rad_s_per_n: 0.12,

@@ -89,6 +89,56 @@ impl FingerSet {
     }
 }
 
+/// Which fingers a grasp may close: the planner's choice, or one finger set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FingerChoice {
+    /// The planner chooses: synthesis takes the mode its ranking prefers per object; hand-written
+    /// annotations take their two-finger pinch where they have one (the paper's grasp).
+    #[default]
+    Auto,
+    /// Only [`FingerSet::Two`].
+    Two,
+    /// Only [`FingerSet::Three`].
+    Three,
+    /// Only [`FingerSet::Cylindrical`].
+    Cylindrical,
+}
+
+crate::names::named_enum!(FingerChoice, "finger choice", {
+    FingerChoice::Auto => "auto",
+    FingerChoice::Two => "two",
+    FingerChoice::Three => "three",
+    FingerChoice::Cylindrical => "cylindrical",
+});
+
+impl FingerChoice {
+    /// The one finger set allowed, or `None` when the planner chooses.
+    pub fn only(self) -> Option<FingerSet> {
+        match self {
+            FingerChoice::Auto => None,
+            FingerChoice::Two => Some(FingerSet::Two),
+            FingerChoice::Three => Some(FingerSet::Three),
+            FingerChoice::Cylindrical => Some(FingerSet::Cylindrical),
+        }
+    }
+
+    /// Whether a grasp closing `fingers` is allowed.
+    pub fn allows(self, fingers: FingerSet) -> bool {
+        self.only().is_none_or(|f| f == fingers)
+    }
+}
+
+impl From<FingerSet> for FingerChoice {
+    fn from(f: FingerSet) -> Self {
+        match f {
+            FingerSet::Two => FingerChoice::Two,
+            FingerSet::Three => FingerChoice::Three,
+            FingerSet::Cylindrical => FingerChoice::Cylindrical,
+        }
+    }
+}
+
 /// An open hand posture before closing.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Preshape {

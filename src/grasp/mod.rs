@@ -54,7 +54,7 @@ pub mod trial;
 pub use annotation::{ApproachPath, GraspAnnotation, annotations_for};
 pub use cartesian::{LineLimits, cartesian_line, cartesian_line_with};
 pub use config::{GraspConfig, OrientationMode, PlannerKind};
-pub use hand::{FingerSet, Preshape};
+pub use hand::{FingerChoice, FingerSet, Preshape};
 pub use ik::{IkConfig, IkError, IkSolution, IkSolver, IkTarget};
 pub use planner::{GraspPlan, MotionPlanner, PlanError};
 pub use protocol::{Protocol, Stage};

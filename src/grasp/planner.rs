@@ -466,15 +466,17 @@ pub fn rank_candidates(
     home_palm: UnitQuaternion<f64>,
 ) -> Vec<Candidate> {
     let symmetries = model.symmetries.transforms(config.symmetry_steps.clamp(1, 720));
-    // Annotations for the requested finger set; if there are none, the others.
+    // Annotations for the requested finger set (the paper's pinch unless one is asked for); if
+    // there are none, the others.
+    let wanted = config.fingers.only().unwrap_or(FingerSet::Two);
     let matching: Vec<usize> =
-        (0..annotations.len()).filter(|&i| annotations[i].fingers.is_none_or(|f| f == config.fingers)).collect();
+        (0..annotations.len()).filter(|&i| annotations[i].fingers.is_none_or(|f| f == wanted)).collect();
     let usable = if matching.is_empty() { (0..annotations.len()).collect() } else { matching };
     let down = -Vector3::z();
     let mut out = Vec::new();
     for &a in &usable {
         let ann = &annotations[a];
-        let fingers = ann.fingers.unwrap_or(config.fingers);
+        let fingers = ann.fingers.unwrap_or(wanted);
         let Some(model_from_grasp) = ann.model_from_grasp() else { continue };
         let syms: Vec<usize> = if ann.use_symmetry { (0..symmetries.len()).collect() } else { vec![0] };
         let mut per_annotation = Vec::new();

@@ -365,6 +365,10 @@ impl SynthesizedGrasps {
             }
         }
         counts.push("generated", raw.len());
+        if config.fingers.only().is_some() {
+            raw.retain(|r| config.fingers.allows(r.mode.fingers()));
+            counts.push("fingers", raw.len());
+        }
         raw.retain(|r| r.contacts.iter().all(|(p, _)| height_above_table(p) + request.table_top_z >= min_z));
         counts.push("above_table", raw.len());
         // The palm stays above the object: the contacts no deeper below the highest point
@@ -512,12 +516,17 @@ struct Raw {
 }
 
 /// At most `n` of `raw`, spread evenly over the list (samples are spread over the surface, so
-/// this keeps coverage); every mode keeps its share (a quarter each for the three-finger ones).
+/// this keeps coverage); every mode keeps its share (a quarter each for the three-finger ones
+/// beside pinches; without pinches, as with `--fingers three`, they share the whole budget).
 fn spread_subset(raw: Vec<Raw>, n: usize) -> Vec<Raw> {
     let (pinch, rest): (Vec<Raw>, Vec<Raw>) = raw.into_iter().partition(|r| r.mode == GraspMode::Pinch);
     let (tripod, cylindrical): (Vec<Raw>, Vec<Raw>) = rest.into_iter().partition(|r| r.mode == GraspMode::Tripod);
-    let tripod_share = tripod.len().min(n / 4);
-    let cylindrical_share = cylindrical.len().min(n / 4);
+    let (tripod_share, cylindrical_share) = if pinch.is_empty() {
+        let t = tripod.len().min(if cylindrical.is_empty() { n } else { n / 2 });
+        (t, cylindrical.len().min(n - t))
+    } else {
+        (tripod.len().min(n / 4), cylindrical.len().min(n / 4))
+    };
     let take = |v: Vec<Raw>, k: usize| -> Vec<Raw> {
         if v.len() <= k || k == 0 {
             return if k == 0 { vec![] } else { v };
@@ -581,7 +590,7 @@ impl GraspPlanner for SynthesizedGrasps {
         let (grasps, counts) = self.synthesize(request);
         let mut ranked = RankedGrasps { filters: counts, ..RankedGrasps::default() };
         for g in grasps {
-            let config = GraspConfig { fingers: g.mode.fingers(), ..request.config.clone() };
+            let config = GraspConfig { fingers: g.mode.fingers().into(), ..request.config.clone() };
             let index = ranked.annotations.len();
             let mut candidates = rank_candidates(
                 request.model,

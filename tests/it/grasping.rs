@@ -7,8 +7,8 @@ use grasp_testbed::experiment::placement::table_pose;
 use grasp_testbed::geometry::Pose;
 use grasp_testbed::grasp::strategy::FixedGrasps;
 use grasp_testbed::grasp::{
-    FailureReason, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode, PlannerKind,
-    annotations_for, execute_grasp,
+    FailureReason, FingerChoice, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode,
+    PlannerKind, annotations_for, execute_grasp,
 };
 use grasp_testbed::models::ObjectModel;
 use grasp_testbed::models::procedural::lathe;
@@ -188,7 +188,7 @@ fn fixed_orientation_keeps_the_hand_parallel_to_the_table() {
 
 #[test]
 fn three_fingers_grasp_the_bottle() {
-    let config = GraspConfig { fingers: FingerSet::Three, ..GraspConfig::default() };
+    let config = GraspConfig { fingers: FingerChoice::Three, ..GraspConfig::default() };
     let o = trial("bottle", 5, 0, &config, None);
     println!("bottle, three fingers: {}", summary(&o));
     assert!(o.success, "{}", summary(&o));

@@ -6,8 +6,8 @@ use std::sync::Arc;
 use grasp_testbed::geometry::Pose;
 use grasp_testbed::grasp::strategy::FixedGrasps;
 use grasp_testbed::grasp::{
-    FailureReason, GraspAnnotation, GraspConfig, GraspExecutor, GraspMode, GraspPlanner, GraspRequest, MotionPlanner,
-    PlannerKind, SynthesizedGrasps, annotations_for,
+    FailureReason, FingerChoice, GraspAnnotation, GraspConfig, GraspExecutor, GraspMode, GraspPlanner, GraspRequest,
+    MotionPlanner, PlannerKind, SynthesizedGrasps, annotations_for,
 };
 use grasp_testbed::models::ObjectModel;
 use grasp_testbed::models::PaperObject;
@@ -88,6 +88,40 @@ fn a_thirteen_gram_cup_is_grasped() {
     let o = synthesized_trial(&scene, 4);
     println!("13 g cup: {} target {:?}", summary(&o), o.grip_initial_target_n);
     assert!(o.success, "{}", summary(&o));
+}
+
+#[test]
+fn a_finger_choice_keeps_only_that_modes_candidates() {
+    // `--fingers` restricts synthesis: every candidate of a chosen set is of its mode, and the
+    // filter counts say how many the choice left; `auto` plans every mode. (A round bottle has
+    // no cylindrical grasp: the fingers' far-side normals leave the cone; the box has one.)
+    let plan = |object: &str, fingers: FingerChoice| {
+        let scene = paper_scene(object);
+        let (sim, truth) = placed_in(&scene, 7, 0);
+        let config = GraspConfig { fingers, ..synthesis() };
+        let request = GraspRequest {
+            model: &scene.spec.objects[0].0,
+            world_from_model: &truth,
+            table_top_z: sim.table_top_z(),
+            home_palm: MotionPlanner::new(&sim).home_palm(),
+            config: &config,
+        };
+        SynthesizedGrasps::default().plan(&request)
+    };
+    let auto = plan("bottle", FingerChoice::Auto);
+    let modes: std::collections::BTreeSet<&str> = auto.synthesized.iter().map(|g| g.mode.name()).collect();
+    assert!(modes.len() >= 2, "auto plans several modes: {modes:?}");
+    assert!(!auto.filters.stages.iter().any(|(k, _)| k == "fingers"), "{:?}", auto.filters);
+    for (object, mode) in [("bottle", GraspMode::Pinch), ("bottle", GraspMode::Tripod), ("box", GraspMode::Cylindrical)]
+    {
+        let ranked = plan(object, mode.fingers().into());
+        assert!(!ranked.synthesized.is_empty(), "{object}, {mode:?}: {:?}", ranked.filters);
+        assert!(ranked.synthesized.iter().all(|g| g.mode == mode), "{object}, {mode:?}");
+        assert!(ranked.candidates.iter().all(|c| c.fingers == mode.fingers()), "{object}, {mode:?}");
+        let stages = &ranked.filters.stages;
+        assert_eq!(stages[1].0, "fingers", "{stages:?}");
+        assert!(stages[1].1 > 0 && stages[1].1 < stages[0].1, "{stages:?}");
+    }
 }
 
 #[test]

@@ -18,7 +18,7 @@ use grasp_testbed::experiment::scenario::{Engine, Override};
 use grasp_testbed::experiment::sweep::{self, SweepIndex};
 use grasp_testbed::experiment::trial::{PerceptionMode, TrialRecord};
 use grasp_testbed::grasp::config::{GraspConfig, OrientationMode};
-use grasp_testbed::grasp::hand::FingerSet;
+use grasp_testbed::grasp::hand::FingerChoice;
 use grasp_testbed::names::Named;
 
 /// Run a scenario's grasp trials and print success per object beside the paper's and DOPE's.
@@ -52,9 +52,10 @@ pub struct RunArgs {
     /// Hand orientation: from the estimated pose, or fixed (the paper's).
     #[arg(long, default_value = "estimated", value_parser = super::named::<OrientationMode>())]
     pub orientation: OrientationMode,
-    /// Fingers that close.
-    #[arg(long, default_value = "two", value_parser = super::named::<FingerSet>())]
-    pub fingers: FingerSet,
+    /// Fingers that may close: auto (the planner chooses: synthesis its best mode, annotations
+    /// their pinch), or only two, three or cylindrical.
+    #[arg(long, default_value = "auto", value_parser = super::named::<FingerChoice>())]
+    pub fingers: FingerChoice,
     /// Output folder.
     #[arg(long, default_value = "out/run", conflicts_with = "resume")]
     pub out: PathBuf,
