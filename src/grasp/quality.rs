@@ -9,6 +9,14 @@
 //! metric of Ferrari & Canny, "Planning optimal grasps", ICRA 1992, as GraspIt computes it).
 //! A grasp without force closure has ε = 0.
 //!
+//! The same hull gives the *force radius*: the largest force through the centre of mass, in
+//! its worst direction, that the grasp resists per newton of total normal force (the section
+//! of the wrench space at zero moment, a task wrench space of pure forces as in Borst, Fischer
+//! & Hirzinger, "Grasp planning: how to choose a suitable task wrench space", ICRA 2004). A
+//! weight or a push acts there; a pinch far from the centre of mass resists it only through
+//! moments its pads barely give, which ε, the worst wrench of every kind, does not single out.
+//! It does not depend on the torque scale.
+//!
 //! The hull is an incremental (beneath-beyond) hull in six dimensions: twenty to forty
 //! points, so brute force over the facets is quick. The points are joggled by a few parts in
 //! 10⁸ first, as qhull's `QJ` does, so every facet is a simplex; ε moves by as much.
@@ -88,12 +96,46 @@ pub fn epsilon(contacts: &[Contact], centre: &Point3<f64>, torque_scale_m: f64, 
 /// The radius of the largest ball about the origin inside the convex hull of `points`; 0 when
 /// the origin is not inside or the hull is flat (thinner than a few joggles).
 pub fn ball_radius(points: &[Wrench]) -> f64 {
+    wrench_space_radii(points).epsilon
+}
+
+/// ε and the force radius of a grasp (see the module docs), per newton of total normal force.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WrenchSpaceRadii {
+    /// The largest ball about the origin inside the hull: the Ferrari–Canny ε.
+    pub epsilon: f64,
+    /// The largest pure force through the centre of mass resisted in every direction.
+    pub force_radius: f64,
+}
+
+/// ε and the force radius of `contacts` about `centre` (moments scaled by `torque_scale_m`,
+/// which only ε depends on); both 0 without force closure.
+pub fn wrench_space_quality(
+    contacts: &[Contact],
+    centre: &Point3<f64>,
+    torque_scale_m: f64,
+    model: &ContactModel,
+) -> WrenchSpaceRadii {
+    wrench_space_radii(&primitive_wrenches(contacts, centre, torque_scale_m, model))
+}
+
+/// Both radii of the hull of `points`. Along a pure force u (|u| = 1) a facet (n, b) is met at
+/// b / (n_F · u), n_F the normal's force part, so the least over all u is the least b / |n_F|.
+pub fn wrench_space_radii(points: &[Wrench]) -> WrenchSpaceRadii {
     let scale = points.iter().map(|p| p.amax()).fold(0.0, f64::max);
-    let radius = match hull_facets(points) {
-        Some(facets) => facets.iter().map(|f| f.offset).fold(f64::INFINITY, f64::min).max(0.0),
-        None => 0.0,
-    };
-    if radius < 30.0 * JOGGLE * scale { 0.0 } else { radius }
+    let Some(facets) = hull_facets(points) else { return WrenchSpaceRadii::default() };
+    let epsilon = facets.iter().map(|f| f.offset).fold(f64::INFINITY, f64::min).max(0.0);
+    if epsilon < 30.0 * JOGGLE * scale {
+        return WrenchSpaceRadii::default();
+    }
+    let force_radius = facets
+        .iter()
+        .filter_map(|f| {
+            let force_part = f.normal.fixed_rows::<3>(0).norm();
+            (force_part > 1e-12).then(|| f.offset / force_part)
+        })
+        .fold(f64::INFINITY, f64::min);
+    WrenchSpaceRadii { epsilon, force_radius }
 }
 
 /// A facet of a hull: the points x with `normal · x = offset`, the hull on the side below.
@@ -356,6 +398,44 @@ mod tests {
         // forces against the same torsion, so the edge pinch is not worse here.
         let faces = pinch_epsilon(0.8, 8, 0.0024, half[0], rho);
         assert!(expected >= faces - 1e-12);
+    }
+
+    #[test]
+    fn the_force_radius_of_a_centred_pinch_matches_the_hand_computed_value() {
+        // Through the centre, the moments cancel only if both pads give the same tangential
+        // force t, so |t| ≤ μ'·min(w₁, w₂) with normal forces w₁ + w₂ = 1 and μ' = μ·cos(π/m)
+        // the cone's inscribed friction (between two of its m edges). A force λ at angle θ to
+        // the closing line needs w₂ − w₁ = λ·cos θ and 2t = λ·sin θ, so
+        // λ = μ' / (sin θ + μ'·|cos θ|), least at tan θ = 1/μ': λ = μ' / √(1 + μ'²).
+        let contacts = [contact([0.03, 0.0, 0.0], [-1.0, 0.0, 0.0]), contact([-0.03, 0.0, 0.0], [1.0, 0.0, 0.0])];
+        for (mu, rho) in [(0.8, 0.06), (0.5, 0.06), (0.3, 0.2)] {
+            let model = ContactModel { friction: mu, cone_edges: 8, torsion_m: 0.0024 };
+            let r = wrench_space_quality(&contacts, &Point3::origin(), rho, &model);
+            let inscribed = mu * (std::f64::consts::PI / 8.0).cos();
+            let expected = inscribed / (1.0 + inscribed * inscribed).sqrt();
+            assert!((r.force_radius - expected).abs() < 1e-5, "μ {mu}: {} vs {expected}", r.force_radius);
+            assert!(r.force_radius >= r.epsilon - 1e-12, "a section of the hull holds its ball");
+        }
+        let model = ContactModel { friction: 0.8, cone_edges: 8, torsion_m: 0.0024 };
+        let a = wrench_space_quality(&contacts, &Point3::origin(), 0.06, &model).force_radius;
+        let b = wrench_space_quality(&contacts, &Point3::origin(), 0.3, &model).force_radius;
+        assert!((a - b).abs() < 1e-6, "no torque scale in it: {a} vs {b}");
+    }
+
+    #[test]
+    fn a_pinch_far_from_the_centre_of_mass_resists_little_force_there() {
+        // A spoon-like handle pinch: 6 mm across, 50 mm along the handle from the centre of
+        // mass. A sideways force through the centre turns it about the vertical, against a
+        // couple only 6 mm wide: the force radius falls far below the centred pinch's, by
+        // about the ratio of the couple's width to the lever.
+        let model = ContactModel { friction: 0.8, cone_edges: 8, torsion_m: 0.0024 };
+        let at = |y: f64| {
+            let c = [contact([0.003, y, 0.0], [-1.0, 0.0, 0.0]), contact([-0.003, y, 0.0], [1.0, 0.0, 0.0])];
+            wrench_space_quality(&c, &Point3::origin(), 0.1, &model).force_radius
+        };
+        let (centred, off) = (at(0.0), at(0.05));
+        assert!(off < 0.2 * centred, "centred {centred}, 50 mm off {off}");
+        assert!(at(0.02) > off && at(0.02) < centred, "it falls with the lever");
     }
 
     #[test]

@@ -33,7 +33,7 @@ use super::config::GraspConfig;
 use super::grip::{grip_need_n, largest_target_n};
 use super::hand::FingerSet;
 use super::planner::rank_candidates;
-use super::quality::{Contact, ContactModel, epsilon, perpendicular};
+use super::quality::{Contact, ContactModel, perpendicular, wrench_space_quality};
 use super::strategy::{GraspPlanner, GraspRequest, RankedGrasps};
 use crate::geometry::mesh::{from_parry, to_parry};
 use crate::models::ObjectModel;
@@ -107,6 +107,11 @@ pub struct SynthesizedGrasp {
 pub struct GraspQuality {
     /// Ferrari–Canny ε (L1, moments over the object's radius).
     pub epsilon: f64,
+    /// The largest force through the centre of mass resisted in every direction, per newton
+    /// of total normal force ([`super::quality::WrenchSpaceRadii::force_radius`]); recorded,
+    /// not ranked on (see README: it did not tell the paper spoon's robust grasps apart).
+    #[serde(default)]
+    pub force_radius: f64,
     /// Least distance of a contact to an edge of the surface, metres (capped at a pad's half width).
     pub edge_margin_m: f64,
     /// The fraction of the weight's grip need the fingers can give (1: within their force).
@@ -404,7 +409,8 @@ impl SynthesizedGrasps {
             .filter_map(|mut r| {
                 let contacts: Vec<Contact> =
                     r.contacts.iter().map(|(p, n)| Contact { point: *p, normal: Unit::new_normalize(*n) }).collect();
-                let eps = epsilon(&contacts, &centre, radius, &contact_model);
+                let radii = wrench_space_quality(&contacts, &centre, radius, &contact_model);
+                let eps = radii.epsilon;
                 if eps <= 0.0 {
                     return None;
                 }
@@ -417,7 +423,14 @@ impl SynthesizedGrasps {
                 let need = grip_need_n(config, model.mass, units, lever);
                 r.weight_lever_m = lever;
                 let load_fraction = (largest_target_n(config, r.mode.fingers()) / need.max(1e-9)).min(1.0);
-                Some((r, GraspQuality { epsilon: eps, edge_margin_m: 0.0, load_fraction, score: eps * load_fraction }))
+                let quality = GraspQuality {
+                    epsilon: eps,
+                    force_radius: radii.force_radius,
+                    edge_margin_m: 0.0,
+                    load_fraction,
+                    score: eps * load_fraction,
+                };
+                Some((r, quality))
             })
             .collect();
         counts.push("force_closure", scored.len());
