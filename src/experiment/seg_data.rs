@@ -51,6 +51,26 @@ impl LabelledFrame {
     }
 }
 
+/// A frame the simulation could not settle, left out.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkippedFrame {
+    /// Its split.
+    pub split: Split,
+    /// Its index in the split.
+    pub index: u64,
+    /// What the simulation said.
+    pub error: String,
+}
+
+/// The frames rendered, in index order, and those skipped.
+#[derive(Clone, Debug, Default)]
+pub struct RenderedFrames {
+    /// The frames.
+    pub frames: Vec<LabelledFrame>,
+    /// The frames left out, in index order.
+    pub skipped: Vec<SkippedFrame>,
+}
+
 /// Which frames of a generator: training and validation draw from separate streams, so a
 /// validation frame is never a training frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -93,30 +113,38 @@ impl<'a> FrameGenerator<'a> {
         self.scene.objects().map(|o| o.name.clone()).collect()
     }
 
-    /// Frames `indices` of `split`, in parallel; `on_frame` is called after each. Stops early
-    /// (returning what was rendered) when `stop` is set.
+    /// Frames `indices` of `split`, in parallel; `on_frame` is called after each. A frame whose
+    /// objects the simulation cannot settle is skipped and listed, never the end of the
+    /// others. Stops early (returning what was rendered) when `stop` is set.
     pub fn frames(
         &self,
         split: Split,
         indices: std::ops::Range<u64>,
         stop: Option<&AtomicBool>,
         on_frame: &(dyn Fn() + Sync),
-    ) -> Result<Vec<LabelledFrame>, SimError> {
-        let frames: Vec<Option<LabelledFrame>> = indices
+    ) -> RenderedFrames {
+        let results: Vec<Option<Result<LabelledFrame, SkippedFrame>>> = indices
             .into_par_iter()
             .map_init(
                 || Sim::new(self.scene.clone()),
-                |sim, i| {
+                |sim, index| {
                     if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-                        return Ok(None);
+                        return None;
                     }
-                    let f = self.frame(sim, split, i)?;
+                    let f = self.frame(sim, split, index);
                     on_frame();
-                    Ok(Some(f))
+                    Some(f.map_err(|e| SkippedFrame { split, index, error: e.to_string() }))
                 },
             )
-            .collect::<Result<_, SimError>>()?;
-        Ok(frames.into_iter().flatten().collect())
+            .collect();
+        let mut out = RenderedFrames::default();
+        for r in results.into_iter().flatten() {
+            match r {
+                Ok(f) => out.frames.push(f),
+                Err(s) => out.skipped.push(s),
+            }
+        }
+        out
     }
 
     /// Frame `index` of `split`.

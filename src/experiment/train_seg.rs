@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::Scenario;
-use super::seg_data::{FrameGenerator, LabelledFrame, Split};
+use super::seg_data::{FrameGenerator, LabelledFrame, SkippedFrame, Split};
 use crate::segmentation::learned::train::{EpochStats, TrainConfig, TrainSample, Trainer};
 use crate::segmentation::learned::{ClassMapModel, LearnedModel, ModelError};
 use crate::segmentation::postprocess::{RefineParams, boundary_error_px, class_mask};
@@ -89,9 +89,22 @@ pub const MIN_VISIBLE_PX: usize = 100;
 /// Errors of training.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainSegError {
-    /// A frame could not be simulated.
-    #[error("rendering a training frame: {0}")]
-    Sim(#[from] crate::sim::physics::SimError),
+    /// Too many frames could not be simulated to train on the rest.
+    #[error(
+        "{skipped} of {requested} {split:?} frames could not be simulated (at most half may be skipped); the first, frame {first_index}: {first_error}"
+    )]
+    Frames {
+        /// Which split.
+        split: Split,
+        /// Frames skipped.
+        skipped: usize,
+        /// Frames asked for.
+        requested: usize,
+        /// The first skipped frame's index.
+        first_index: u64,
+        /// What the simulation said there.
+        first_error: String,
+    },
     /// The model or checkpoint could not be read or written.
     #[error(transparent)]
     Model(#[from] ModelError),
@@ -114,6 +127,8 @@ pub struct TrainSegSummary {
     pub render_s: f64,
     /// Seconds spent training in this call.
     pub train_s: f64,
+    /// Frames left out because the simulation could not settle them (at most half a split).
+    pub skipped_frames: Vec<SkippedFrame>,
     /// True when `stop` ended it early (the last finished epoch is saved).
     pub interrupted: bool,
 }
@@ -159,7 +174,12 @@ pub fn train_segmenter(
         }
     };
     let t = std::time::Instant::now();
-    let render = |split, range| generator.frames(split, range, stop, &|| progress.frame_rendered(split));
+    let mut skipped: Vec<SkippedFrame> = Vec::new();
+    let mut render = |split, range| {
+        let r = generator.frames(split, range, stop, &|| progress.frame_rendered(split));
+        skipped.extend(r.skipped);
+        r.frames
+    };
     let n_classes = classes.len() + 1;
     let to_samples = |frames: &[LabelledFrame]| -> Vec<TrainSample> {
         frames
@@ -167,14 +187,16 @@ pub fn train_segmenter(
             .map(|f| TrainSample::from_frame(&f.rgb, &f.labels, f.width, f.height, options.input_scale, n_classes))
             .collect()
     };
-    let validation_frames = render(Split::Validation, 0..options.validation_images as u64)?;
+    let validation_frames = render(Split::Validation, 0..options.validation_images as u64);
     let validation = to_samples(&validation_frames);
     // Training frames become samples a chunk at a time: full frames are 25 times larger.
     let mut training = Vec::with_capacity(options.images);
     for start in (0..options.images as u64).step_by(FRAME_CHUNK) {
         let end = (start + FRAME_CHUNK as u64).min(options.images as u64);
-        training.extend(to_samples(&render(Split::Training, start..end)?));
+        training.extend(to_samples(&render(Split::Training, start..end)));
     }
+    check_skipped(&skipped, Split::Validation, options.validation_images)?;
+    check_skipped(&skipped, Split::Training, options.images)?;
     let render_s = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
     let stopped = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
@@ -183,6 +205,7 @@ pub fn train_segmenter(
             "scenario": scenario.path.display().to_string(),
             "images": options.images,
             "validation_images": options.validation_images,
+            "skipped_frames": skipped.len(),
             "seed": options.seed,
             "epochs": trainer.history.len(),
             "parameters": trainer.net().parameter_count(),
@@ -201,7 +224,30 @@ pub fn train_segmenter(
     trainer.save(out, notes(&trainer, None))?;
     let scores = evaluate_segmentation(&LearnedModel::load(out)?, &classes, &validation_frames);
     trainer.save(out, notes(&trainer, Some(&scores)))?;
-    Ok(TrainSegSummary { epochs: trainer.history.len(), validation: scores, render_s, train_s, interrupted: stopped() })
+    Ok(TrainSegSummary {
+        epochs: trainer.history.len(),
+        validation: scores,
+        render_s,
+        train_s,
+        skipped_frames: skipped,
+        interrupted: stopped(),
+    })
+}
+
+/// Skipped frames are tolerated up to half of a split: beyond that the scene itself is wrong
+/// (an object that never comes to rest), and training on the rest would hide it.
+pub fn check_skipped(skipped: &[SkippedFrame], split: Split, requested: usize) -> Result<(), TrainSegError> {
+    let of_split: Vec<&SkippedFrame> = skipped.iter().filter(|s| s.split == split).collect();
+    match of_split.first() {
+        Some(first) if 2 * of_split.len() > requested => Err(TrainSegError::Frames {
+            split,
+            skipped: of_split.len(),
+            requested,
+            first_index: first.index,
+            first_error: first.error.clone(),
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// IoU and boundary error per object of `model` on `frames` (labels: class `i + 1` is
@@ -250,4 +296,25 @@ pub fn evaluate_segmentation(
             mean_boundary_px: if boundary_n > 0 { boundary / boundary_n as f64 } else { f64::NAN },
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn skipped(split: Split, indices: &[u64]) -> Vec<SkippedFrame> {
+        indices.iter().map(|&index| SkippedFrame { split, index, error: "unstable".into() }).collect()
+    }
+
+    #[test]
+    fn up_to_half_a_split_may_be_skipped_and_more_is_an_error_naming_the_first() {
+        let mut frames = skipped(Split::Training, &[3, 8]);
+        frames.extend(skipped(Split::Validation, &[1, 2, 5]));
+        assert!(check_skipped(&frames, Split::Training, 4).is_ok(), "2 of 4");
+        assert!(check_skipped(&frames, Split::Validation, 6).is_ok(), "3 of 6");
+        assert!(check_skipped(&[], Split::Training, 1).is_ok());
+        let e = check_skipped(&frames, Split::Validation, 5).unwrap_err().to_string();
+        assert!(e.contains("3 of 5 Validation frames") && e.contains("frame 1: unstable"), "{e}");
+        assert!(check_skipped(&frames, Split::Training, 3).is_err(), "2 of 3");
+    }
 }

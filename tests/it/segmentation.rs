@@ -31,7 +31,7 @@ fn a_tiny_network_trains_beats_a_constant_predictor_and_resumes_exactly() {
     let generator = FrameGenerator::new(&scenario, scene, 7);
     let classes = generator.classes();
     let n = classes.len() + 1;
-    let frames = |split, count: u64| generator.frames(split, 0..count, None, &|| {}).expect("frames render");
+    let frames = |split, count: u64| generator.frames(split, 0..count, None, &|| {}).frames;
     let to_samples = |f: &[grasp_testbed::experiment::seg_data::LabelledFrame]| -> Vec<TrainSample> {
         f.iter().map(|f| TrainSample::from_frame(&f.rgb, &f.labels, f.width, f.height, 4, n)).collect()
     };

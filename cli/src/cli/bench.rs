@@ -95,7 +95,8 @@ fn bench_segment(scenario: &Scenario, models: &Path, model: Option<&Path>) -> an
     let net = LearnedModel::load(&path)?;
     let scene = Arc::new(setup::build_scene(scenario, setup::build_objects(scenario)?, models)?);
     let generator = FrameGenerator::new(scenario, scene, 99);
-    let frames = generator.frames(Split::Validation, 0..12, None, &|| {})?;
+    let frames = generator.frames(Split::Validation, 0..12, None, &|| {}).frames;
+    anyhow::ensure!(!frames.is_empty(), "bench segment: no frame of the scenario could be simulated");
     let (mut network, mut post) = (Vec::new(), Vec::new());
     on_threads(Some(1), || -> anyhow::Result<()> {
         for f in &frames {

@@ -124,7 +124,22 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         summary.train_s,
         args.out.display()
     );
-    println!("validation at full resolution ({} frames):", args.validation_images);
+    if let Some(first) = summary.skipped_frames.first() {
+        eprintln!(
+            "skipped {} frames the simulation could not settle (first: {:?} frame {}: {})",
+            summary.skipped_frames.len(),
+            first.split,
+            first.index,
+            first.error
+        );
+    }
+    let validation_frames = args.validation_images
+        - summary
+            .skipped_frames
+            .iter()
+            .filter(|s| s.split == grasp_testbed::experiment::seg_data::Split::Validation)
+            .count();
+    println!("validation at full resolution ({validation_frames} frames):");
     let width = super::name_width(summary.validation.iter().map(|s| &s.object), 8);
     for s in &summary.validation {
         println!(
