@@ -522,9 +522,16 @@ impl RapierWorld {
         mb.update_rigid_bodies(&mut self.world.bodies, false);
     }
 
+    /// Sets every joint motor for the next step. Rapier's motor is an implicit spring: its force
+    /// is kp·(target − q at the end of the step) − kv·v, which adds kp·dt of damping to the
+    /// servo. MuJoCo (`implicitfast`) takes the spring at the start of the step and only the
+    /// damping implicitly, so each target is moved on by the joint's velocity times dt: the
+    /// spring force then equals MuJoCo's, up to kp·dt²·q̈.
     fn apply_motors(&mut self) {
         let (arm, hand, arm_servo, hand_servo) = (self.arm, self.hand, self.arm_servo, self.hand_servo);
-        let (arm_target, hand_target) = (self.arm_target, self.hand_target);
+        let dt = self.world.integration_parameters.dt as f64;
+        let arm_target: [f64; 7] = std::array::from_fn(|i| self.arm_target[i] + dt * self.joint_qd(arm[i]));
+        let hand_target: [f64; 7] = std::array::from_fn(|i| self.hand_target[i] + dt * self.joint_qd(hand[i]));
         let (mb, _) = self.world.multibody_joints.get_mut(self.multibody).expect("the robot's multibody");
         let motor = |mb: &mut Multibody, s: JointSlot, servo: Servo, target: f64| {
             let (kp, kv, limit) = match servo {
