@@ -308,16 +308,11 @@ pub enum SegmenterKind {
     Onnx,
 }
 
-impl SegmenterKind {
-    /// The scenario's spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            SegmenterKind::GroundTruth => "ground_truth",
-            SegmenterKind::Learned => "learned",
-            SegmenterKind::Onnx => "onnx",
-        }
-    }
-}
+crate::names::named_enum!(SegmenterKind, "segmenter", {
+    SegmenterKind::GroundTruth => "ground_truth",
+    SegmenterKind::Learned => "learned",
+    SegmenterKind::Onnx => "onnx",
+});
 
 #[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -1148,17 +1143,7 @@ fn perception_of(
     scenario_path: &Path,
     err: &KeyError<'_>,
 ) -> Result<Perception, ScenarioError> {
-    let segmenter = match pc.segmenter.as_str() {
-        "ground_truth" => SegmenterKind::GroundTruth,
-        "learned" => SegmenterKind::Learned,
-        "onnx" => SegmenterKind::Onnx,
-        other => {
-            return Err(err(
-                "perception.segmenter",
-                format!("unknown segmenter '{other}' (allowed: ground_truth, learned, onnx)"),
-            ));
-        }
-    };
+    let segmenter = SegmenterKind::from_name(&pc.segmenter).map_err(|e| err("perception.segmenter", e.to_string()))?;
     let base_dir = scenario_path.parent().unwrap_or(Path::new("."));
     let segmenter_model =
         pc.segmenter_model.as_ref().map(|m| if m.is_absolute() { m.clone() } else { base_dir.join(m) });

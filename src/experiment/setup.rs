@@ -1,12 +1,17 @@
 //! From a checked scenario to a compiled scene.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use super::scenario::Scenario;
+use super::scenario::{Scenario, SegmenterKind};
 use crate::models::ObjectModel;
 use crate::models::object::ObjectError;
+use crate::names::Named;
+use crate::segmentation::learned::{ClassMapModel, ClassMapSegmenter, LearnedModel, ModelError};
+use crate::segmentation::onnx::OnnxModel;
+use crate::segmentation::{GroundTruthSegmenter, NoiseModel, Segmenter};
 use crate::sim::Scene;
 use crate::sim::SceneSpec;
 use crate::sim::compose::ComposeError;
@@ -53,38 +58,57 @@ pub enum SetupError {
     },
 }
 
+/// The class-map model a `kind` of segmenter runs, loaded from `path` (`None` for ground
+/// truth, which has no model).
+pub fn load_class_map_model(
+    kind: SegmenterKind,
+    path: Option<&Path>,
+) -> Result<Option<Arc<dyn ClassMapModel>>, ModelError> {
+    let path =
+        || path.expect("a learned or ONNX segmenter comes with its model (the scenario and the CLI require one)");
+    Ok(match kind {
+        SegmenterKind::GroundTruth => None,
+        SegmenterKind::Learned => Some(Arc::new(LearnedModel::load(path())?)),
+        SegmenterKind::Onnx => Some(Arc::new(OnnxModel::load(path())?)),
+    })
+}
+
 /// The scenario's segmentation model, loaded once (`None` for ground truth).
-pub fn load_segmentation_model(
-    scenario: &Scenario,
-) -> Result<Option<std::sync::Arc<dyn crate::segmentation::learned::ClassMapModel>>, SetupError> {
-    use super::scenario::SegmenterKind;
-    use crate::segmentation::learned::{ClassMapModel, LearnedModel};
+pub fn load_segmentation_model(scenario: &Scenario) -> Result<Option<Arc<dyn ClassMapModel>>, SetupError> {
     let perception = &scenario.perception;
-    let path = || perception.segmenter_model.clone().expect("the scenario requires a model for this segmenter");
-    let model: std::sync::Arc<dyn ClassMapModel> = match perception.segmenter {
-        SegmenterKind::GroundTruth => return Ok(None),
-        SegmenterKind::Learned => std::sync::Arc::new(LearnedModel::load(&path())?),
-        SegmenterKind::Onnx => std::sync::Arc::new(crate::segmentation::onnx::OnnxModel::load(&path())?),
-    };
+    let model = load_class_map_model(perception.segmenter, perception.segmenter_model.as_deref())?;
     // Every object must be a class of the model: an error now, not a failed trial each.
-    for o in &scenario.objects {
-        model.class_of(&o.name)?;
+    if let Some(m) = &model {
+        for o in &scenario.objects {
+            m.class_of(&o.name)?;
+        }
     }
-    Ok(Some(model))
+    Ok(model)
+}
+
+/// The segmenter of a scene holding `objects` (instance order): `model` run as a `kind`
+/// segmenter, or without a model the renderer's ground truth degraded by `noise`.
+pub fn build_segmenter(
+    kind: SegmenterKind,
+    noise: &NoiseModel,
+    model: Option<&Arc<dyn ClassMapModel>>,
+    objects: &[&str],
+) -> Result<Box<dyn Segmenter>, ModelError> {
+    Ok(match model {
+        None => Box::new(GroundTruthSegmenter { noise: noise.clone() }),
+        Some(m) => Box::new(ClassMapSegmenter::new(m.clone(), objects, kind.name())?),
+    })
 }
 
 /// The segmenter of a scene holding `objects` (scenario order): the scenario's model, or the
 /// renderer's ground truth with the scenario's noise.
 pub fn segmenter_for(
     scenario: &Scenario,
-    model: Option<&std::sync::Arc<dyn crate::segmentation::learned::ClassMapModel>>,
+    model: Option<&Arc<dyn ClassMapModel>>,
     objects: &[&str],
-) -> Result<Box<dyn crate::segmentation::Segmenter>, SetupError> {
-    use crate::segmentation::learned::ClassMapSegmenter;
-    Ok(match model {
-        None => Box::new(crate::segmentation::GroundTruthSegmenter { noise: scenario.perception.noise.clone() }),
-        Some(m) => Box::new(ClassMapSegmenter::new(m.clone(), objects, scenario.perception.segmenter.name())?),
-    })
+) -> Result<Box<dyn Segmenter>, SetupError> {
+    let perception = &scenario.perception;
+    Ok(build_segmenter(perception.segmenter, &perception.noise, model, objects)?)
 }
 
 /// Builds every object model of a scenario (in parallel, in scenario order).

@@ -9,7 +9,9 @@ use clap::Args;
 
 use grasp_testbed::estimator::{EstimatorConfig, Method, TemplateParams};
 use grasp_testbed::experiment::evaluate::{self, EstimatorPool, Report};
+use grasp_testbed::experiment::scenario::SegmenterKind;
 use grasp_testbed::experiment::{Scenario, setup};
+use grasp_testbed::names::Named;
 use grasp_testbed::segmentation::NoiseModel;
 
 /// Evaluate the pose estimator on a BOP-format dataset or on the paper's synthetic protocol.
@@ -82,25 +84,11 @@ pub struct EvalArgs {
     pub cache: PathBuf,
     /// Where the masks come from: the dataset's (or renderer's) ground truth, or a network on
     /// the RGB images (`learned`: a `train-seg` model folder; `onnx`: an ONNX file).
-    #[arg(long, default_value = "ground_truth", value_parser = ["ground_truth", "learned", "onnx"])]
-    pub segmenter: String,
+    #[arg(long, default_value = "ground_truth", value_parser = super::named::<SegmenterKind>())]
+    pub segmenter: SegmenterKind,
     /// The segmenter's model, for `--segmenter learned|onnx`.
     #[arg(long, required_if_eq_any = [("segmenter", "learned"), ("segmenter", "onnx")])]
     pub segmenter_model: Option<PathBuf>,
-}
-
-/// The `--segmenter` model, if one was asked for.
-fn segmentation_model(
-    args: &EvalArgs,
-) -> anyhow::Result<Option<Arc<dyn grasp_testbed::segmentation::learned::ClassMapModel>>> {
-    use grasp_testbed::segmentation::learned::LearnedModel;
-    use grasp_testbed::segmentation::onnx::OnnxModel;
-    let path = || args.segmenter_model.clone().expect("clap requires the model with this segmenter");
-    Ok(match args.segmenter.as_str() {
-        "learned" => Some(Arc::new(LearnedModel::load(&path())?)),
-        "onnx" => Some(Arc::new(OnnxModel::load(&path())?)),
-        _ => None,
-    })
 }
 
 /// `METHOD_DATASET-test.csv`: BOP's name for a results file (no `_` inside either part).
@@ -144,7 +132,7 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
         usize::from,
     );
     args.cameras = Some(cameras_wanted as u8);
-    let model = segmentation_model(&args)?;
+    let model = setup::load_class_map_model(args.segmenter, args.segmenter_model.as_deref())?;
     let (samples, objects) = if let Some(dir) = &args.dataset {
         evaluate::load_bop(
             dir,
@@ -161,13 +149,7 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
         let scene = Arc::new(setup::build_scene(&scenario, setup::build_objects(&scenario)?, models)?);
         let names: Vec<String> = scene.objects().map(|o| o.name.clone()).collect();
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
-        let segmenter: Box<dyn grasp_testbed::segmentation::Segmenter> = match &model {
-            None => Box::new(grasp_testbed::segmentation::GroundTruthSegmenter { noise: noise.clone() }),
-            Some(m) => {
-                let name = if args.segmenter == "onnx" { "onnx" } else { "learned" };
-                Box::new(grasp_testbed::segmentation::learned::ClassMapSegmenter::new(m.clone(), &names, name)?)
-            }
-        };
+        let segmenter = setup::build_segmenter(args.segmenter, &noise, model.as_ref(), &names)?;
         let samples = evaluate::synthetic_samples(&scene, args.scenes, args.seed, segmenter.as_ref())?;
         (samples, evaluate::scene_objects(&scene))
     } else {
@@ -219,7 +201,7 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
         print_table(&report, &args, cameras);
     }
     if model.is_some() {
-        print_mask_iou(&samples, &objects, &args.segmenter);
+        print_mask_iou(&samples, &objects, args.segmenter.name());
     }
     Ok(ExitCode::SUCCESS)
 }
