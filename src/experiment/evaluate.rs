@@ -697,16 +697,16 @@ pub fn load_bop(
                         EvalError::Dataset(format!("scene {}: no camera for image {im_id}", group[k]))
                     })?;
                     let sub = if use_visib { "mask_visib" } else { "mask" };
-                    let path =
-                        split_dir.join(format!("{:06}", group[k])).join(sub).join(bop::mask_file_name(*im_id, gt_id));
                     let scene_dir = split_dir.join(format!("{:06}", group[k]));
+                    let path = scene_dir.join(sub).join(bop::mask_file_name(*im_id, gt_id));
+                    let has_truth = path.is_file();
                     let predicted = match model {
                         None => None,
                         Some(m) => {
                             Some(segment_bop_image(m, &mut maps_cache, &scene_dir, *im_id, &objects[&gt.obj_id].name)?)
                         }
                     };
-                    let (data, w, h) = match (&predicted, path.is_file()) {
+                    let (data, w, h) = match (&predicted, has_truth) {
                         (Some((p, _)), false) => (vec![false; p.width * p.height], p.width, p.height),
                         _ => crate::render::io::read_mask(&path)?,
                     };
@@ -743,7 +743,6 @@ pub fn load_bop(
                     let truth = Mask { width: w, height: h, data };
                     match predicted {
                         Some((mask, _)) => {
-                            let has_truth = path.is_file();
                             mask_iou.push(has_truth.then(|| mask.iou(&truth).ok()).flatten());
                             masks.push(mask);
                         }
@@ -756,8 +755,7 @@ pub fn load_bop(
                             mask_iou.push(None);
                         }
                     }
-                    let depth_path =
-                        split_dir.join(format!("{:06}", group[k])).join("depth").join(format!("{im_id:06}.png"));
+                    let depth_path = scene_dir.join("depth").join(format!("{im_id:06}.png"));
                     depth.push(
                         depth_path
                             .is_file()

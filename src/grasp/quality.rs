@@ -89,8 +89,7 @@ pub fn perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
 /// The Ferrari–Canny ε of `contacts` on an object whose centre of mass is `centre`, moments
 /// scaled by `torque_scale_m`; 0 without force closure.
 pub fn epsilon(contacts: &[Contact], centre: &Point3<f64>, torque_scale_m: f64, model: &ContactModel) -> f64 {
-    let wrenches = primitive_wrenches(contacts, centre, torque_scale_m, model);
-    ball_radius(&wrenches)
+    wrench_space_quality(contacts, centre, torque_scale_m, model).epsilon
 }
 
 /// The radius of the largest ball about the origin inside the convex hull of `points`; 0 when

@@ -530,8 +530,9 @@ impl RapierWorld {
     fn apply_motors(&mut self) {
         let (arm, hand, arm_servo, hand_servo) = (self.arm, self.hand, self.arm_servo, self.hand_servo);
         let dt = self.world.integration_parameters.dt as f64;
-        let arm_target: [f64; 7] = std::array::from_fn(|i| self.arm_target[i] + dt * self.joint_qd(arm[i]));
-        let hand_target: [f64; 7] = std::array::from_fn(|i| self.hand_target[i] + dt * self.joint_qd(hand[i]));
+        let qd = self.multibody().generalized_velocity();
+        let arm_target: [f64; 7] = std::array::from_fn(|i| self.arm_target[i] + dt * qd[arm[i].dof] as f64);
+        let hand_target: [f64; 7] = std::array::from_fn(|i| self.hand_target[i] + dt * qd[hand[i].dof] as f64);
         let (mb, _) = self.world.multibody_joints.get_mut(self.multibody).expect("the robot's multibody");
         let motor = |mb: &mut Multibody, s: JointSlot, servo: Servo, target: f64| {
             let (kp, kv, limit) = match servo {
