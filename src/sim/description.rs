@@ -114,6 +114,9 @@ pub struct SceneDescription {
     pub fixed: Vec<FixedCollider>,
     /// Sliding friction of each object's collision parts (scene order).
     pub object_friction: Vec<f64>,
+    /// Contact margin of each object's collision parts, metres (scene order): MuJoCo's geom
+    /// `margin`, within which a contact already pushes, so an object rests that far out.
+    pub object_margin: Vec<f64>,
     /// Gravity, m/s², world frame.
     pub gravity: Vector3<f64>,
     /// What is drawn and where its pose comes from.

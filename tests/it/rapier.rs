@@ -298,3 +298,35 @@ fn a_bad_urdf_or_a_flat_part_is_a_clear_error() {
     assert!(e.to_string().contains("table_top"), "{e}");
     let _ = Primitive::Sphere(0.0);
 }
+
+#[test]
+fn every_paper_object_comes_to_rest_on_the_table_in_both_engines() {
+    // Round bases (bottle, cup, plate) rocked for ever in rapier while parry's contact face held
+    // only the first four vertices of a many-sided face (`sim::rapier::hull`); every object
+    // rested 0.4 mm lower in rapier before its contact skin took MuJoCo's margin.
+    let scenario = paper_scenario();
+    for name in ["box", "spoon", "bottle", "cup", "plate"] {
+        let scene = paper_scene(name);
+        let mut rest = Vec::new();
+        for mut w in both(&scene) {
+            let pose = grasp_testbed::experiment::placement::table_pose(
+                &scene.spec.objects[0].0,
+                &scenario.placement,
+                &mut grasp_testbed::experiment::streams::image_rng(scenario.seed, 0),
+            );
+            w.set_object_pose(0, &pose);
+            w.forward();
+            w.step((1.0 / w.timestep()).round() as usize).unwrap();
+            let (v, omega) = w.object_speed(0);
+            println!("{name} in {}: after 1 s, {:.2} mm/s, {omega:.4} rad/s", w.engine(), v * 1e3);
+            assert!(v < 1e-3 && omega < 0.01, "{name} in {}: still moving, {v} m/s, {omega} rad/s", w.engine());
+            rest.push(w.object_pose(0));
+        }
+        let apart = rest[0].rotation.angle_to(&rest[1].rotation);
+        let higher = rest[0].translation.z - rest[1].translation.z;
+        println!("{name}: resting poses {:.3}° apart, MuJoCo's {:.3} mm higher", apart.to_degrees(), higher * 1e3);
+        assert!(apart < 1f64.to_radians(), "{name}: resting poses {}° apart", apart.to_degrees());
+        // Both keep the objects' contact margin (rapier as its contact skin).
+        assert!(higher.abs() < 2e-4, "{name}: MuJoCo's rests {} mm higher", higher * 1e3);
+    }
+}

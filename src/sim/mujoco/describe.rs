@@ -143,6 +143,14 @@ pub fn describe(scene: &Scene) -> Result<SceneDescription, urdf::UrdfError> {
         flange: site(idx.flange_site),
         fixed,
         object_friction: scene.spec.objects.iter().map(|(o, _)| o.material.table_friction()).collect(),
+        object_margin: idx
+            .object_body
+            .iter()
+            .map(|&b| {
+                let colliding = |g: &usize| gbody[*g] as usize == b && (contype[*g] != 0 || conaff[*g] != 0);
+                (0..m.ffi().ngeom as usize).find(colliding).map_or(0.0, |g| m.geom_margin()[g])
+            })
+            .collect(),
         gravity: Vector3::from(m.opt().gravity),
         visuals,
         labels: scene.visuals.labels.clone(),

@@ -3,9 +3,11 @@
 //! names rapier3d.
 //!
 //! [`world`] is [`RapierWorld`], rapier's [`crate::sim::Physics`]; [`convert`] moves between
-//! the testbed's f64 nalgebra types and rapier's f32 glam ones.
+//! the testbed's f64 nalgebra types and rapier's f32 glam ones; [`hull`] is the objects'
+//! convex parts, with a contact face that spans the whole of a large face.
 
 pub mod convert;
+pub mod hull;
 pub mod world;
 
 pub use world::{RapierError, RapierWorld, RobotModelFactory};

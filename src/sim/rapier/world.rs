@@ -15,6 +15,7 @@ use rapier3d::prelude::*;
 use rapier3d_urdf::{UrdfLoaderOptions, UrdfMultibodyOptions, UrdfRobot};
 
 use super::convert;
+use super::hull::WideFaceHull;
 use crate::geometry::{Camera, Pose};
 use crate::render::Lighting;
 use crate::sim::description::{LinkFrame, SceneDescription, Servo, VisualAnchor};
@@ -365,6 +366,7 @@ impl RapierWorld {
         let object_group = Group::GROUP_2;
         let (table_group, other_fixed) = (Group::GROUP_3, Group::GROUP_4);
         let mut table = None;
+        let object_margin = desc.object_margin.iter().copied().fold(0.0, f64::max) as f32;
         for (k, f) in desc.fixed.iter().enumerate() {
             let is_table = f.name == "table_top";
             let builder = match &f.shape {
@@ -379,6 +381,10 @@ impl RapierWorld {
             };
             let h = world.colliders.insert(
                 builder
+                    // The objects' margin as the fixed world's contact skin: objects rest as far
+                    // out as in MuJoCo. Not on the objects themselves, where the skin also acts at
+                    // the pads and lets a pinched box slip (README, issue 17).
+                    .contact_skin(object_margin)
                     .friction(f.friction as f32)
                     .friction_combine_rule(CoefficientCombineRule::Max)
                     .collision_groups(groups)
@@ -430,9 +436,10 @@ impl RapierWorld {
             let friction = desc.object_friction.get(i).copied().unwrap_or(0.5) as f32;
             for (k, part) in obj.collision.iter().enumerate() {
                 let pts: Vec<Vector> = part.vertices.iter().map(convert::point).collect();
-                let c = ColliderBuilder::convex_hull(&pts)
+                let c = ConvexPolyhedron::from_convex_hull(&pts)
                     // A flat part gives a hull of no volume, which no contact can push out of.
-                    .filter(|c| c.shape.mass_properties(1.0).mass() > MIN_PART_VOLUME_M3)
+                    .filter(|h| h.mass_properties(1.0).mass() > MIN_PART_VOLUME_M3)
+                    .map(|h| ColliderBuilder::new(SharedShape::new(WideFaceHull(h))))
                     .ok_or(RapierError::Hull { object: obj.name.clone(), part: k })?
                     .density(0.0)
                     .friction(friction)
