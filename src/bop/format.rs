@@ -314,3 +314,15 @@ pub fn mask_file_name(im_id: u32, gt_id: usize) -> String {
 pub fn model_file_name(obj_id: u32) -> String {
     format!("obj_{obj_id:06}.ply")
 }
+
+/// The name of each object of a BOP dataset: its `dataset_info.json`'s `"objects"` (obj_id →
+/// name) where it has one, else `obj_XXXXXX`. Evaluation and training name classes alike, so a
+/// segmentation model trained on a dataset's models knows its objects.
+pub fn object_names(dataset_dir: &Path, ids: impl IntoIterator<Item = u32>) -> BTreeMap<u32, String> {
+    let declared: BTreeMap<u32, String> = load_json::<serde_json::Value>(&dataset_dir.join("dataset_info.json"))
+        .ok()
+        .and_then(|v| v.get("objects").cloned())
+        .and_then(|o| serde_json::from_value::<BTreeMap<u32, String>>(o).ok())
+        .unwrap_or_default();
+    ids.into_iter().map(|id| (id, declared.get(&id).cloned().unwrap_or_else(|| format!("obj_{id:06}")))).collect()
+}

@@ -569,11 +569,7 @@ pub fn load_bop(
 ) -> Result<(Vec<Sample>, BTreeMap<u32, EvalObject>), EvalError> {
     let models_dir = dir.join("models");
     let infos: bop::ModelsInfoFile = bop::load_json(&models_dir.join("models_info.json"))?;
-    let names: BTreeMap<u32, String> = bop::load_json::<serde_json::Value>(&dir.join("dataset_info.json"))
-        .ok()
-        .and_then(|v| v.get("objects").cloned())
-        .and_then(|o| serde_json::from_value::<BTreeMap<u32, String>>(o).ok())
-        .unwrap_or_default();
+    let names = bop::object_names(dir, infos.keys().copied());
     let mut objects = BTreeMap::new();
     for (id, info) in &infos {
         if !(info.diameter.is_finite() && info.diameter > 0.0) {
@@ -594,7 +590,7 @@ pub fn load_bop(
             eval_mesh.sample_surface(2000, 0x5eed)
         };
         let syms: Symmetries = info.symmetries();
-        let name = names.get(id).cloned().unwrap_or_else(|| format!("obj_{id:06}"));
+        let name = names[id].clone();
         let mut model = EstimatorModel::from_mesh(&name, &mesh, points, syms);
         model.diameter = info.diameter / 1000.0;
         objects.insert(*id, EvalObject::new(model));

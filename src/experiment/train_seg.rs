@@ -8,10 +8,55 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::Scenario;
 use super::seg_data::{FrameGenerator, LabelledFrame, SkippedFrame, Split};
+use crate::models::object::{CollisionMode, ObjectSource, ObjectSpec};
 use crate::segmentation::learned::train::{EpochStats, TrainConfig, TrainSample, Trainer};
 use crate::segmentation::learned::{ClassMapModel, LearnedModel, ModelError};
 use crate::segmentation::postprocess::{RefineParams, boundary_error_px, class_mask};
 use crate::sim::mujoco::Scene;
+
+/// Density of a BOP model's objects, kg/m³ (water's): BOP publishes no masses, and training
+/// frames need the objects only to come to rest on the table, whatever they weigh.
+pub const BOP_MODEL_DENSITY: f64 = 1000.0;
+
+/// The objects of a BOP `models/` folder as a scenario's objects, to train on instead of the
+/// scenario's own: every `obj_XXXXXX.ply` that its `models_info.json` lists, in millimetres
+/// and with the PLY's vertex colours, named as [`crate::bop::object_names`] names them (the
+/// dataset's `dataset_info.json` one folder up, else `obj_XXXXXX`), with the declared
+/// symmetries, white where a mesh has no colours, and one convex hull each to settle on.
+pub fn bop_model_objects(models_dir: &Path) -> Result<Vec<ObjectSpec>, TrainSegError> {
+    let info_path = models_dir.join("models_info.json");
+    let infos: crate::bop::ModelsInfoFile =
+        crate::bop::load_json(&info_path).map_err(|e| TrainSegError::Input(e.to_string()))?;
+    if infos.is_empty() {
+        return Err(TrainSegError::Input(format!("{}: lists no objects", info_path.display())));
+    }
+    let dataset = models_dir.parent().unwrap_or(models_dir);
+    let names = crate::bop::object_names(dataset, infos.keys().copied());
+    infos
+        .iter()
+        .map(|(id, info)| {
+            let path = models_dir.join(crate::bop::model_file_name(*id));
+            if !path.is_file() {
+                return Err(TrainSegError::Input(format!(
+                    "{}: obj_id {id} has no mesh {}",
+                    info_path.display(),
+                    path.display()
+                )));
+            }
+            Ok(ObjectSpec {
+                name: names[id].clone(),
+                source: ObjectSource::File { path, scale: 0.001 },
+                density: BOP_MODEL_DENSITY,
+                mass: None,
+                symmetries: Some(info.symmetries()),
+                collision: Some(CollisionMode::Hull),
+                rgba: [1.0; 4],
+                material: crate::models::Material::default(),
+                grasps: Vec::new(),
+            })
+        })
+        .collect()
+}
 
 /// Settings of `train-seg`.
 #[derive(Clone, Debug, PartialEq)]

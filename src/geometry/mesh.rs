@@ -67,6 +67,8 @@ pub struct TriMesh {
     pub uvs: Option<Vec<[f32; 2]>>,
     /// Diffuse texture, if any.
     pub texture: Option<Arc<Texture>>,
+    /// Per-vertex RGB colours (a PLY's `red`, `green`, `blue`, as BOP's models have), if any.
+    pub colors: Option<Vec<[u8; 3]>>,
 }
 
 /// Mass properties of a closed mesh with unit density.
@@ -83,7 +85,7 @@ pub struct MassProperties {
 impl TriMesh {
     /// A mesh from vertices and triangles, untextured.
     pub fn new(vertices: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> Self {
-        TriMesh { vertices, triangles, uvs: None, texture: None }
+        TriMesh { vertices, triangles, uvs: None, texture: None, colors: None }
     }
 
     /// Loads an OBJ (with its MTL diffuse texture), STL or PLY file, multiplying coordinates
@@ -176,10 +178,14 @@ impl TriMesh {
         }
         let mut vertices = vec![Point3::origin(); next as usize];
         let mut uvs = self.uvs.as_ref().map(|_| vec![[0.0f32; 2]; next as usize]);
+        let mut colors = self.colors.as_ref().map(|_| vec![[0u8; 3]; next as usize]);
         for (old, &new) in map.iter().enumerate() {
             if new != u32::MAX {
                 vertices[new as usize] = self.vertices[old];
                 if let (Some(dst), Some(src)) = (uvs.as_mut(), self.uvs.as_ref()) {
+                    dst[new as usize] = src[old];
+                }
+                if let (Some(dst), Some(src)) = (colors.as_mut(), self.colors.as_ref()) {
                     dst[new as usize] = src[old];
                 }
             }
@@ -191,6 +197,7 @@ impl TriMesh {
         }
         self.vertices = vertices;
         self.uvs = uvs;
+        self.colors = colors;
         removed
     }
 
@@ -445,6 +452,9 @@ impl TriMesh {
         if textured {
             header += "property float texture_u\nproperty float texture_v\n";
         }
+        if self.colors.is_some() {
+            header += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+        }
         header +=
             &format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", self.triangles.len());
         out.write_all(header.as_bytes()).map_err(err)?;
@@ -453,6 +463,9 @@ impl TriMesh {
                 .map_err(err)?;
             if let Some(uv) = &self.uvs {
                 write!(out, " {} {}", uv[i][0], uv[i][1]).map_err(err)?;
+            }
+            if let Some(c) = &self.colors {
+                write!(out, " {} {} {}", c[i][0], c[i][1], c[i][2]).map_err(err)?;
             }
             writeln!(out).map_err(err)?;
         }
@@ -481,6 +494,7 @@ impl TriMesh {
         self.vertices.extend_from_slice(&other.vertices);
         self.triangles.extend(other.triangles.iter().map(|t| [t[0] + offset, t[1] + offset, t[2] + offset]));
         self.uvs = None;
+        self.colors = None;
     }
 }
 
@@ -575,11 +589,15 @@ fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
         }
     };
     let mut vertices = Vec::new();
+    let mut colors = Vec::new();
     for v in ply.payload.get("vertex").map(|v| v.as_slice()).unwrap_or(&[]) {
         let (x, y, z) = (scalar(v.get("x")), scalar(v.get("y")), scalar(v.get("z")));
         match (x, y, z) {
             (Some(x), Some(y), Some(z)) => vertices.push(Point3::new(x, y, z)),
             _ => return Err(unreadable("vertex without x, y, z".into())),
+        }
+        if let (Some(r), Some(g), Some(b)) = (scalar(v.get("red")), scalar(v.get("green")), scalar(v.get("blue"))) {
+            colors.push([r, g, b].map(|c| c.clamp(0.0, 255.0).round() as u8));
         }
     }
     let mut triangles = Vec::new();
@@ -597,7 +615,10 @@ fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
             triangles.push([idx[0], idx[k], idx[k + 1]]);
         }
     }
-    Ok(TriMesh::new(vertices, triangles))
+    let mut mesh = TriMesh::new(vertices, triangles);
+    // Colours count only when every vertex has them.
+    mesh.colors = (!colors.is_empty() && colors.len() == mesh.vertices.len()).then_some(colors);
+    Ok(mesh)
 }
 
 /// Hull sizes up to which [`TriMesh::diameter`] compares every pair (≈ 12 M pairs, ~10 ms).

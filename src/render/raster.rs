@@ -30,6 +30,8 @@ pub struct RenderMesh {
     pub uvs: Option<Vec<[f32; 2]>>,
     /// Diffuse texture.
     pub texture: Option<Arc<Texture>>,
+    /// Per-vertex RGB colours; a triangle takes the mean of its three.
+    pub colors: Option<Vec<[u8; 3]>>,
     /// Closed, outward-facing surface: silhouettes may skip back faces.
     pub closed: bool,
 }
@@ -41,6 +43,7 @@ impl From<&TriMesh> for RenderMesh {
             triangles: m.triangles.clone(),
             uvs: m.uvs.clone(),
             texture: m.texture.clone(),
+            colors: m.colors.clone(),
             closed: m.is_closed(),
         }
     }
@@ -168,7 +171,13 @@ fn setup_triangles(camera: &Camera, items: &[DrawItem], lighting: &Lighting, out
                 if v.iter().all(|p| p.z < NEAR) {
                     continue;
                 }
-                let shade = if outputs.rgb { lambert(&v, camera, lighting, item.color) } else { [0.0; 3] };
+                let mut shade = if outputs.rgb { lambert(&v, camera, lighting, item.color) } else { [0.0; 3] };
+                if let (true, Some(colors)) = (outputs.rgb, item.mesh.colors.as_ref()) {
+                    for (k, s) in shade.iter_mut().enumerate() {
+                        let sum: u32 = t.iter().map(|&i| colors[i as usize][k] as u32).sum();
+                        *s *= sum as f32 / (3.0 * 255.0);
+                    }
+                }
                 let uv = |i: usize| -> [f64; 2] {
                     let uvs = item.mesh.uvs.as_ref().expect("textured");
                     let u = uvs[t[i] as usize];

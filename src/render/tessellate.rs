@@ -12,7 +12,7 @@ const SEGMENTS: usize = 32;
 const INFINITE_PLANE: f64 = 50.0;
 
 fn mesh(positions: Vec<Point3<f64>>, triangles: Vec<[u32; 3]>) -> RenderMesh {
-    RenderMesh { positions, triangles, uvs: None, texture: None, closed: false }
+    RenderMesh { positions, triangles, uvs: None, texture: None, colors: None, closed: false }
 }
 
 /// A box with half sizes `h`.

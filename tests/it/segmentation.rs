@@ -312,3 +312,56 @@ fn a_frame_where_the_network_finds_nothing_fails_the_trial_as_perception_failed(
     assert_eq!(r.segmentation.len(), 2);
     assert!(r.segmentation.iter().all(|c| c.segmenter == "onnx" && c.iou.is_none()));
 }
+
+#[test]
+fn a_bop_models_folder_gives_coloured_objects_to_train_on() {
+    use grasp_testbed::experiment::scenario::paper_rig;
+    use grasp_testbed::experiment::train_seg::bop_model_objects;
+    use grasp_testbed::geometry::Pose;
+    use grasp_testbed::models::ObjectModel;
+    use grasp_testbed::render::raster::{DrawItem, Lighting, Outputs, RenderMesh, rasterize};
+
+    // A BOP dataset with one 60 × 50 × 40 mm block, red on top and blue below, in millimetres.
+    let dataset = tempfile::tempdir().unwrap();
+    let models = dataset.path().join("models");
+    std::fs::create_dir(&models).unwrap();
+    let mut block = grasp_testbed::models::procedural::cuboid([0.06, 0.05, 0.04]);
+    block.colors = Some(block.vertices.iter().map(|v| if v.z > 0.0 { [220, 30, 30] } else { [30, 30, 220] }).collect());
+    block.write_ply(&models.join("obj_000001.ply"), 1000.0).unwrap();
+    let info = serde_json::json!({"1": {"diameter": 87.7, "min_x": -30.0, "min_y": -25.0, "min_z": -20.0,
+        "size_x": 60.0, "size_y": 50.0, "size_z": 40.0}});
+    std::fs::write(models.join("models_info.json"), info.to_string()).unwrap();
+    std::fs::write(dataset.path().join("dataset_info.json"), r#"{"objects": {"1": "two_tone"}}"#).unwrap();
+
+    let specs = bop_model_objects(&models).unwrap();
+    assert_eq!(specs.len(), 1);
+    assert_eq!(specs[0].name, "two_tone", "named as the dataset names it, as eval --dataset does");
+    let object = ObjectModel::build(&specs[0]).unwrap();
+    let (lo, hi) = object.mesh.bounds();
+    assert!(((hi - lo) - nalgebra::Vector3::new(0.06, 0.05, 0.04)).norm() < 1e-6, "millimetres to metres");
+    assert!(object.mesh.colors.is_some(), "the PLY's vertex colours reach the object");
+
+    // Rendered from a paper camera (it looks down on the table), the block shows its red top.
+    let mesh = RenderMesh::from(&object.mesh);
+    let item = DrawItem { mesh: &mesh, world_from_local: Pose::translation(0.0, 0.0, 0.1), seg_id: 1, color: [1.0; 3] };
+    let frame = rasterize(&paper_rig()[0].camera(), &[item], &Lighting::default(), Outputs { rgb: true });
+    let rgb = frame.rgb.as_ref().unwrap();
+    let (mut sum, mut n) = ([0u64; 3], 0u64);
+    for (i, _) in frame.seg.iter().enumerate().filter(|(_, s)| **s == 1) {
+        for k in 0..3 {
+            sum[k] += rgb[3 * i + k] as u64;
+        }
+        n += 1;
+    }
+    assert!(n > 200, "{n} pixels of the block");
+    assert!(sum[0] > 2 * sum[1] && sum[0] > sum[2], "mean colour {:?} is red-dominant", sum.map(|c| c / n));
+
+    // Bad folders name the file.
+    let empty = tempfile::tempdir().unwrap();
+    let err = bop_model_objects(empty.path()).unwrap_err().to_string();
+    assert!(err.contains("models_info.json"), "{err}");
+    let info2 = serde_json::json!({"1": info["1"], "2": info["1"]});
+    std::fs::write(models.join("models_info.json"), info2.to_string()).unwrap();
+    let err = bop_model_objects(&models).unwrap_err().to_string();
+    assert!(err.contains("obj_000002.ply"), "{err}");
+}

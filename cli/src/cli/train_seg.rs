@@ -9,7 +9,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use grasp_testbed::experiment::seg_data::Split;
-use grasp_testbed::experiment::train_seg::{TrainProgress, TrainSegOptions, train_segmenter};
+use grasp_testbed::experiment::train_seg::{TrainProgress, TrainSegOptions, bop_model_objects, train_segmenter};
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::segmentation::learned::train::EpochStats;
 
@@ -24,11 +24,19 @@ use grasp_testbed::segmentation::learned::train::EpochStats;
 /// model is scored at full resolution on the validation frames (IoU and boundary error per
 /// object), and the card records it.
 ///
-/// Example: `grasp-testbed train-seg scenarios/paper.toml --out models/segmentation/paper`
+/// Example: `grasp-testbed train-seg scenarios/paper.toml --out models/segmentation/paper`,
+/// or `grasp-testbed train-seg scenarios/paper.toml --bop-models lm/models --out /tmp/lm-seg`
+/// for a BOP dataset's objects on the testbed's table.
 #[derive(Args, Debug)]
 pub struct TrainSegArgs {
-    /// Scenario file (its objects are the classes).
+    /// Scenario file: its scene and cameras, and its objects are the classes.
     pub scenario: PathBuf,
+    /// Train on a BOP dataset's `models/` folder instead of the scenario's objects: every
+    /// `obj_XXXXXX.ply` its `models_info.json` lists (millimetres, vertex colours), named as
+    /// the dataset's `dataset_info.json` names them (else `obj_XXXXXX`), as `eval --dataset`
+    /// names them.
+    #[arg(long, value_name = "MODELS_DIR")]
+    pub bop_models: Option<PathBuf>,
     /// Model folder to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -90,7 +98,10 @@ impl TrainProgress for Bars {
 
 /// Runs the subcommand.
 pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
-    let scenario = Scenario::load(&args.scenario)?;
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(dir) = &args.bop_models {
+        scenario.objects = bop_model_objects(dir)?;
+    }
     let objects = setup::build_objects(&scenario)?;
     let scene = Arc::new(setup::build_scene(&scenario, objects, models)?);
     let stop = Arc::new(AtomicBool::new(false));

@@ -132,6 +132,7 @@ fn mujoco_mesh(m: &MjModel, mesh: usize) -> RenderMesh {
         triangles: faces.iter().map(|f| [f[0] as u32, f[1] as u32, f[2] as u32]).collect(),
         uvs: None,
         texture: None,
+        colors: None,
         closed: false,
     }
 }
