@@ -1244,7 +1244,8 @@ fn perception_of(
 
 /// Names that become parts of file names (`cam1_rgb.png`, `cam1_mask_cup.png`): never a
 /// path, never empty.
-fn check_file_name(name: &str) -> Result<(), String> {
+/// A name that may name files: 1 to 64 of A–Z, a–z, 0–9, '_', '-', '.', not starting with '.'.
+pub(crate) fn check_file_name(name: &str) -> Result<(), String> {
     let ok_char = |c: char| c.is_ascii_alphanumeric() || "_-.".contains(c);
     if name.is_empty() || name.len() > 64 || name.starts_with('.') || !name.chars().all(ok_char) {
         return Err(format!(

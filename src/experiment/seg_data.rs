@@ -187,9 +187,9 @@ impl<'a> FrameGenerator<'a> {
             match v.seg_id {
                 seg::TABLE => table_colour,
                 seg::FLOOR | seg::FIXTURE => floor_colour,
-                id if seg::object_index(id).is_some() => {
-                    std::array::from_fn(|k| (v.color[k] * object_gain[k]).min(1.0))
-                }
+                // Not clipped here: a white object's vertex colours take the gain, and the
+                // rasterizer clips the shaded colour.
+                id if seg::object_index(id).is_some() => std::array::from_fn(|k| v.color[k] * object_gain[k]),
                 _ => std::array::from_fn(|k| (grey * robot_tint[k]).min(1.0)),
             }
         };

@@ -30,8 +30,21 @@ pub fn bop_model_objects(models_dir: &Path) -> Result<Vec<ObjectSpec>, TrainSegE
     if infos.is_empty() {
         return Err(TrainSegError::Input(format!("{}: lists no objects", info_path.display())));
     }
-    let dataset = models_dir.parent().unwrap_or(models_dir);
+    let canonical = models_dir.canonicalize().unwrap_or_else(|_| models_dir.to_path_buf());
+    let dataset = canonical.parent().unwrap_or(&canonical);
     let names = crate::bop::object_names(dataset, infos.keys().copied());
+    let mut seen = std::collections::BTreeSet::new();
+    for name in names.values() {
+        super::scenario::check_file_name(name).map_err(|reason| {
+            TrainSegError::Input(format!("{}: object name {reason}", dataset.join("dataset_info.json").display()))
+        })?;
+        if !seen.insert(name) {
+            return Err(TrainSegError::Input(format!(
+                "{}: object name '{name}' appears twice; class names must be unique",
+                dataset.join("dataset_info.json").display()
+            )));
+        }
+    }
     infos
         .iter()
         .map(|(id, info)| {

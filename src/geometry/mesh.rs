@@ -597,7 +597,10 @@ fn load_ply(path: &Path) -> Result<TriMesh, MeshError> {
             _ => return Err(unreadable("vertex without x, y, z".into())),
         }
         if let (Some(r), Some(g), Some(b)) = (scalar(v.get("red")), scalar(v.get("green")), scalar(v.get("blue"))) {
-            colors.push([r, g, b].map(|c| c.clamp(0.0, 255.0).round() as u8));
+            // Float colours are in 0–1, integer ones in 0–255.
+            let float = matches!(v.get("red"), Some(Property::Float(_) | Property::Double(_)));
+            let unit = if float { 255.0 } else { 1.0 };
+            colors.push([r, g, b].map(|c| (c * unit).clamp(0.0, 255.0).round() as u8));
         }
     }
     let mut triangles = Vec::new();

@@ -42,9 +42,15 @@ pub fn widest_four(points: &[Vector], hint: Option<Vector>) -> Vec<usize> {
     }
     .unwrap_or(0);
     let c = (0..n).max_by(by_distance(points[a])).unwrap_or(0);
+    if (points[c] - points[a]).length_squared() == 0.0 {
+        return vec![a];
+    }
     let (lo, hi) = (a.min(c), a.max(c));
     let off_chord = |i: usize| (points[i] - points[lo]).cross(points[hi] - points[lo]).length();
-    let side = |range: Vec<usize>| range.into_iter().max_by(|&i, &j| off_chord(i).total_cmp(&off_chord(j)));
+    // A side vertex on the chord itself would add no area.
+    let side = |range: Vec<usize>| {
+        range.into_iter().filter(|&i| off_chord(i) > 0.0).max_by(|&i, &j| off_chord(i).total_cmp(&off_chord(j)))
+    };
     let mut chosen = vec![lo, hi];
     chosen.extend(side((lo + 1..hi).collect()));
     chosen.extend(side((hi + 1..n).chain(0..lo).collect()));
@@ -72,10 +78,20 @@ impl WideFaceHull {
         let eids = &hull.edges_adj_to_face()[ring];
         let points: Vec<Vector> = vids.iter().map(|&v| hull.points()[v as usize]).collect();
         let chosen = widest_four(&points, hint);
+        let n = points.len();
+        let edge_count = hull.edges().len() as u32;
         for (k, &i) in chosen.iter().enumerate() {
             out.vertices[k] = points[i];
             out.vids[k] = PackedFeatureId::vertex(vids[i]);
-            out.eids[k] = PackedFeatureId::edge(eids[i]);
+            // A side of the quadrilateral is a hull edge only between neighbours on the face;
+            // a chord gets an id of its own (past the hull's edges, one per starting vertex), so
+            // contacts on it never inherit another edge's warm-start impulse.
+            let next = chosen[(k + 1) % chosen.len()];
+            out.eids[k] = if next == (i + 1) % n {
+                PackedFeatureId::edge(eids[i])
+            } else {
+                PackedFeatureId::edge(edge_count + vids[i])
+            };
         }
         out.fid = PackedFeatureId::face(best as u32);
         out.num_vertices = chosen.len();
@@ -176,7 +192,8 @@ mod tests {
 
     #[test]
     fn the_four_vertices_span_a_regular_polygon() {
-        // A 32-gon of unit radius: parry's first four vertices cover under 2 % of its area.
+        // A 32-gon of unit radius: parry's first four vertices enclose under 6 % of the inscribed
+        // square's area.
         let n = 32;
         let points: Vec<Vector> = (0..n)
             .map(|i| {
@@ -203,5 +220,24 @@ mod tests {
     fn small_faces_keep_every_vertex() {
         let points = [Vector::X, Vector::Y, Vector::NEG_X];
         assert_eq!(widest_four(&points, None), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn degenerate_faces_give_no_empty_corners() {
+        // Five points on a line: the two ends only, no zero-area corners.
+        let line: Vec<Vector> = (0..5).map(|i| Vector::new(i as Real, 0.0, 0.0)).collect();
+        assert_eq!(widest_four(&line, None), vec![0, 4]);
+        let same = vec![Vector::ONE; 6];
+        assert_eq!(widest_four(&same, None).len(), 1);
+        // A pentagon keeps four distinct corners in face order.
+        let pentagon: Vec<Vector> = (0..5)
+            .map(|i| {
+                let a = i as Real * std::f32::consts::TAU / 5.0;
+                Vector::new(a.cos(), a.sin(), 0.0)
+            })
+            .collect();
+        let chosen = widest_four(&pentagon, None);
+        assert_eq!(chosen.len(), 4);
+        assert!(chosen.windows(2).all(|w| w[0] < w[1]), "{chosen:?}");
     }
 }

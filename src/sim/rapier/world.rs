@@ -374,23 +374,28 @@ impl RapierWorld {
                 None => ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
                     .position(convert::pose(&f.pose)),
             };
-            let groups = if is_table {
-                InteractionGroups::new(table_group, robot_group | object_group, InteractionTestMode::And)
+            // The objects' margin is the fixed world's contact skin against objects: they rest
+            // as far out as in MuJoCo. The robot meets the table without it, as in MuJoCo (its
+            // geoms and the table's have no margin), so the table is two colliders. The skin is
+            // not on the objects, where it would also act at the pads and lets a pinched box
+            // slip (README, issue 17).
+            let sides = if is_table {
+                vec![(table_group, object_group, object_margin), (table_group, robot_group, 0.0)]
             } else {
-                InteractionGroups::new(other_fixed, object_group, InteractionTestMode::And)
+                vec![(other_fixed, object_group, object_margin)]
             };
-            let h = world.colliders.insert(
-                builder
-                    // The objects' margin as the fixed world's contact skin: objects rest as far
-                    // out as in MuJoCo. Not on the objects themselves, where the skin also acts at
-                    // the pads and lets a pinched box slip (README, issue 17).
-                    .contact_skin(object_margin)
-                    .friction(f.friction as f32)
-                    .friction_combine_rule(CoefficientCombineRule::Max)
-                    .collision_groups(groups)
-                    .build(),
-            );
-            parts.insert(h, Part::Fixed(k));
+            for (member, filter, skin) in sides {
+                let h = world.colliders.insert(
+                    builder
+                        .clone()
+                        .contact_skin(skin)
+                        .friction(f.friction as f32)
+                        .friction_combine_rule(CoefficientCombineRule::Max)
+                        .collision_groups(InteractionGroups::new(member, filter, InteractionTestMode::And))
+                        .build(),
+                );
+                parts.insert(h, Part::Fixed(k));
+            }
             if is_table {
                 table = Some(k);
             }
