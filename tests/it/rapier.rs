@@ -24,6 +24,17 @@ fn both(scene: &Arc<Scene>) -> [Box<dyn Physics>; 2] {
     ]
 }
 
+/// Sets the scene's object where the scenario's first placement puts it on the table.
+fn place_on_table(w: &mut dyn Physics, scene: &Scene, scenario: &grasp_testbed::experiment::Scenario) {
+    let pose = grasp_testbed::experiment::placement::table_pose(
+        &scene.spec.objects[0].0,
+        &scenario.placement,
+        &mut grasp_testbed::experiment::streams::image_rng(scenario.seed, 0),
+    );
+    w.set_object_pose(0, &pose);
+    w.forward();
+}
+
 fn robot(scene: &Arc<Scene>) -> Box<dyn RobotModel> {
     Box::new(grasp_testbed::sim::mujoco::MujocoRobot::new(scene.clone()))
 }
@@ -187,13 +198,7 @@ fn a_pinched_box_feels_the_grip_the_regulator_commands_in_both_engines() {
     let scenario = paper_scenario();
     let config = GraspConfig::default();
     for mut w in both(&scene) {
-        let pose = grasp_testbed::experiment::placement::table_pose(
-            &scene.spec.objects[0].0,
-            &scenario.placement,
-            &mut grasp_testbed::experiment::streams::image_rng(scenario.seed, 0),
-        );
-        w.set_object_pose(0, &pose);
-        w.forward();
+        place_on_table(w.as_mut(), &scene, &scenario);
         w.settle(scenario.placement.settle_s, 0.002).unwrap();
         let oracle = w.object_pose(0);
         let o = execute_grasp(w.as_mut(), 0, &oracle, &config);
@@ -309,13 +314,7 @@ fn every_paper_object_comes_to_rest_on_the_table_in_both_engines() {
         let scene = paper_scene(name);
         let mut rest = Vec::new();
         for mut w in both(&scene) {
-            let pose = grasp_testbed::experiment::placement::table_pose(
-                &scene.spec.objects[0].0,
-                &scenario.placement,
-                &mut grasp_testbed::experiment::streams::image_rng(scenario.seed, 0),
-            );
-            w.set_object_pose(0, &pose);
-            w.forward();
+            place_on_table(w.as_mut(), &scene, &scenario);
             w.step((1.0 / w.timestep()).round() as usize).unwrap();
             let (v, omega) = w.object_speed(0);
             println!("{name} in {}: after 1 s, {:.2} mm/s, {omega:.4} rad/s", w.engine(), v * 1e3);
