@@ -145,8 +145,6 @@ pub fn write_dataset(
     let mut models_info = bop::ModelsInfoFile::new();
     for (i, obj) in scene.objects().enumerate() {
         let id = i as u32 + 1;
-        // The evaluation models are the models themselves: their surface is what the metrics
-        // sample, and bop_toolkit's scripts read models_eval/.
         // An untextured object's flat colour goes into the PLY as vertex colours, as BOP's
         // models carry theirs, so a model trained on the folder sees what rgb/ shows.
         let mut mesh = obj.mesh.clone();
@@ -154,6 +152,8 @@ pub fn write_dataset(
             let c = obj.rgba.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8);
             mesh.colors = Some(vec![[c[0], c[1], c[2]]; mesh.vertices.len()]);
         }
+        // The evaluation models are the models themselves: their surface is what the metrics
+        // sample, and bop_toolkit's scripts read models_eval/.
         for d in ["models", "models_eval"] {
             mesh.write_ply(&out.join(d).join(bop::model_file_name(id)), 1000.0).map_err(|e| io_err(&out.join(d), e))?;
         }

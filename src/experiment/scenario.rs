@@ -87,8 +87,10 @@ pub struct Physics {
     pub engine: Engine,
     /// Timestep, seconds.
     pub timestep: f64,
-    /// Noslip solver iterations.
+    /// Noslip solver iterations (MuJoCo).
     pub noslip_iterations: u32,
+    /// Substeps per step (rapier).
+    pub rapier_substeps: u32,
     /// Range of object sliding friction, sampled per trial.
     pub friction: [f64; 2],
     /// Range of object mass scale, sampled per trial.
@@ -586,6 +588,7 @@ struct RawPhysics {
     engine: Engine,
     timestep: f64,
     noslip_iterations: u32,
+    rapier_substeps: u32,
     friction: [f64; 2],
     mass_scale: [f64; 2],
 }
@@ -596,6 +599,7 @@ impl Default for RawPhysics {
             engine: Engine::Mujoco,
             timestep: 0.002,
             noslip_iterations: 2,
+            rapier_substeps: 2,
             friction: [0.8, 0.8],
             mass_scale: [1.0, 1.0],
         }
@@ -805,6 +809,7 @@ impl Scenario {
                 engine: ph.engine,
                 timestep: ph.timestep,
                 noslip_iterations: ph.noslip_iterations,
+                rapier_substeps: ph.rapier_substeps,
                 friction: ph.friction,
                 mass_scale: ph.mass_scale,
             },
@@ -1129,6 +1134,9 @@ fn check_physics(ph: &RawPhysics, err: &KeyError<'_>) -> Result<(), ScenarioErro
     }
     if ph.noslip_iterations > 100 {
         return Err(err("physics.noslip_iterations", format!("{} is outside 0..=100", ph.noslip_iterations)));
+    }
+    if !(1..=16).contains(&ph.rapier_substeps) {
+        return Err(err("physics.rapier_substeps", format!("{} is outside 1..=16", ph.rapier_substeps)));
     }
     check_range(&err, "physics.friction", ph.friction, 0.0, 3.0, "")?;
     check_range(&err, "physics.mass_scale", ph.mass_scale, 0.1, 10.0, "")?;

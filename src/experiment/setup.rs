@@ -189,6 +189,7 @@ pub fn build_scene(scenario: &Scenario, objects: Vec<ObjectModel>, models_dir: &
         objects: placed,
         timestep: scenario.physics.timestep,
         noslip_iterations: scenario.physics.noslip_iterations,
+        rapier_substeps: scenario.physics.rapier_substeps,
         pad_friction: scenario.physics.friction[0],
     };
     let faces: usize = spec.objects.iter().map(|(o, _)| o.mesh.triangles.len()).sum();

@@ -43,7 +43,7 @@ impl From<&TriMesh> for RenderMesh {
             triangles: m.triangles.clone(),
             uvs: m.uvs.clone(),
             texture: m.texture.clone(),
-            colors: m.colors.clone().filter(|c| c.len() == m.vertices.len()),
+            colors: m.colors.as_ref().filter(|c| c.len() == m.vertices.len()).cloned(),
             closed: m.is_closed(),
         }
     }

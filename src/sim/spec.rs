@@ -68,6 +68,8 @@ pub struct SceneSpec {
     pub timestep: f64,
     /// Noslip iterations (0 disables).
     pub noslip_iterations: u32,
+    /// Substeps (solver iterations) per step in rapier; MuJoCo does not use it.
+    pub rapier_substeps: u32,
     /// Sliding friction of the pads, so of every pad–object contact (pads have contact
     /// priority); trials change it ([`crate::sim::Physics::set_object_physics`]).
     pub pad_friction: f64,

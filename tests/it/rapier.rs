@@ -183,12 +183,13 @@ fn the_arm_tracks_a_ruckig_trajectory_in_both_engines_alike() {
         println!("{}: largest joint error during a {:.2} s reach {err:.2e} rad", w.engine(), ptp.duration);
         worst.push(err);
     }
-    // Issue 17's target is rapier within 2× MuJoCo's error; measured 2.29× (README). The check
-    // is the tolerance a grasp needs: under 2.5 mrad, about 2 mm at the hand, in both.
+    // The check is the tolerance a grasp needs: under 2.5 mrad, about 2 mm at the hand, in both.
     println!("rapier / mujoco tracking error: {:.2}×", worst[1] / worst[0]);
     assert!(worst.iter().all(|&e| e < 2.5e-3), "rapier {:.2e} rad, mujoco {:.2e} rad", worst[1], worst[0]);
-    // Without the implicit spring's correction in RapierWorld::apply_motors it is 3.8×.
-    assert!(worst[1] < 2.5 * worst[0], "rapier {:.2e} rad against mujoco {:.2e} rad", worst[1], worst[0]);
+    // Issue 17's target: within 2× MuJoCo's error (measured 1.0×, README). Without the implicit
+    // spring's correction in RapierWorld::apply_motors it is 3.8×; with a whole step of lead
+    // instead of the substeps' mean, 2.3×.
+    assert!(worst[1] < 2.0 * worst[0], "rapier {:.2e} rad against mujoco {:.2e} rad", worst[1], worst[0]);
 }
 
 #[test]

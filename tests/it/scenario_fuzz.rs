@@ -58,6 +58,7 @@ fn schema() -> Vec<(&'static str, Vec<Value>, Vec<Value>)> {
         ("cameras.rig", vec![s("paper")], vec![s("circus")]),
         ("physics.timestep", vec![f(0.002)], vec![f(1.0), f(-0.001), f(0.0)]),
         ("physics.noslip_iterations", vec![i(0), i(4)], vec![i(1000), i(-1)]),
+        ("physics.rapier_substeps", vec![i(1), i(4)], vec![i(0), i(17), i(-1)]),
         ("physics.friction", vec![range(0.5, 1.0)], vec![range(0.0, 0.5), range(1.0, 0.5), range(0.5, 50.0)]),
         ("physics.mass_scale", vec![range(1.0, 1.0)], vec![range(0.0, 1.0), range(2.0, 1.0)]),
         ("perception.method", vec![s("paper"), s("refined")], vec![s("magic")]),

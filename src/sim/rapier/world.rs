@@ -213,6 +213,7 @@ impl RapierWorld {
         world.gravity = convert::vector(&desc.gravity);
         world.integration_parameters.dt = desc.spec.timestep as f32;
         world.integration_parameters.length_unit = LENGTH_UNIT_M;
+        world.integration_parameters.num_solver_iterations = desc.spec.rapier_substeps.max(1) as usize;
         // Read impulses from the plain manifolds: every collider here is one convex shape.
         world.integration_parameters.contact_clustering = false;
 
@@ -534,17 +535,21 @@ impl RapierWorld {
         mb.update_rigid_bodies(&mut self.world.bodies, false);
     }
 
-    /// Sets every joint motor for the next step. Rapier's motor is an implicit spring: its force
-    /// is kp·(target − q at the end of the step) − kv·v, which adds kp·dt of damping to the
-    /// servo. MuJoCo (`implicitfast`) takes the spring at the start of the step and only the
-    /// damping implicitly, so each target is moved on by the joint's velocity times dt: the
-    /// spring force then equals MuJoCo's, up to kp·dt²·q̈.
+    /// Sets every joint motor for the next step. Rapier's motor is an implicit spring: in each
+    /// of the step's n substeps its force is kp·(target − q at the end of that substep) − kv·v,
+    /// so over the step the spring sees q on average (n + 1)/(2n)·v·dt ahead of the step's
+    /// start. MuJoCo (`implicitfast`) takes the spring at the start of the step and only the
+    /// damping implicitly, so each target is moved on by that much: the spring force then
+    /// equals MuJoCo's, up to kp·dt²·q̈. (A whole v·dt, the end of the step, over-leads: the arm
+    /// then tracks 2.3× worse than MuJoCo, against 1.0×.)
     fn apply_motors(&mut self) {
         let (arm, hand, arm_servo, hand_servo) = (self.arm, self.hand, self.arm_servo, self.hand_servo);
-        let dt = self.world.integration_parameters.dt as f64;
+        let params = &self.world.integration_parameters;
+        let n = params.num_solver_iterations.max(1) as f64;
+        let lead = params.dt as f64 * (n + 1.0) / (2.0 * n);
         let qd = self.multibody().generalized_velocity();
-        let arm_target: [f64; 7] = std::array::from_fn(|i| self.arm_target[i] + dt * qd[arm[i].dof] as f64);
-        let hand_target: [f64; 7] = std::array::from_fn(|i| self.hand_target[i] + dt * qd[hand[i].dof] as f64);
+        let arm_target: [f64; 7] = std::array::from_fn(|i| self.arm_target[i] + lead * qd[arm[i].dof] as f64);
+        let hand_target: [f64; 7] = std::array::from_fn(|i| self.hand_target[i] + lead * qd[hand[i].dof] as f64);
         let (mb, _) = self.world.multibody_joints.get_mut(self.multibody).expect("the robot's multibody");
         let motor = |mb: &mut Multibody, s: JointSlot, servo: Servo, target: f64| {
             let (kp, kv, limit) = match servo {
