@@ -117,6 +117,12 @@ pub struct SceneDescription {
     /// Contact margin of each object's collision parts, metres (scene order): MuJoCo's geom
     /// `margin`, within which a contact already pushes, so an object rests that far out.
     pub object_margin: Vec<f64>,
+    /// The pads' soft contact as the MJCF states it: MuJoCo's `solref` (time constant s,
+    /// damping ratio) and `solimp` (d0, dmax, width m, midpoint, power). Pads have contact
+    /// priority, so these set every pad–object contact.
+    pub pad_solref: [f64; 2],
+    /// See [`Self::pad_solref`].
+    pub pad_solimp: [f64; 5],
     /// Gravity, m/s², world frame.
     pub gravity: Vector3<f64>,
     /// What is drawn and where its pose comes from.

@@ -151,6 +151,8 @@ pub fn describe(scene: &Scene) -> Result<SceneDescription, urdf::UrdfError> {
                 (0..m.ffi().ngeom as usize).find(colliding).map_or(0.0, |g| m.geom_margin()[g])
             })
             .collect(),
+        pad_solref: idx.pad_geom.first().map_or([0.02, 1.0], |&g| m.geom_solref()[g]),
+        pad_solimp: idx.pad_geom.first().map_or([0.9, 0.95, 0.001, 0.5, 2.0], |&g| m.geom_solimp()[g]),
         gravity: Vector3::from(m.opt().gravity),
         visuals,
         labels: scene.visuals.labels.clone(),

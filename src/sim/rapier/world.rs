@@ -57,6 +57,16 @@ pub enum RapierError {
         /// The part.
         part: usize,
     },
+    /// The pads' MuJoCo contact parameters have no rapier equivalent.
+    #[error(
+        "the pads' solref {solref:?} / solimp {solimp:?} have no rapier softness: a positive time constant and damping ratio and 0 < d0 < 1 are needed"
+    )]
+    Softness {
+        /// MuJoCo's solref.
+        solref: [f64; 2],
+        /// MuJoCo's solimp.
+        solimp: [f64; 5],
+    },
 }
 
 /// What a collider belongs to.
@@ -214,6 +224,11 @@ impl RapierWorld {
         world.integration_parameters.dt = desc.spec.timestep as f32;
         world.integration_parameters.length_unit = LENGTH_UNIT_M;
         world.integration_parameters.num_solver_iterations = desc.spec.rapier_substeps.max(1) as usize;
+        // Every contact between moving bodies that matters here is a pad's (objects meet the
+        // table through the static softness, which stays rapier's).
+        let (hz, zeta) = convert::contact_softness(desc.pad_solref, desc.pad_solimp)
+            .ok_or(RapierError::Softness { solref: desc.pad_solref, solimp: desc.pad_solimp })?;
+        world.integration_parameters.contact_softness = SpringCoefficients::new(hz as f32, zeta as f32);
         // Read impulses from the plain manifolds: every collider here is one convex shape.
         world.integration_parameters.contact_clustering = false;
 
