@@ -102,6 +102,17 @@ impl PhysicsHooks for PadFriction {
     }
 }
 
+/// What one pad presses on one object with: the sums over its contact points.
+struct PadLoad {
+    pad: usize,
+    object: usize,
+    force_n: f64,
+    /// Σ force × point (world).
+    point_sum: Vector3<f64>,
+    /// Σ force × normal, from the pad into the object.
+    normal_sum: Vector3<f64>,
+}
+
 /// One contact point between two classified colliders.
 #[derive(Clone, Copy, Debug)]
 struct ContactPoint {
@@ -189,6 +200,8 @@ pub struct RapierWorld {
     hand_velocity: [f64; 7],
     table: usize,
     time: f64,
+    /// The pads' torsion joints: (pad, object, joint).
+    torsion: Vec<(usize, usize, ImpulseJointHandle)>,
 }
 
 fn shape_of(p: &Primitive) -> SharedShape {
@@ -482,6 +495,7 @@ impl RapierWorld {
             robot_model,
             world,
             hooks: hand_friction,
+            torsion: Vec::new(),
             multibody,
             links,
             arm,
@@ -585,6 +599,84 @@ impl RapierWorld {
         }
     }
 
+    /// MuJoCo's `condim="4"` at the pads, which rapier's contacts lack (a multibody's contacts
+    /// take no twist constraint): each pad pressing on an object resists twisting about the
+    /// contact normal up to [`crate::sim::spec::pad_torsional_friction`] times its normal force
+    /// (the last step's), through a joint whose only constraint is a velocity motor about the
+    /// normal. Joints come and go with the contacts.
+    fn update_torsion(&mut self) {
+        let dt = self.world.integration_parameters.dt as f64;
+        let mu_t = crate::sim::spec::pad_torsional_friction(self.hooks.mu as f64);
+        let mut acc: Vec<PadLoad> = Vec::new();
+        for pair in self.world.narrow_phase.contact_pairs() {
+            let (Some(&a), Some(&b)) = (self.parts.get(&pair.collider1), self.parts.get(&pair.collider2)) else {
+                continue;
+            };
+            let (pad, object, sign) = match (a, b) {
+                (Part::Robot { pad: Some(k), .. }, Part::Object(i)) => (k, i, 1.0),
+                (Part::Object(i), Part::Robot { pad: Some(k), .. }) => (k, i, -1.0),
+                _ => continue,
+            };
+            let c1 = &self.world.colliders[pair.collider1];
+            for m in pair.manifolds() {
+                let n = convert::vector3(m.data.normal) * sign;
+                for p in &m.points {
+                    let f = p.data.impulse as f64 / dt;
+                    if f <= 0.0 {
+                        continue;
+                    }
+                    let local = m.subshape_pos1().map_or(p.local_p1, |s| s.transform_point(p.local_p1));
+                    let w = convert::vector3(c1.position().transform_point(local));
+                    match acc.iter_mut().find(|e| (e.pad, e.object) == (pad, object)) {
+                        Some(e) => {
+                            e.force_n += f;
+                            e.point_sum += w * f;
+                            e.normal_sum += n * f;
+                        }
+                        None => acc.push(PadLoad { pad, object, force_n: f, point_sum: w * f, normal_sum: n * f }),
+                    }
+                }
+            }
+        }
+        let keep: Vec<(usize, usize)> = acc.iter().map(|e| (e.pad, e.object)).collect();
+        for (pad, object, h) in std::mem::take(&mut self.torsion) {
+            if keep.contains(&(pad, object)) {
+                self.torsion.push((pad, object, h));
+            } else {
+                self.world.impulse_joints.remove(h, true);
+            }
+        }
+        for PadLoad { pad, object, force_n: f, point_sum, normal_sum } in acc {
+            let (Some(n), point) = (normal_sum.try_normalize(1e-9), point_sum / f) else { continue };
+            let frame = rapier3d::math::Pose::from_parts(
+                convert::vector(&point),
+                rapier3d::math::Rotation::from_rotation_arc(Vector::X, convert::vector(&n)),
+            );
+            let pad_body = self.world.colliders[self.hooks.pads[pad]].parent().expect("a pad on a link");
+            let object_body = self.objects[object];
+            let f1 = self.world.bodies[pad_body].position().inverse() * frame;
+            let f2 = self.world.bodies[object_body].position().inverse() * frame;
+            let limit = (mu_t * f) as f32;
+            match self.torsion.iter().find(|t| t.0 == pad && t.1 == object) {
+                Some(&(_, _, h)) => {
+                    if let Some(j) = self.world.impulse_joints.get_mut(h, true) {
+                        j.data.set_local_frame1(f1).set_local_frame2(f2).set_motor_max_force(JointAxis::AngX, limit);
+                    }
+                }
+                None => {
+                    let joint = GenericJointBuilder::new(JointAxesMask::empty())
+                        .local_frame1(f1)
+                        .local_frame2(f2)
+                        .motor_velocity(JointAxis::AngX, 0.0, 1.0e6)
+                        .motor_max_force(JointAxis::AngX, limit)
+                        .build();
+                    let h = self.world.impulse_joints.insert(pad_body, object_body, joint, true);
+                    self.torsion.push((pad, object, h));
+                }
+            }
+        }
+    }
+
     /// Every contact point between classified colliders with a positive normal force.
     fn contacts(&self) -> Vec<ContactPoint> {
         let dt = self.world.integration_parameters.dt as f64;
@@ -664,6 +756,7 @@ impl Physics for RapierWorld {
 
     fn reset(&mut self) {
         self.built.restore(&mut self.world);
+        self.torsion.clear();
         self.time = 0.0;
         for f in &mut self.object_force {
             *f = Vector3::zeros();
@@ -699,6 +792,7 @@ impl Physics for RapierWorld {
                     rb.add_force(convert::vector(&self.object_force[i]), true);
                 }
             }
+            self.update_torsion();
             self.world.step_with_events(&self.hooks, &());
             self.time += dt;
             let finite = self.links.iter().map(|(_, b)| *b).chain(self.objects.iter().copied()).all(|b| {
