@@ -121,6 +121,8 @@ struct ContactPoint {
     a_collider: ColliderHandle,
     b_collider: ColliderHandle,
     world: Vector,
+    /// The manifold's normal (world), from `a` into `b`.
+    normal: Vector,
     force_n: f64,
 }
 
@@ -605,37 +607,22 @@ impl RapierWorld {
     /// (the last step's), through a joint whose only constraint is a velocity motor about the
     /// normal. Joints come and go with the contacts.
     fn update_torsion(&mut self) {
-        let dt = self.world.integration_parameters.dt as f64;
         let mu_t = crate::sim::spec::pad_torsional_friction(self.hooks.mu as f64);
         let mut acc: Vec<PadLoad> = Vec::new();
-        for pair in self.world.narrow_phase.contact_pairs() {
-            let (Some(&a), Some(&b)) = (self.parts.get(&pair.collider1), self.parts.get(&pair.collider2)) else {
-                continue;
-            };
-            let (pad, object, sign) = match (a, b) {
+        for c in self.contacts() {
+            let (pad, object, sign) = match (c.a, c.b) {
                 (Part::Robot { pad: Some(k), .. }, Part::Object(i)) => (k, i, 1.0),
                 (Part::Object(i), Part::Robot { pad: Some(k), .. }) => (k, i, -1.0),
                 _ => continue,
             };
-            let c1 = &self.world.colliders[pair.collider1];
-            for m in pair.manifolds() {
-                let n = convert::vector3(m.data.normal) * sign;
-                for p in &m.points {
-                    let f = p.data.impulse as f64 / dt;
-                    if f <= 0.0 {
-                        continue;
-                    }
-                    let local = m.subshape_pos1().map_or(p.local_p1, |s| s.transform_point(p.local_p1));
-                    let w = convert::vector3(c1.position().transform_point(local));
-                    match acc.iter_mut().find(|e| (e.pad, e.object) == (pad, object)) {
-                        Some(e) => {
-                            e.force_n += f;
-                            e.point_sum += w * f;
-                            e.normal_sum += n * f;
-                        }
-                        None => acc.push(PadLoad { pad, object, force_n: f, point_sum: w * f, normal_sum: n * f }),
-                    }
+            let (f, w, n) = (c.force_n, convert::vector3(c.world), convert::vector3(c.normal) * sign);
+            match acc.iter_mut().find(|e| (e.pad, e.object) == (pad, object)) {
+                Some(e) => {
+                    e.force_n += f;
+                    e.point_sum += w * f;
+                    e.normal_sum += n * f;
                 }
+                None => acc.push(PadLoad { pad, object, force_n: f, point_sum: w * f, normal_sum: n * f }),
             }
         }
         let keep: Vec<(usize, usize)> = acc.iter().map(|e| (e.pad, e.object)).collect();
@@ -697,6 +684,7 @@ impl RapierWorld {
                             a_collider: pair.collider1,
                             b_collider: pair.collider2,
                             world: c1.position().transform_point(local),
+                            normal: m.data.normal,
                             force_n,
                         });
                     }
