@@ -60,6 +60,12 @@ pub struct GraspConfig {
     /// Gain k of the force law v = k·(F − F_c), rad/s per newton (the paper's law; a force
     /// error of 8 N moves a joint at ~1 rad/s).
     pub finger_gain_rad_s_per_n: f64,
+    /// Gain k_c of the grip's centring, 1/s: once the grip is declared, each regulated joint
+    /// also runs −k_c·(its motion − the mean motion of the same joints of the other touching
+    /// fingers), so the fingers' common motion decays in 1/k_c. The force law alone leaves it
+    /// free: an object pinched on a curved rim rolls between the fingers ([`super::grip`]).
+    /// 0 turns it off, the paper's law alone.
+    pub centring_gain_per_s: f64,
     /// Joint speed of a closing finger until its pads touch, rad/s (the servos allow 1.5).
     pub closing_speed_rad_s: f64,
     /// Safety factor s of the grip target s·m·g/(μ·n) per finger ([`super::grip`]).
@@ -125,6 +131,7 @@ impl Default for GraspConfig {
             grip_tolerance: 0.1,
             grasp_confirm_s: 0.1,
             finger_gain_rad_s_per_n: 0.12,
+            centring_gain_per_s: 5.0,
             closing_speed_rad_s: 1.0,
             grip_safety_factor: 2.0,
             grip_friction: 0.8,
@@ -188,6 +195,7 @@ impl GraspConfig {
             }
         }
         let non_negative = [
+            ("centring_gain_per_s", self.centring_gain_per_s),
             ("grasp_confirm_s", self.grasp_confirm_s),
             ("lift_m", self.lift_m),
             ("hold_s", self.hold_s),

@@ -12,6 +12,13 @@
 //! The fingers' flexion joints run the paper's velocity law `v = k·(F − F_c)` on that target
 //! from first contact on, through lift, hold and the protocol's stages.
 //!
+//! Centring: the force law holds each finger's force, not where the fingers are, so fingers
+//! and object can move together freely: an object pinched on a curved rim (a spoon's bowl)
+//! rolls between the pads, and the fingers follow it out of the hand. Once the grip is
+//! declared each regulated joint also runs `−k_c·(Δq_i − mean Δq)` over the touching fingers'
+//! same joints, a stiffness on that common motion alone: a squeeze moves every finger alike
+//! and is left to the force law.
+//!
 //! Slip: each pad's centre of pressure is remembered when the grip is declared; when one moves
 //! by more than the threshold against the pad, the target rises by the slip gain (up to
 //! `F_max`) and the references are taken again.
@@ -92,6 +99,10 @@ pub struct GripRegulator {
     pub slips: Vec<SlipEvent>,
     /// Slips that could not raise the target (at its maximum, or a slip gain of 1).
     pub slips_unanswered: usize,
+    /// Gain k_c of the centring on the fingers' common motion, 1/s.
+    pub centring_gain_per_s: f64,
+    /// The hand's posture when the grip was declared.
+    centre: Option<[f64; 7]>,
 }
 
 impl GripRegulator {
@@ -109,16 +120,20 @@ impl GripRegulator {
             references: [None; PAD_COUNT],
             slips: Vec::new(),
             slips_unanswered: 0,
+            centring_gain_per_s: config.centring_gain_per_s,
+            centre: None,
         }
     }
 
     /// Velocity commands (actuator order): each closing joint at the closing speed until its
-    /// pads touch, then on the force law; the preshape held on the others.
+    /// pads touch, then on the force law plus the centring once the grip is declared; the
+    /// preshape held on the others.
     pub fn command(&self, tactile: &Tactile, q: &[f64; 7]) -> [f64; 7] {
         let closing = self.preshape.closing_joints();
         let forces = joint_contact_forces(tactile);
         let hold = posture_command(q, &self.preshape.joints());
         let shares = self.preshape.fingers.force_shares();
+        let touching: [bool; 7] = std::array::from_fn(|j| closing[j] && forces[j] > self.contact_n);
         std::array::from_fn(|i| {
             if !closing[i] {
                 hold[i]
@@ -127,7 +142,8 @@ impl GripRegulator {
             } else {
                 // Flexion actuators come in (proximal, distal) pairs per finger after the knuckle.
                 let target = self.target_n * shares[(i - 1) / 2];
-                (self.gain_rad_s_per_n * (target - forces[i])).clamp(-MAX_JOINT_SPEED, MAX_JOINT_SPEED)
+                (self.gain_rad_s_per_n * (target - forces[i]) + self.centring(i, q, &touching))
+                    .clamp(-MAX_JOINT_SPEED, MAX_JOINT_SPEED)
             }
         })
     }
@@ -167,6 +183,26 @@ impl GripRegulator {
     pub fn on_target(&self, tactile: &Tactile, tolerance: f64) -> bool {
         let f = self.finger_forces(tactile);
         !f.is_empty() && f.iter().all(|&v| (v - self.target_n).abs() <= tolerance * self.target_n)
+    }
+
+    /// Takes `q` as the posture whose common mode the centring holds (the grip's declaration).
+    pub fn hold_centre_at(&mut self, q: &[f64; 7]) {
+        self.centre = Some(*q);
+    }
+
+    /// The centring term of joint `i`, rad/s: −k_c times how far the joint has moved since the
+    /// grip was declared beyond the mean motion of the same joints (proximal or distal) over the
+    /// touching fingers. Only the fingers' common motion, the object carried sideways or rolled
+    /// between them, feels it; squeezing moves every finger alike and does not.
+    fn centring(&self, i: usize, q: &[f64; 7], touching: &[bool; 7]) -> f64 {
+        let Some(centre) = self.centre else { return 0.0 };
+        let same = if PROXIMAL.contains(&i) { PROXIMAL } else { DISTAL };
+        let moved: Vec<f64> = same.iter().filter(|&&j| touching[j]).map(|&j| q[j] - centre[j]).collect();
+        if moved.len() < 2 || !touching[i] {
+            return 0.0;
+        }
+        let mean = moved.iter().sum::<f64>() / moved.len() as f64;
+        -self.centring_gain_per_s * ((q[i] - centre[i]) - mean)
     }
 
     /// Takes the current centres of pressure as the slip references.
@@ -234,6 +270,32 @@ mod tests {
         let used = (f / (c.grip_friction * n)).powi(2) + (f * d / (mu_t * n)).powi(2);
         assert!((used - 1.0 / c.grip_safety_factor.powi(2)).abs() < 1e-12, "{used}");
         assert!(n > 8.0 * grip_need_n(&c, m, 2, 0.0), "a 3 cm lever dominates: {n} N");
+    }
+
+    #[test]
+    fn centring_resists_the_fingers_common_motion_and_not_the_squeeze() {
+        let c = GraspConfig::default();
+        let mut g = GripRegulator::new(&c, Preshape::straight(FingerSet::Two), 4.0);
+        let mut t = Tactile::default();
+        for pad in [1, 3] {
+            t.pad_force[pad] = 4.0; // both distal pads on target
+        }
+        let start = [1.57, -0.1, 0.2, -0.1, 0.2, -1.45, 0.0];
+        g.hold_centre_at(&start);
+        let v0 = g.command(&t, &start);
+        let mut squeezed = start;
+        squeezed[2] += 0.05;
+        squeezed[4] += 0.05;
+        let v = g.command(&t, &squeezed);
+        assert!((v[2] - v0[2]).abs() < 1e-12 && (v[4] - v0[4]).abs() < 1e-12, "a squeeze is the force law's");
+        let mut carried = start;
+        carried[2] += 0.05;
+        carried[4] -= 0.05;
+        let v = g.command(&t, &carried);
+        let k = c.centring_gain_per_s * 0.05;
+        assert!((v[2] - v0[2] + k).abs() < 1e-12 && (v[4] - v0[4] - k).abs() < 1e-12, "{v:?}");
+        g.centring_gain_per_s = 0.0;
+        assert_eq!(g.command(&t, &carried), v0, "k_c = 0 is the paper's law alone");
     }
 
     #[test]

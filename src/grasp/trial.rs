@@ -663,6 +663,8 @@ impl<'a> PhaseRun<'a> {
     /// Declares the grip: from now on slips are watched against the current pressure images.
     pub fn declare_grip(&mut self) {
         self.grip.reference(&self.tactile);
+        let q = self.hand_q();
+        self.grip.hold_centre_at(&q);
         self.gripped = true;
         let points = self.world.pad_object_contacts(self.object);
         let forces = self.world.pad_object_forces(self.object);

@@ -100,6 +100,7 @@ fn protocol_mistakes_are_scenario_errors_naming_the_key() {
         ("[protocol]\ntransport = 0.3\n", "transport", "unknown"),
         ("[physics]\nfriction = [0.5, 3.5]\n", "physics.friction", "≤ 3"),
         ("[grasp]\nslip_gain = 0.0\n", "grasp.slip_gain", "must be positive"),
+        ("[grasp]\ncentring_gain_per_s = -5.0\n", "grasp.centring_gain_per_s", "must be zero or positive"),
         ("[grasp]\ngrip_safety_factor = -2.0\n", "grasp.grip_safety_factor", "must be positive"),
         ("[grasp]\nmin_grip_force_n = 30.0\n", "grasp.min_grip_force_n", "must not exceed max_grip_force_n"),
         ("[grasp]\ngrip_safety = 2.0\n", "grasp", "unknown field `grip_safety`"),
