@@ -61,7 +61,7 @@ pub struct GraspConfig {
     /// error of 8 N moves a joint at ~1 rad/s).
     pub finger_gain_rad_s_per_n: f64,
     /// Gain k_c of the grip's centring, 1/s: once the grip is declared, each regulated joint
-    /// also runs −k_c·(its motion − the mean motion of the same joints of the other touching
+    /// also runs −k_c·(its motion − the mean motion of the same joints over the touching
     /// fingers), so the fingers' common motion decays in 1/k_c. The force law alone leaves it
     /// free: an object pinched on a curved rim rolls between the fingers ([`super::grip`]).
     /// 0 turns it off, the paper's law alone.

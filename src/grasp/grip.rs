@@ -197,12 +197,12 @@ impl GripRegulator {
     fn centring(&self, i: usize, q: &[f64; 7], touching: &[bool; 7]) -> f64 {
         let Some(centre) = self.centre else { return 0.0 };
         let same = if PROXIMAL.contains(&i) { PROXIMAL } else { DISTAL };
-        let moved: Vec<f64> = same.iter().filter(|&&j| touching[j]).map(|&j| q[j] - centre[j]).collect();
-        if moved.len() < 2 || !touching[i] {
+        let (sum, count) =
+            same.iter().filter(|&&j| touching[j]).fold((0.0, 0), |(s, n), &j| (s + q[j] - centre[j], n + 1));
+        if count < 2 || !touching[i] {
             return 0.0;
         }
-        let mean = moved.iter().sum::<f64>() / moved.len() as f64;
-        -self.centring_gain_per_s * ((q[i] - centre[i]) - mean)
+        -self.centring_gain_per_s * ((q[i] - centre[i]) - sum / count as f64)
     }
 
     /// Takes the current centres of pressure as the slip references.
