@@ -7,7 +7,7 @@
 
 use std::sync::Arc;
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose as PPose, Rotation, Vector as PVector};
 use parry3d::query::distance;
 use parry3d::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Cylinder, Shape};
@@ -30,7 +30,11 @@ pub enum Obstacle {
 /// The believed object's convex parts and the table, in parry3d.
 pub struct Obstacles {
     parts: Arc<Vec<ConvexPolyhedron>>,
+    /// A sphere holding each part, world frame: most geom–part pairs lie far apart, and the
+    /// spheres rule them out before GJK.
+    part_spheres: Vec<(Point3<f64>, f64)>,
     world_from_model: PPose,
+    table_top_z: f64,
     table: Cuboid,
     world_from_table: PPose,
 }
@@ -45,6 +49,10 @@ impl std::fmt::Debug for Obstacles {
 const TABLE_HALF_THICKNESS_M: f64 = 0.05;
 /// Half width of the table slab, metres: wider than the arm's reach.
 const TABLE_HALF_WIDTH_M: f64 = 2.0;
+
+/// Added to a geom's bounding sphere before the sphere test, metres: parry measures in f32,
+/// and the test must never rule out a pair GJK would find within the margin.
+const SPHERE_SLACK_M: f64 = 1e-4;
 
 /// A parry3d pose from ours.
 pub fn to_parry_pose(p: &Pose) -> PPose {
@@ -67,9 +75,26 @@ impl Obstacles {
     /// planner keeps them per model).
     pub fn with_parts(parts: Arc<Vec<ConvexPolyhedron>>, world_from_model: &Pose, table_top_z: f64) -> Self {
         let half = TABLE_HALF_WIDTH_M as f32;
+        let part_spheres = parts
+            .iter()
+            .map(|part| {
+                let points = part.points();
+                let n = points.len().max(1) as f64;
+                let centre =
+                    points.iter().fold(Vector3::zeros(), |c, p| c + Vector3::new(p.x as f64, p.y as f64, p.z as f64))
+                        / n;
+                let radius = points
+                    .iter()
+                    .map(|p| (Vector3::new(p.x as f64, p.y as f64, p.z as f64) - centre).norm())
+                    .fold(0.0, f64::max);
+                (world_from_model * Point3::from(centre), radius)
+            })
+            .collect();
         Obstacles {
             parts,
+            part_spheres,
             world_from_model: to_parry_pose(world_from_model),
+            table_top_z,
             table: Cuboid::new(PVector::new(half, half, TABLE_HALF_THICKNESS_M as f32)),
             world_from_table: to_parry_pose(&Pose::translation(0.0, 0.0, table_top_z - TABLE_HALF_THICKNESS_M)),
         }
@@ -102,15 +127,22 @@ impl Obstacles {
         table_margin: f64,
     ) -> Option<Obstacle> {
         for g in &shape.geoms {
+            let centre = world_from_palm * Point3::from(g.palm_from_geom.translation.vector);
+            let radius = g.bounding_radius() + SPHERE_SLACK_M;
             let (geom, local) = parry_shape(&g.shape);
             let pose = to_parry_pose(&(world_from_palm * g.palm_from_geom * local));
             let near = |other_pose: &PPose, other: &dyn Shape, margin: f64| {
                 distance(&pose, geom.as_ref(), other_pose, other).is_ok_and(|d| (d.distance as f64) < margin)
             };
-            if near(&self.world_from_table, &self.table, table_margin) {
+            if centre.z - radius < self.table_top_z + table_margin
+                && near(&self.world_from_table, &self.table, table_margin)
+            {
                 return Some(Obstacle::Table);
             }
-            if self.parts.iter().any(|p| near(&self.world_from_model, p, object_margin)) {
+            let hits_part = self.parts.iter().zip(&self.part_spheres).any(|(p, (c, r))| {
+                (centre - c).norm() - radius - r < object_margin && near(&self.world_from_model, p, object_margin)
+            });
+            if hits_part {
                 return Some(Obstacle::Object);
             }
         }

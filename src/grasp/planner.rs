@@ -360,21 +360,36 @@ impl MotionPlanner {
             |shape: &HandShape| Point3::new(shape.pinch_centre.x, shape.pinch_centre.y, shape.tip_z - ann.tip_depth_m);
         let world_from_grasp = cand.world_from_grasp;
         let min_half_opening = ann.min_half_opening_m;
+        let points_in_grasp: Vec<Point3<f64>> =
+            points.iter().map(|p| world_from_grasp.inverse_transform_point(p)).collect();
+        let last_inside = std::cell::Cell::new(0);
         let fits = |shape: &HandShape| {
             if min_half_opening.is_some_and(|m| shape.half_opening_at(shape.tip_z - ann.tip_depth_m) < m) {
                 return false;
             }
-            let palm_from_world = (world_from_grasp * Translation3::from(-grasp_in_palm(shape).coords)).inverse();
+            // The palm frame is the grasp frame shifted by the grasp point in the palm.
+            let grasp_in_palm = grasp_in_palm(shape).coords;
             let closing = shape.fingers.closing();
             let margins: Vec<(&HandGeom, f64)> = shape
                 .geoms
                 .iter()
                 .map(|g| (g, if g.finger.is_some_and(|f| closing[f]) { clearance } else { palm_clearance }))
                 .collect();
-            !points.iter().any(|p| {
-                let q = palm_from_world * p;
+            let inside = |p: &Point3<f64>| {
+                let q = p + grasp_in_palm;
                 margins.iter().any(|(g, m)| g.contains(&q, *m))
-            })
+            };
+            // Openings next to each other collide at the same point: test the last one first.
+            if points_in_grasp.get(last_inside.get()).is_some_and(inside) {
+                return false;
+            }
+            match points_in_grasp.iter().position(inside) {
+                Some(i) => {
+                    last_inside.set(i);
+                    false
+                }
+                None => true,
+            }
         };
         let Some((mut preshape, shape)) = self.hand.narrowest_preshape(fingers, ann.splay_rad, fits) else {
             return Err(Rejection::NoOpening { clearance_m: clearance });
