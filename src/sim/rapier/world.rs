@@ -608,23 +608,7 @@ impl RapierWorld {
     /// normal. Joints come and go with the contacts.
     fn update_torsion(&mut self) {
         let mu_t = crate::sim::spec::pad_torsional_friction(self.hooks.mu as f64);
-        let mut acc: Vec<PadLoad> = Vec::new();
-        for c in self.contacts() {
-            let (pad, object, sign) = match (c.a, c.b) {
-                (Part::Robot { pad: Some(k), .. }, Part::Object(i)) => (k, i, 1.0),
-                (Part::Object(i), Part::Robot { pad: Some(k), .. }) => (k, i, -1.0),
-                _ => continue,
-            };
-            let (f, w, n) = (c.force_n, convert::vector3(c.world), convert::vector3(c.normal) * sign);
-            match acc.iter_mut().find(|e| (e.pad, e.object) == (pad, object)) {
-                Some(e) => {
-                    e.force_n += f;
-                    e.point_sum += w * f;
-                    e.normal_sum += n * f;
-                }
-                None => acc.push(PadLoad { pad, object, force_n: f, point_sum: w * f, normal_sum: n * f }),
-            }
-        }
+        let acc = self.pad_loads();
         let keep: Vec<(usize, usize)> = acc.iter().map(|e| (e.pad, e.object)).collect();
         for (pad, object, h) in std::mem::take(&mut self.torsion) {
             if keep.contains(&(pad, object)) {
@@ -706,15 +690,34 @@ impl RapierWorld {
             .collect()
     }
 
+    /// What each pad presses on each object with, in the order the pairs first appear.
+    fn pad_loads(&self) -> Vec<PadLoad> {
+        let mut acc: Vec<PadLoad> = Vec::new();
+        for c in self.contacts() {
+            let (pad, object, sign) = match (c.a, c.b) {
+                (Part::Robot { pad: Some(k), .. }, Part::Object(i)) => (k, i, 1.0),
+                (Part::Object(i), Part::Robot { pad: Some(k), .. }) => (k, i, -1.0),
+                _ => continue,
+            };
+            let (f, w, n) = (c.force_n, convert::vector3(c.world), convert::vector3(c.normal) * sign);
+            match acc.iter_mut().find(|e| (e.pad, e.object) == (pad, object)) {
+                Some(e) => {
+                    e.force_n += f;
+                    e.point_sum += w * f;
+                    e.normal_sum += n * f;
+                }
+                None => acc.push(PadLoad { pad, object, force_n: f, point_sum: w * f, normal_sum: n * f }),
+            }
+        }
+        acc
+    }
+
     /// Per pad, the force-weighted sum of its contact points with object `object` (world) and
     /// their total normal force.
     fn pad_object_sums(&self, object: usize) -> [(Vector3<f64>, f64); PAD_COUNT] {
         let mut sum = [(Vector3::zeros(), 0.0); PAD_COUNT];
-        for (k, _, other, world, f) in self.pad_contacts() {
-            if other == Part::Object(object) {
-                sum[k].0 += convert::vector3(world) * f;
-                sum[k].1 += f;
-            }
+        for load in self.pad_loads().into_iter().filter(|l| l.object == object) {
+            sum[load.pad] = (load.point_sum, load.force_n);
         }
         sum
     }
