@@ -154,6 +154,10 @@ const LAMBDA_MAX: f64 = 1e4;
 /// Inverse kinematics for the arm joints, moving one site.
 pub struct IkSolver {
     robot: Box<dyn RobotModel>,
+    /// The arm configuration the robot's kinematics was last computed at, while it stands:
+    /// a Cartesian line's every sample starts where the last one ended, and the kinematics of
+    /// the whole scene is the solver's largest cost.
+    kinematics_at: Option<[u64; 7]>,
     frame: RobotFrame,
     limits: ArmLimits,
     /// Settings; may be changed between calls.
@@ -185,7 +189,7 @@ impl IkSolver {
     /// default settings.
     pub fn new(robot: Box<dyn RobotModel>, frame: RobotFrame) -> Self {
         let limits = robot.arm_limits();
-        let mut solver = IkSolver { robot, frame, limits, config: IkConfig::default() };
+        let mut solver = IkSolver { robot, kinematics_at: None, frame, limits, config: IkConfig::default() };
         solver.apply_hand();
         solver
     }
@@ -226,6 +230,7 @@ impl IkSolver {
     fn apply_hand(&mut self) {
         let q = self.config.hand_q;
         self.robot.set_hand_q(&q);
+        self.kinematics_at = None;
     }
 
     /// World pose of the site at arm configuration `q` (forward kinematics).
@@ -432,8 +437,14 @@ impl IkSolver {
     }
 
     fn set_q(&mut self, q: &[f64; 7]) {
+        // Bit for bit: -0.0 and 0.0 compare equal but need not give the same kinematics.
+        let bits = q.map(f64::to_bits);
+        if self.kinematics_at == Some(bits) {
+            return;
+        }
         self.robot.set_arm_q(q);
         self.robot.kinematics();
+        self.kinematics_at = Some(bits);
     }
 
     fn site_pose(&self) -> Pose {
