@@ -150,10 +150,10 @@ pub struct Facet {
 const JOGGLE: f64 = 3e-8;
 
 /// The facets of the convex hull of `points` in six dimensions, `None` when the points span
-/// less than the whole space.
+/// less than the whole space (or number more than [`MAX_HULL_POINTS`]).
 pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
     let scale = points.iter().map(|p| p.amax()).fold(0.0, f64::max);
-    if points.len() < 7 || !(scale > 0.0) || !scale.is_finite() {
+    if !(7..=MAX_HULL_POINTS).contains(&points.len()) || !(scale > 0.0) || !scale.is_finite() {
         return None;
     }
     // Deterministic joggle (a fixed linear congruential sequence).
@@ -179,7 +179,7 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
         facets.push(HullFacet::new(v, &pts, &interior)?);
     }
     let tolerance = 1e-12 * scale;
-    let mut ridges: Vec<[usize; 5]> = Vec::new();
+    let mut ridges: Vec<u128> = Vec::new();
     let mut horizon: Vec<[usize; 5]> = Vec::new();
     for (i, p) in pts.iter().enumerate() {
         if simplex.contains(&i) {
@@ -194,7 +194,7 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
         // it is a run of length one.
         ridges.clear();
         for &f in &visible {
-            ridges.extend(facets[f].ridges());
+            ridges.extend(facets[f].ridges().map(pack_ridge));
         }
         ridges.sort_unstable();
         horizon.clear();
@@ -202,7 +202,7 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
         while k < ridges.len() {
             let run = ridges[k..].iter().take_while(|r| **r == ridges[k]).count();
             if run == 1 {
-                horizon.push(ridges[k]);
+                horizon.push(unpack_ridge(ridges[k]));
             }
             k += run;
         }
@@ -218,6 +218,21 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
         }
     }
     Some(facets.into_iter().map(|f| Facet { normal: f.normal, offset: f.offset }).collect())
+}
+
+/// Most points [`hull_facets`] takes: a ridge's five vertex indices are packed into one
+/// `u128`, 24 bits each (sorting packed ridges, not arrays, halved the hull's time).
+pub const MAX_HULL_POINTS: usize = 1 << RIDGE_INDEX_BITS;
+const RIDGE_INDEX_BITS: u32 = 24;
+
+/// A sorted ridge as one integer whose order is the arrays' lexicographic order.
+fn pack_ridge(r: [usize; 5]) -> u128 {
+    r.iter().fold(0u128, |acc, &v| (acc << RIDGE_INDEX_BITS) | v as u128)
+}
+
+fn unpack_ridge(packed: u128) -> [usize; 5] {
+    let mask = (1u128 << RIDGE_INDEX_BITS) - 1;
+    std::array::from_fn(|k| ((packed >> (RIDGE_INDEX_BITS * (4 - k as u32))) & mask) as usize)
 }
 
 /// A simplicial facet under construction.
@@ -332,6 +347,17 @@ fn initial_simplex(pts: &[Wrench], scale: f64) -> Option<[usize; 7]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn packed_ridges_sort_as_their_vertex_lists() {
+        let ridges = [[0, 1, 2, 3, 4], [0, 1, 2, 3, 9], [0, 1, 2, 40, 41], [5, 6, 7, 8, 9], [7, 8, 9, 10, 16_777_215]];
+        for pair in ridges.windows(2) {
+            assert!(pack_ridge(pair[0]) < pack_ridge(pair[1]), "{pair:?}");
+        }
+        for r in ridges {
+            assert_eq!(unpack_ridge(pack_ridge(r)), r);
+        }
+    }
 
     fn contact(p: [f64; 3], n: [f64; 3]) -> Contact {
         Contact { point: Point3::from(p), normal: Unit::new_normalize(Vector3::from(n)) }

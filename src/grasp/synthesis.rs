@@ -383,11 +383,11 @@ impl SynthesizedGrasps {
             let top = model
                 .points
                 .iter()
-                .filter(|p| {
-                    let d = *p - r.centre;
-                    (d - a * d.dot(&a)).norm() < PALM_FOOTPRINT_M
+                .filter_map(|p| {
+                    let d = p - r.centre;
+                    let along = d.dot(&a);
+                    ((d - a * along).norm() < PALM_FOOTPRINT_M).then_some(-along)
                 })
-                .map(|p| -(p - r.centre).dot(&a))
                 .fold(0.0, f64::max);
             let deepest = r.contacts.iter().map(|(p, _)| (p - r.centre).dot(&a)).fold(0.0, f64::max);
             top + deepest <= MAX_REACH_DEPTH_M
