@@ -8,7 +8,9 @@
 use std::sync::Arc;
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
+use parry3d::bounding_volume::Aabb;
 use parry3d::math::{Pose as PPose, Rotation, Vector as PVector};
+use parry3d::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d::query::distance;
 use parry3d::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Cylinder, Shape};
 
@@ -165,5 +167,70 @@ fn parry_shape(p: &Primitive) -> (Box<dyn Shape>, Pose) {
         ),
         Primitive::Capsule(r, half) => (Box::new(Capsule::new_z(f(half), f(r))), Pose::identity()),
         Primitive::Sphere(r) => (Box::new(Ball::new(f(r))), Pose::identity()),
+    }
+}
+
+/// The believed object's surface points (world frame) under a BVH, so that each hand geom
+/// tests only the points near it.
+pub struct PointIndex {
+    /// The points, in the order the planner reports them.
+    pub points: Vec<Point3<f64>>,
+    bvh: Bvh,
+}
+
+impl std::fmt::Debug for PointIndex {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PointIndex").field("points", &self.points.len()).finish_non_exhaustive()
+    }
+}
+
+/// Half size of each point's box in the BVH, metres: the BVH is f32, and its queries must
+/// never miss a point the f64 test would find.
+const POINT_BOX_M: f64 = 1e-5;
+
+impl PointIndex {
+    /// An index over `points` (world frame).
+    pub fn new(points: Vec<Point3<f64>>) -> Self {
+        let bvh = Bvh::from_iter(
+            BvhBuildStrategy::Binned,
+            points.iter().enumerate().map(|(i, p)| (i, point_box(p, POINT_BOX_M))),
+        );
+        PointIndex { points, bvh }
+    }
+
+    /// Indices of the points that may lie within `radius` of `centre` (world frame), in no
+    /// particular order; every point that does is among them.
+    pub fn near(&self, centre: &Point3<f64>, radius: f64) -> Vec<usize> {
+        let query = point_box(centre, radius + POINT_BOX_M);
+        self.bvh.intersect_aabb(&query).map(|i| i as usize).collect()
+    }
+}
+
+/// The f32 box of half size `half` about `p`, rounded outwards.
+fn point_box(p: &Point3<f64>, half: f64) -> Aabb {
+    let lo = |v: f64| ((v - half) as f32).next_down();
+    let hi = |v: f64| ((v + half) as f32).next_up();
+    Aabb::new(PVector::new(lo(p.x), lo(p.y), lo(p.z)), PVector::new(hi(p.x), hi(p.y), hi(p.z)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_point_index_finds_every_point_within_the_radius() {
+        // A 21³ lattice 1 cm apart; queries about off-lattice centres, radii from 0 to 4 cm.
+        let points: Vec<Point3<f64>> = (0..21 * 21 * 21)
+            .map(|i| Point3::new((i % 21) as f64 * 0.01, (i / 21 % 21) as f64 * 0.01, (i / 441) as f64 * 0.01))
+            .collect();
+        let index = PointIndex::new(points.clone());
+        for (k, radius) in [0.0, 0.003, 0.01, 0.0173, 0.04].into_iter().enumerate() {
+            let centre = Point3::new(0.1 + 0.0013 * k as f64, 0.05, 0.0 + 0.01 * k as f64);
+            let near = index.near(&centre, radius);
+            let within: Vec<usize> = (0..points.len()).filter(|&i| (points[i] - centre).norm() <= radius).collect();
+            assert!(within.iter().all(|i| near.contains(i)), "radius {radius}: {within:?} not all in {near:?}");
+            // The boxes bound the sphere loosely, never by more than its box's corners.
+            assert!(near.iter().all(|&i| (points[i] - centre).amax() <= radius + 1e-4), "radius {radius}");
+        }
     }
 }

@@ -24,7 +24,7 @@ use parry3d::shape::ConvexPolyhedron;
 
 use super::annotation::{ApproachPath, GraspAnnotation, flip};
 use super::cartesian::cartesian_line;
-use super::collision::{Obstacle, Obstacles};
+use super::collision::{Obstacle, Obstacles, PointIndex};
 use super::config::{GraspConfig, OrientationMode};
 use super::hand::{FingerSet, HandGeom, HandModel, HandShape, Preshape};
 use super::ik::IkSolver;
@@ -110,7 +110,7 @@ pub struct GraspPlan {
 struct Setting<'a> {
     annotations: &'a [GraspAnnotation],
     /// The believed object's points in the world.
-    points: Vec<Point3<f64>>,
+    points: PointIndex,
     table_top: f64,
     q_start: [f64; 7],
     dt: f64,
@@ -306,7 +306,7 @@ impl MotionPlanner {
         }
         let setting = Setting {
             annotations,
-            points: model.points.iter().map(|p| world_from_model * p).collect(),
+            points: PointIndex::new(model.points.iter().map(|p| world_from_model * p).collect()),
             table_top: world.table_top_z(),
             q_start: world.arm_q(),
             dt: world.timestep(),
@@ -360,8 +360,6 @@ impl MotionPlanner {
             |shape: &HandShape| Point3::new(shape.pinch_centre.x, shape.pinch_centre.y, shape.tip_z - ann.tip_depth_m);
         let world_from_grasp = cand.world_from_grasp;
         let min_half_opening = ann.min_half_opening_m;
-        let points_in_grasp: Vec<Point3<f64>> =
-            points.iter().map(|p| world_from_grasp.inverse_transform_point(p)).collect();
         let last_inside = std::cell::Cell::new(0);
         let fits = |shape: &HandShape| {
             if min_half_opening.is_some_and(|m| shape.half_opening_at(shape.tip_z - ann.tip_depth_m) < m) {
@@ -375,21 +373,22 @@ impl MotionPlanner {
                 .iter()
                 .map(|g| (g, if g.finger.is_some_and(|f| closing[f]) { clearance } else { palm_clearance }))
                 .collect();
-            let inside = |p: &Point3<f64>| {
-                let q = p + grasp_in_palm;
-                margins.iter().any(|(g, m)| g.contains(&q, *m))
-            };
+            let palm_point = |i: usize| world_from_grasp.inverse_transform_point(&points.points[i]) + grasp_in_palm;
             // Openings next to each other collide at the same point: test the last one first.
-            if points_in_grasp.get(last_inside.get()).is_some_and(inside) {
+            let last = last_inside.get();
+            if last < points.points.len() && margins.iter().any(|(g, m)| g.contains(&palm_point(last), *m)) {
                 return false;
             }
-            match points_in_grasp.iter().position(inside) {
-                Some(i) => {
+            for (g, m) in &margins {
+                let centre = world_from_grasp * Point3::from(g.palm_from_geom.translation.vector - grasp_in_palm);
+                if let Some(i) =
+                    points.near(&centre, g.bounding_radius() + m).into_iter().find(|&i| g.contains(&palm_point(i), *m))
+                {
                     last_inside.set(i);
-                    false
+                    return false;
                 }
-                None => true,
             }
+            true
         };
         let Some((mut preshape, shape)) = self.hand.narrowest_preshape(fingers, ann.splay_rad, fits) else {
             return Err(Rejection::NoOpening { clearance_m: clearance });
@@ -410,15 +409,26 @@ impl MotionPlanner {
         //    the joint motion to it cannot sweep a finger through it; the open hand must not
         //    overlap the believed object at the grasp or on the straight way there.
         let along = -(world_from_palm.rotation * Vector3::z()).dot(&cand.retreat);
-        let min_z = points.iter().map(|p| world_from_palm.inverse_transform_point(p).z).fold(f64::INFINITY, f64::min);
+        let min_z =
+            points.points.iter().map(|p| world_from_palm.inverse_transform_point(p).z).fold(f64::INFINITY, f64::min);
         let clear_m = if along > 0.2 { (shape.tip_z + PREGRASP_MARGIN - min_z) / along } else { 0.0 };
         let approach_m = config.approach_m.max(clear_m).max(0.0);
         for k in 0..=APPROACH_SAMPLES {
             let s = approach_m * k as f64 / APPROACH_SAMPLES as f64;
             let pose = Translation3::from(cand.retreat.into_inner() * s) * world_from_palm;
             let inv = pose.inverse();
-            if let Some(p) = points.iter().find(|p| shape.contains(&(inv * **p), HAND_MARGIN)) {
-                return Err(Rejection::Overlap { before_m: s, at: *p });
+            // The first point in order that any geom holds, as a scan of all points finds it.
+            let first = shape
+                .geoms
+                .iter()
+                .filter_map(|g| {
+                    let centre = pose * Point3::from(g.palm_from_geom.translation.vector);
+                    let near = points.near(&centre, g.bounding_radius() + HAND_MARGIN);
+                    near.into_iter().filter(|&i| g.contains(&(inv * points.points[i]), HAND_MARGIN)).min()
+                })
+                .min();
+            if let Some(i) = first {
+                return Err(Rejection::Overlap { before_m: s, at: points.points[i] });
             }
         }
         // The same path against the convex parts (no gap between samples) and the table; the
