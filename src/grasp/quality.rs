@@ -221,7 +221,8 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
 }
 
 /// Most points [`hull_facets`] takes: a ridge's five vertex indices are packed into one
-/// `u128`, 24 bits each (sorting packed ridges, not arrays, halved the hull's time).
+/// `u128`, 24 bits each (sorting the ridges as arrays was over a third of the hull's time in
+/// a profile).
 pub const MAX_HULL_POINTS: usize = 1 << RIDGE_INDEX_BITS;
 const RIDGE_INDEX_BITS: u32 = 24;
 
