@@ -13,6 +13,14 @@ mod logging;
 mod logging;
 
 fn main() -> ExitCode {
+    // The program spreads trials and training half-batches over the cores itself. candle's
+    // own pool for elementwise ops, shared by every caller behind one lock, would serialise
+    // them and spin (training 1.6× slower, measured), and would put a second core under a
+    // one-core benchmark.
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        // SAFETY: no other thread exists yet to read the environment.
+        unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
+    }
     let cli = cli::Cli::parse();
     match cli::run(cli) {
         Ok(code) => code,

@@ -8,7 +8,7 @@
 //! input (a quarter of the frame) an output cell is 8×8 frame pixels; the post-processing
 //! ([`crate::segmentation::postprocess`]) refines the boundary at full resolution.
 
-use candle_core::{DType, Device, Tensor, Var};
+use candle_core::{CpuStorage, CustomOp1, DType, Device, Layout, Shape, Tensor, Var};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -163,7 +163,7 @@ impl SegNet {
     fn conv(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
         let l = &self.layers[i];
         let p = self.first[i];
-        let y = x.conv2d(self.params[p].as_tensor(), l.padding(), l.stride, l.dilation, 1)?;
+        let y = patch_conv(x, self.params[p].as_tensor(), l.padding(), l.stride, l.dilation)?;
         y.broadcast_add(&self.params[p + 1].as_tensor().reshape((1, l.output, 1, 1))?)
     }
 
@@ -202,6 +202,162 @@ impl SegNet {
         let d1 = self.block(8, &d1)?;
         self.conv(9, &d1)
     }
+}
+
+/// Where a convolution's kernel taps read its input `[batch, channels, height, width]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Patches {
+    batch: usize,
+    channels: usize,
+    height: usize,
+    width: usize,
+    kernel: usize,
+    stride: usize,
+    dilation: usize,
+    padding: usize,
+}
+
+impl Patches {
+    fn out_h(&self) -> usize {
+        (self.height + 2 * self.padding - self.dilation * (self.kernel - 1) - 1) / self.stride + 1
+    }
+
+    fn out_w(&self) -> usize {
+        (self.width + 2 * self.padding - self.dilation * (self.kernel - 1) - 1) / self.stride + 1
+    }
+
+    /// Rows of the patch matrix: one per channel and kernel tap.
+    fn rows(&self) -> usize {
+        self.channels * self.kernel * self.kernel
+    }
+
+    /// For every patch-matrix row `(channel, tap y, tap x)` and output row, the input row and
+    /// the output columns `[x0, x1)` whose tap lands inside the input, with the input column
+    /// of `x0`: `f(row, out_y, in_y, x0, x1, in_x0)`. Taps in the padding are skipped.
+    fn for_each_span(&self, mut f: impl FnMut(usize, usize, usize, usize, usize, usize)) {
+        let (oh, ow) = (self.out_h(), self.out_w());
+        let (s, p) = (self.stride as isize, self.padding as isize);
+        for c in 0..self.channels {
+            for ky in 0..self.kernel {
+                for kx in 0..self.kernel {
+                    let row = (c * self.kernel + ky) * self.kernel + kx;
+                    let off_x = (kx * self.dilation) as isize - p;
+                    // Output columns with 0 <= x·s + off_x < width.
+                    let x0 = if off_x < 0 { ((-off_x) + s - 1) / s } else { 0 } as usize;
+                    let last = self.width as isize - 1 - off_x;
+                    if last < 0 {
+                        continue;
+                    }
+                    let x1 = ((last / s) as usize + 1).min(ow);
+                    if x0 >= x1 {
+                        continue;
+                    }
+                    let in_x0 = (x0 as isize * s + off_x) as usize;
+                    for oy in 0..oh {
+                        let iy = oy as isize * s + (ky * self.dilation) as isize - p;
+                        if iy >= 0 && (iy as usize) < self.height {
+                            f(row, oy, iy as usize, x0, x1, in_x0);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The patch matrix `[batch, channels·k·k, out_h·out_w]` of an input (im2col): a convolution
+/// becomes one matrix product, which candle runs on its gemm, where its own CPU convolution
+/// spends most of training in scalar loops.
+struct Im2Col(Patches);
+
+/// The adjoint of [`Im2Col`] (col2im): each patch entry is added back onto the input pixel
+/// it was read from. It is the patch matrix's gradient.
+struct Col2Im(Patches);
+
+fn contiguous_f32<'a>(storage: &'a CpuStorage, layout: &Layout, op: &str) -> candle_core::Result<&'a [f32]> {
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| candle_core::Error::Msg(format!("{op} needs a contiguous input")))?;
+    Ok(&storage.as_slice::<f32>()?[start..end])
+}
+
+impl CustomOp1 for Im2Col {
+    fn name(&self) -> &'static str {
+        "im2col"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let p = self.0;
+        let src = contiguous_f32(storage, layout, "im2col")?;
+        let (oh, ow) = (p.out_h(), p.out_w());
+        let plane = p.height * p.width;
+        let n = oh * ow;
+        let mut dst = vec![0f32; p.batch * p.rows() * n];
+        for b in 0..p.batch {
+            let src = &src[b * p.channels * plane..(b + 1) * p.channels * plane];
+            let dst = &mut dst[b * p.rows() * n..(b + 1) * p.rows() * n];
+            p.for_each_span(|row, oy, iy, x0, x1, ix0| {
+                let c = row / (p.kernel * p.kernel);
+                let from = &src[c * plane + iy * p.width..];
+                let to = &mut dst[row * n + oy * ow..];
+                if p.stride == 1 {
+                    to[x0..x1].copy_from_slice(&from[ix0..ix0 + (x1 - x0)]);
+                } else {
+                    for (k, x) in (x0..x1).enumerate() {
+                        to[x] = from[ix0 + k * p.stride];
+                    }
+                }
+            });
+        }
+        Ok((CpuStorage::F32(dst), Shape::from((p.batch, p.rows(), n))))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(grad_res.contiguous()?.apply_op1_no_bwd(&Col2Im(self.0))?))
+    }
+}
+
+impl CustomOp1 for Col2Im {
+    fn name(&self) -> &'static str {
+        "col2im"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let p = self.0;
+        let src = contiguous_f32(storage, layout, "col2im")?;
+        let (oh, ow) = (p.out_h(), p.out_w());
+        let plane = p.height * p.width;
+        let n = oh * ow;
+        let mut dst = vec![0f32; p.batch * p.channels * plane];
+        for b in 0..p.batch {
+            let src = &src[b * p.rows() * n..(b + 1) * p.rows() * n];
+            let dst = &mut dst[b * p.channels * plane..(b + 1) * p.channels * plane];
+            p.for_each_span(|row, oy, iy, x0, x1, ix0| {
+                let c = row / (p.kernel * p.kernel);
+                let from = &src[row * n + oy * ow..];
+                let to = &mut dst[c * plane + iy * p.width..];
+                for (k, x) in (x0..x1).enumerate() {
+                    to[ix0 + k * p.stride] += from[x];
+                }
+            });
+        }
+        Ok((CpuStorage::F32(dst), Shape::from((p.batch, p.channels, p.height, p.width))))
+    }
+}
+
+/// A convolution without bias, `x` `[batch, in, h, w]` and `kernel` `[out, in, k, k]`, as the
+/// kernel times the patch matrix; the same result as candle's `conv2d`, differentiable in both.
+fn patch_conv(x: &Tensor, kernel: &Tensor, padding: usize, stride: usize, dilation: usize) -> candle_core::Result<Tensor> {
+    let (batch, channels, height, width) = x.dims4()?;
+    let (out, _, k, _) = kernel.dims4()?;
+    let p = Patches { batch, channels, height, width, kernel: k, stride, dilation, padding };
+    let cols = if k == 1 && stride == 1 && padding == 0 {
+        x.reshape((batch, channels, height * width))?
+    } else {
+        x.contiguous()?.apply_op1(Im2Col(p))?
+    };
+    let y = kernel.reshape((1, out, p.rows()))?.broadcast_matmul(&cols)?;
+    y.reshape((batch, out, p.out_h(), p.out_w()))
 }
 
 /// Mean and deviation the input is normalised with (RGB in 0–1).
@@ -293,4 +449,46 @@ pub fn cell_fractions(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn random(shape: &[usize], rng: &mut rand_chacha::ChaCha8Rng) -> Tensor {
+        let n = shape.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    }
+
+    fn max_difference(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar().unwrap()
+    }
+
+    #[test]
+    fn the_patch_convolution_and_its_gradients_match_candles_convolution() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // (in, out, kernel, stride, dilation, height, width). Candle's own gradient needs the stride-2
+        // input's sides of one parity (it pads both by the height's remainder).
+        for (cin, cout, k, stride, dilation, h, w) in
+            [(3, 4, 3, 2, 1, 10, 12), (3, 4, 3, 2, 1, 9, 13), (4, 5, 3, 1, 2, 7, 10), (2, 3, 3, 1, 4, 11, 6), (5, 2, 1, 1, 1, 4, 6)]
+        {
+            let padding = dilation * (k - 1) / 2;
+            let x = Var::from_tensor(&random(&[2, cin, h, w], &mut rng)).unwrap();
+            let kernel = Var::from_tensor(&random(&[cout, cin, k, k], &mut rng)).unwrap();
+            let ours = patch_conv(x.as_tensor(), kernel.as_tensor(), padding, stride, dilation).unwrap();
+            let theirs = x.as_tensor().conv2d(kernel.as_tensor(), padding, stride, dilation, 1).unwrap();
+            assert_eq!(ours.dims(), theirs.dims());
+            assert!(max_difference(&ours, &theirs) < 1e-5, "forward, kernel {k} stride {stride} dilation {dilation}");
+            // A fixed random weighting of the outputs, so every output's gradient is tested.
+            let weights = random(ours.dims(), &mut rng);
+            let g_ours = (&ours * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+            let g_theirs = (&theirs * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+            for v in [&x, &kernel] {
+                let (a, b) = (g_ours.get(v).unwrap(), g_theirs.get(v).unwrap());
+                assert!(max_difference(a, b) < 1e-4, "gradient, kernel {k} stride {stride} dilation {dilation}");
+            }
+        }
+    }
 }
