@@ -8,7 +8,7 @@
 //! input (a quarter of the frame) an output cell is 8×8 frame pixels; the post-processing
 //! ([`crate::segmentation::postprocess`]) refines the boundary at full resolution.
 
-use candle_core::{CpuStorage, CustomOp1, DType, Device, Layout, Shape, Tensor, Var};
+use candle_core::{CpuStorage, CustomOp1, CustomOp3, DType, Device, Layout, Shape, Tensor, Var};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -169,19 +169,10 @@ impl SegNet {
 
     /// Convolution `i`, group normalisation and ReLU.
     fn block(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
-        let y = self.conv(i, x)?;
-        let l = &self.layers[i];
+        let y = self.conv(i, x)?.contiguous()?;
         let p = self.first[i];
-        let (b, c, h, w) = y.dims4()?;
-        let groups = (c / GROUP_CHANNELS).max(1);
-        let g = y.reshape((b, groups, (c / groups) * h * w))?;
-        let mean = g.mean_keepdim(2)?;
-        let centred = g.broadcast_sub(&mean)?;
-        let var = centred.sqr()?.mean_keepdim(2)?;
-        let normed = centred.broadcast_div(&(var + NORM_EPS)?.sqrt()?)?.reshape((b, c, h, w))?;
-        let scale = self.params[p + 2].as_tensor().reshape((1, l.output, 1, 1))?;
-        let shift = self.params[p + 3].as_tensor().reshape((1, l.output, 1, 1))?;
-        normed.broadcast_mul(&scale)?.broadcast_add(&shift)?.relu()
+        let groups = (y.dim(1)? / GROUP_CHANNELS).max(1);
+        y.apply_op3(self.params[p + 2].as_tensor(), self.params[p + 3].as_tensor(), GroupNormRelu { groups })
     }
 
     /// Class logits `[batch, classes, h/2, w/2]` of a normalised input `[batch, 3, h, w]`
@@ -345,6 +336,121 @@ impl CustomOp1 for Col2Im {
     }
 }
 
+/// Group normalisation (biased variance, ε [`NORM_EPS`]), a scale and shift per channel, then
+/// ReLU, of `[batch, channels, h, w]`, in one pass and with its gradient written out: as
+/// candle's elementwise ops, it was most of the network's time on one core.
+struct GroupNormRelu {
+    groups: usize,
+}
+
+/// Per batch and group: the mean and 1/√(variance + ε) of `x` `[batch, channels, plane]`.
+fn group_statistics(x: &[f32], batch: usize, channels: usize, plane: usize, groups: usize) -> Vec<(f32, f32)> {
+    let n = channels / groups * plane;
+    (0..batch * groups)
+        .map(|bg| {
+            let values = &x[bg * n..(bg + 1) * n];
+            let mean = values.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+            let var = values.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n as f64;
+            (mean as f32, (1.0 / (var + NORM_EPS).sqrt()) as f32)
+        })
+        .collect()
+}
+
+fn dims_of(layout: &Layout) -> candle_core::Result<(usize, usize, usize)> {
+    let (b, c, h, w) = layout.shape().dims4()?;
+    Ok((b, c, h * w))
+}
+
+impl CustomOp3 for GroupNormRelu {
+    fn name(&self) -> &'static str {
+        "group-norm-relu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let x = contiguous_f32(s1, l1, "group-norm-relu")?;
+        let (scale, shift) = (contiguous_f32(s2, l2, "group-norm-relu")?, contiguous_f32(s3, l3, "group-norm-relu")?);
+        let (batch, channels, plane) = dims_of(l1)?;
+        let stats = group_statistics(x, batch, channels, plane, self.groups);
+        let per_group = channels / self.groups;
+        let mut y = vec![0f32; x.len()];
+        for b in 0..batch {
+            for c in 0..channels {
+                let (mean, inv) = stats[b * self.groups + c / per_group];
+                let (a, s) = (scale[c] * inv, shift[c] - scale[c] * inv * mean);
+                let at = (b * channels + c) * plane;
+                for (out, &v) in y[at..at + plane].iter_mut().zip(&x[at..at + plane]) {
+                    *out = (a * v + s).max(0.0);
+                }
+            }
+        }
+        Ok((CpuStorage::F32(y), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        scale: &Tensor,
+        _shift: &Tensor,
+        y: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (batch, channels, h, w) = x.dims4()?;
+        let plane = h * w;
+        let flat = |t: &Tensor| t.flatten_all().and_then(|t| t.to_vec1::<f32>());
+        let (xv, yv, dy, gamma) = (flat(x)?, flat(y)?, flat(grad)?, flat(scale)?);
+        let stats = group_statistics(&xv, batch, channels, plane, self.groups);
+        let per_group = channels / self.groups;
+        let n = (per_group * plane) as f64;
+        let (mut d_scale, mut d_shift) = (vec![0f64; channels], vec![0f64; channels]);
+        let mut dx = vec![0f32; xv.len()];
+        for b in 0..batch {
+            for g in 0..self.groups {
+                let (mean, inv) = stats[b * self.groups + g];
+                let channels_of_group = g * per_group..(g + 1) * per_group;
+                // Σ dx̂ and Σ dx̂·x̂ over the group, where dx̂ = dz·γ and dz = dy where y > 0.
+                let (mut sum, mut sum_xhat) = (0f64, 0f64);
+                for c in channels_of_group.clone() {
+                    let at = (b * channels + c) * plane;
+                    for k in at..at + plane {
+                        if yv[k] > 0.0 {
+                            let xhat = ((xv[k] - mean) * inv) as f64;
+                            let dz = dy[k] as f64;
+                            d_scale[c] += dz * xhat;
+                            d_shift[c] += dz;
+                            sum += dz * gamma[c] as f64;
+                            sum_xhat += dz * gamma[c] as f64 * xhat;
+                        }
+                    }
+                }
+                let (mean_d, mean_dx) = (sum / n, sum_xhat / n);
+                for c in channels_of_group {
+                    let at = (b * channels + c) * plane;
+                    for k in at..at + plane {
+                        let xhat = ((xv[k] - mean) * inv) as f64;
+                        let dxhat = if yv[k] > 0.0 { dy[k] as f64 * gamma[c] as f64 } else { 0.0 };
+                        dx[k] = (inv as f64 * (dxhat - mean_d - xhat * mean_dx)) as f32;
+                    }
+                }
+            }
+        }
+        let device = x.device();
+        let to_f32 = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect::<Vec<f32>>();
+        Ok((
+            Some(Tensor::from_vec(dx, x.shape(), device)?),
+            Some(Tensor::from_vec(to_f32(d_scale), channels, device)?),
+            Some(Tensor::from_vec(to_f32(d_shift), channels, device)?),
+        ))
+    }
+}
+
 /// A convolution without bias, `x` `[batch, in, h, w]` and `kernel` `[out, in, k, k]`, as the
 /// kernel times the patch matrix; the same result as candle's `conv2d`, differentiable in both.
 fn patch_conv(x: &Tensor, kernel: &Tensor, padding: usize, stride: usize, dilation: usize) -> candle_core::Result<Tensor> {
@@ -464,6 +570,43 @@ mod tests {
 
     fn max_difference(a: &Tensor, b: &Tensor) -> f32 {
         (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar().unwrap()
+    }
+
+    /// The group normalisation, scale, shift and ReLU as candle's own differentiable ops.
+    fn reference_group_norm_relu(y: &Tensor, scale: &Tensor, shift: &Tensor, groups: usize) -> Tensor {
+        let (b, c, h, w) = y.dims4().unwrap();
+        let g = y.reshape((b, groups, (c / groups) * h * w)).unwrap();
+        let centred = g.broadcast_sub(&g.mean_keepdim(2).unwrap()).unwrap();
+        let var = centred.sqr().unwrap().mean_keepdim(2).unwrap();
+        let normed = centred.broadcast_div(&(var + NORM_EPS).unwrap().sqrt().unwrap()).unwrap();
+        let normed = normed.reshape((b, c, h, w)).unwrap();
+        normed
+            .broadcast_mul(&scale.reshape((1, c, 1, 1)).unwrap())
+            .unwrap()
+            .broadcast_add(&shift.reshape((1, c, 1, 1)).unwrap())
+            .unwrap()
+            .relu()
+            .unwrap()
+    }
+
+    #[test]
+    fn the_fused_group_normalisation_and_its_gradients_match_candles_ops() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for (b, c, h, w, groups) in [(2, 8, 5, 7, 2), (1, 4, 6, 6, 1), (3, 12, 4, 3, 3)] {
+            let x = Var::from_tensor(&random(&[b, c, h, w], &mut rng)).unwrap();
+            let scale = Var::from_tensor(&(random(&[c], &mut rng) + 1.0).unwrap()).unwrap();
+            let shift = Var::from_tensor(&random(&[c], &mut rng)).unwrap();
+            let ours = x.as_tensor().apply_op3(scale.as_tensor(), shift.as_tensor(), GroupNormRelu { groups }).unwrap();
+            let theirs = reference_group_norm_relu(x.as_tensor(), scale.as_tensor(), shift.as_tensor(), groups);
+            assert!(max_difference(&ours, &theirs) < 1e-5, "forward, groups {groups}");
+            let weights = random(ours.dims(), &mut rng);
+            let g_ours = (&ours * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+            let g_theirs = (&theirs * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+            for (v, what) in [(&x, "input"), (&scale, "scale"), (&shift, "shift")] {
+                let (a, b) = (g_ours.get(v).unwrap(), g_theirs.get(v).unwrap());
+                assert!(max_difference(a, b) < 1e-4, "gradient of the {what}, groups {groups}");
+            }
+        }
     }
 
     #[test]
