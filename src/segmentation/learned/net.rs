@@ -266,9 +266,8 @@ struct Im2Col(Patches);
 struct Col2Im(Patches);
 
 fn contiguous_f32<'a>(storage: &'a CpuStorage, layout: &Layout, op: &str) -> candle_core::Result<&'a [f32]> {
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| candle_core::Error::Msg(format!("{op} needs a contiguous input")))?;
+    let (start, end) =
+        layout.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg(format!("{op} needs a contiguous input")))?;
     Ok(&storage.as_slice::<f32>()?[start..end])
 }
 
@@ -453,7 +452,13 @@ impl CustomOp3 for GroupNormRelu {
 
 /// A convolution without bias, `x` `[batch, in, h, w]` and `kernel` `[out, in, k, k]`, as the
 /// kernel times the patch matrix; the same result as candle's `conv2d`, differentiable in both.
-fn patch_conv(x: &Tensor, kernel: &Tensor, padding: usize, stride: usize, dilation: usize) -> candle_core::Result<Tensor> {
+fn patch_conv(
+    x: &Tensor,
+    kernel: &Tensor,
+    padding: usize,
+    stride: usize,
+    dilation: usize,
+) -> candle_core::Result<Tensor> {
     let (batch, channels, height, width) = x.dims4()?;
     let (out, _, k, _) = kernel.dims4()?;
     let p = Patches { batch, channels, height, width, kernel: k, stride, dilation, padding };
@@ -614,9 +619,13 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         // (in, out, kernel, stride, dilation, height, width). Candle's own gradient needs the stride-2
         // input's sides of one parity (it pads both by the height's remainder).
-        for (cin, cout, k, stride, dilation, h, w) in
-            [(3, 4, 3, 2, 1, 10, 12), (3, 4, 3, 2, 1, 9, 13), (4, 5, 3, 1, 2, 7, 10), (2, 3, 3, 1, 4, 11, 6), (5, 2, 1, 1, 1, 4, 6)]
-        {
+        for (cin, cout, k, stride, dilation, h, w) in [
+            (3, 4, 3, 2, 1, 10, 12),
+            (3, 4, 3, 2, 1, 9, 13),
+            (4, 5, 3, 1, 2, 7, 10),
+            (2, 3, 3, 1, 4, 11, 6),
+            (5, 2, 1, 1, 1, 4, 6),
+        ] {
             let padding = dilation * (k - 1) / 2;
             let x = Var::from_tensor(&random(&[2, cin, h, w], &mut rng)).unwrap();
             let kernel = Var::from_tensor(&random(&[cout, cin, k, k], &mut rng)).unwrap();
