@@ -132,15 +132,12 @@ pub fn class_mask(
         .collect();
     let radius = (params.radius_per_cell * s).round().max(1.0) as usize;
     let q = guided_filter(&guide, &p, cw, ch, radius, params.epsilon);
-    let mut full = Mask::empty(width, height);
-    for y in 0..ch {
-        for x in 0..cw {
-            if q[y * cw + x] > 0.5 {
-                full.set(x0 + x, y0 + y, true);
-            }
-        }
-    }
-    let mask = fill_holes(&largest_component(&full)?);
+    // Components and holes are found in the crop: outside it the mask is empty, so a crop
+    // pixel's background reaches the frame's border exactly when it reaches the crop's.
+    let crop = Mask::from_fn(cw, ch, |x, y| q[y * cw + x] > 0.5);
+    let crop = fill_holes(&largest_component(&crop)?);
+    let mask =
+        Mask::from_fn(width, height, |x, y| (x0..x1).contains(&x) && (y0..y1).contains(&y) && crop.get(x - x0, y - y0));
     Some(ClassMask { mask, score })
 }
 
