@@ -379,17 +379,8 @@ impl SynthesizedGrasps {
         // The palm stays above the object: the contacts no deeper below the highest point
         // under the palm than the fingers reach.
         raw.retain(|r| {
-            let a = r.approach;
-            let top = model
-                .points
-                .iter()
-                .filter_map(|p| {
-                    let d = p - r.centre;
-                    let along = d.dot(&a);
-                    ((d - a * along).norm() < PALM_FOOTPRINT_M).then_some(-along)
-                })
-                .fold(0.0, f64::max);
-            let deepest = r.contacts.iter().map(|(p, _)| (p - r.centre).dot(&a)).fold(0.0, f64::max);
+            let top = highest_under_palm(&model.points, &r.centre, &r.approach);
+            let deepest = r.contacts.iter().map(|(p, _)| (p - r.centre).dot(&r.approach)).fold(0.0, f64::max);
             top + deepest <= MAX_REACH_DEPTH_M
         });
         counts.push("within_reach", raw.len());
@@ -590,6 +581,28 @@ fn cylindrical(
 }
 
 /// The range of `points` along `d`.
+/// How far above `centre`, against the unit `approach`, the highest of `points` within
+/// [`PALM_FOOTPRINT_M`] of the approach axis lies (0 if none is above).
+fn highest_under_palm(points: &[Point3<f64>], centre: &Point3<f64>, approach: &Vector3<f64>) -> f64 {
+    // Cheap rejections first (no higher than the best so far, or off the axis by the squared
+    // distance with a margin far above rounding), then the exact test: the same maximum as
+    // testing every point exactly. (A BVH query along the axis was slower: the palm's
+    // cylinder crosses much of the object.)
+    let skip_sq = (PALM_FOOTPRINT_M * 1.01).powi(2);
+    let mut top = 0.0;
+    for p in points {
+        let d = p - centre;
+        let along = d.dot(approach);
+        if -along <= top || d.norm_squared() - along * along > skip_sq {
+            continue;
+        }
+        if (d - approach * along).norm() < PALM_FOOTPRINT_M {
+            top = -along;
+        }
+    }
+    top
+}
+
 fn extent(points: &[Point3<f64>], d: &Vector3<f64>) -> (f64, f64) {
     points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.coords.dot(d)), b.max(p.coords.dot(d))))
 }
