@@ -24,8 +24,13 @@ from __future__ import annotations
 import os
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
 
-from . import _native
-from ._native import (
+# As the CLI does: the library spreads trials and training half-batches over the cores itself,
+# and candle's pool of elementwise threads (one lock for every caller) would serialise them.
+# candle reads this once, when its pool starts, so it is set before the extension runs.
+os.environ.setdefault("CANDLE_NUM_THREADS", "1")
+
+from . import _native  # noqa: E402
+from ._native import (  # noqa: E402
     BopError,
     Camera,
     Estimate,

@@ -1,7 +1,9 @@
 """run() returns the records of the CLI's trials.jsonl, whatever the thread count or split."""
 
 import json
+import os
 import subprocess
+import sys
 
 import pytest
 
@@ -85,3 +87,15 @@ def test_run_errors(small_scenario):
         gt.run(small_scenario, perception="oracle", indices=[99])
     with pytest.raises(ZeroDivisionError):
         gt.run(small_scenario, perception="oracle", progress=lambda r: 1 / 0)
+
+
+def test_candles_elementwise_pool_is_off_unless_the_user_sets_it():
+    # As in the CLI: one thread for candle's pool, so the library's own threads are not
+    # serialised on its lock; a user's own setting wins.
+    code = "import os, grasp_testbed; print(os.environ['CANDLE_NUM_THREADS'])"
+    env = {k: v for k, v in os.environ.items() if k != "CANDLE_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "1"
+    env["CANDLE_NUM_THREADS"] = "2"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "2"
