@@ -209,12 +209,17 @@ struct Patches {
 }
 
 impl Patches {
+    /// Output length along an input side of `side` pixels.
+    fn out_len(&self, side: usize) -> usize {
+        (side + 2 * self.padding - self.dilation * (self.kernel - 1) - 1) / self.stride + 1
+    }
+
     fn out_h(&self) -> usize {
-        (self.height + 2 * self.padding - self.dilation * (self.kernel - 1) - 1) / self.stride + 1
+        self.out_len(self.height)
     }
 
     fn out_w(&self) -> usize {
-        (self.width + 2 * self.padding - self.dilation * (self.kernel - 1) - 1) / self.stride + 1
+        self.out_len(self.width)
     }
 
     /// Rows of the patch matrix: one per channel and kernel tap.
