@@ -28,7 +28,7 @@ impl SignatureMatch {
     }
 }
 
-/// Circular cross-correlation c[k] = Σ_i obs[i + k] · tmpl[i] for every k, by FFT.
+/// Circular cross-correlation `c[k] = Σ_i obs[i + k] · tmpl[i]` for every k, by FFT.
 pub fn circular_correlation(observed: &[f64], template_conj_spectrum: &[Complex<f64>]) -> Vec<f64> {
     let n = observed.len();
     let mut planner = FftPlanner::new();

@@ -556,7 +556,7 @@ fn fully_visible() -> f64 {
 /// GT and the masks of one camera, or of two when `cameras` is 2: then `pair` (camera 1's
 /// scene, camera 2's) names the scenes, or the dataset declares them
 /// ([`declared_camera_pair`]); other datasets are one camera per image. Targets follow BOP
-/// (see [`Targets`]); a dataset without any is an error.
+/// (see `Targets`); a dataset without any is an error.
 pub fn load_bop(
     dir: &Path,
     cameras: usize,

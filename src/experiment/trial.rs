@@ -505,7 +505,7 @@ fn is_zero(n: &usize) -> bool {
 }
 
 /// `scene` in rapier: the MJCF described ([`crate::sim::mujoco::describe`]) and built by
-/// [`RapierWorld`], with the MJCF's robot model as the controller's model.
+/// [`crate::sim::rapier::RapierWorld`], with the MJCF's robot model as the controller's model.
 ///
 /// # Errors
 /// The URDF cannot be written or rapier cannot build the world.

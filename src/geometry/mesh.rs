@@ -646,7 +646,7 @@ fn exact_diameter(points: &[Point3<f64>]) -> f64 {
 }
 
 /// The diameter of a large point set without comparing every pair: the points extreme along
-/// [`DIAMETER_DIRECTIONS`] directions are the only candidates, and their farthest pair is
+/// `DIAMETER_DIRECTIONS` directions are the only candidates, and their farthest pair is
 /// exact among them. The true diameter D has a sampled direction within angle θ of its own,
 /// along which the set is at least D·cos θ wide, so the result is at least D·cos θ
 /// (≥ D·(1 − [`DIAMETER_RELATIVE_BOUND`])); in practice the endpoints are among the candidates

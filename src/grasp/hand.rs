@@ -11,7 +11,7 @@ use crate::geometry::Pose;
 pub use crate::sim::physics::Primitive;
 use crate::sim::physics::{HandGeomInfo, RobotFrame, RobotModel};
 
-/// Hand actuators (see [`crate::sim::scene::HAND_ACTUATORS`]): knuckle, then proximal and
+/// Hand actuators (see [`crate::sim::spec::HAND_ACTUATORS`]): knuckle, then proximal and
 /// distal flexion of finger 1, finger 2 and the thumb.
 pub const KNUCKLE: usize = 0;
 /// Actuator indices of the proximal flexion joints (finger 1, finger 2, thumb).
@@ -276,7 +276,7 @@ pub struct HandShape {
     pub q: [f64; 7],
     /// The collision geoms of palm and fingers.
     pub geoms: Vec<HandGeom>,
-    /// Centre and outward normal of each pad's contact face ([`crate::sim::scene::PADS`] order).
+    /// Centre and outward normal of each pad's contact face ([`crate::sim::spec::PADS`] order).
     pub pad_faces: [(Point3<f64>, Vector3<f64>); 6],
     /// The TCP site in the palm frame.
     pub palm_from_tcp: Pose,
@@ -358,7 +358,7 @@ impl std::fmt::Debug for HandModel {
     }
 }
 
-/// Index of the distal pad of finger `f` in [`crate::sim::scene::PADS`] order.
+/// Index of the distal pad of finger `f` in [`crate::sim::spec::PADS`] order.
 pub fn distal_pad(f: usize) -> usize {
     2 * f + 1
 }

@@ -100,7 +100,7 @@ pub struct IkConfig {
     /// Metres per radian when position and rotation errors are weighed in one cost
     /// (about the hand's length: 1° of wrist error then counts like ~3.5 mm).
     pub rotation_weight_m: f64,
-    /// Hand configuration of the scratch model, actuator order as [`crate::sim::Sim::set_hand_q`]
+    /// Hand configuration of the scratch model, actuator order as [`crate::sim::Physics::set_hand_q`]
     /// (matters only for sites on the fingers).
     pub hand_q: [f64; 7],
 }

@@ -2,9 +2,9 @@
 //!
 //! [`compose`] writes the scene's MJCF and attaches the hand with mjSpec; [`scene`] compiles
 //! it and resolves indices; [`state`] is [`Sim`], MuJoCo's [`crate::sim::Physics`];
-//! [`kinematics`] is [`MujocoRobot`], its [`crate::sim::RobotModel`]; [`contacts`] classifies
+//! [`kinematics`] is [`MujocoRobot`], its [`crate::sim::RobotModel`]; `contacts` classifies
 //! contacts; [`tactile`] reads pads; [`visuals`] lists what is drawn; [`urdf`] exports the
-//! robot; [`gl`] (feature `mujoco-gl`) is MuJoCo's own renderer for cross-checks.
+//! robot; `gl` (feature `mujoco-gl`) is MuJoCo's own renderer for cross-checks.
 
 pub mod compose;
 pub(crate) mod contacts;

@@ -111,7 +111,7 @@ impl Scene {
     }
 
     /// The same scene with its own copy of the model, so per-trial physics changes
-    /// ([`crate::sim::Sim::set_object_physics`]) stay private to one worker.
+    /// ([`crate::sim::Physics::set_object_physics`]) stay private to one worker.
     pub fn with_own_model(&self) -> Scene {
         Scene {
             model: Arc::new((*self.model).clone()),
