@@ -580,7 +580,6 @@ fn cylindrical(
     })
 }
 
-/// The range of `points` along `d`.
 /// How far above `centre`, against the unit `approach`, the highest of `points` within
 /// [`PALM_FOOTPRINT_M`] of the approach axis lies (0 if none is above).
 fn highest_under_palm(points: &[Point3<f64>], centre: &Point3<f64>, approach: &Vector3<f64>) -> f64 {
@@ -603,6 +602,7 @@ fn highest_under_palm(points: &[Point3<f64>], centre: &Point3<f64>, approach: &V
     top
 }
 
+/// The range of `points` along `d`.
 fn extent(points: &[Point3<f64>], d: &Vector3<f64>) -> (f64, f64) {
     points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.coords.dot(d)), b.max(p.coords.dot(d))))
 }
