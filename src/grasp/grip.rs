@@ -127,7 +127,8 @@ impl GripRegulator {
 
     /// Velocity commands (actuator order): each closing joint at the closing speed until its
     /// pads touch, then on the force law plus the centring once the grip is declared; the
-    /// preshape held on the others.
+    /// preshape held on the others. A closing joint whose force reading is not finite (a
+    /// diverging contact) gets zero, so its servo holds position instead of taking NaN.
     pub fn command(&self, tactile: &Tactile, q: &[f64; 7]) -> [f64; 7] {
         let closing = self.preshape.closing_joints();
         let forces = joint_contact_forces(tactile);
@@ -137,6 +138,8 @@ impl GripRegulator {
         std::array::from_fn(|i| {
             if !closing[i] {
                 hold[i]
+            } else if !forces[i].is_finite() {
+                0.0
             } else if forces[i] <= self.contact_n {
                 self.closing_speed_rad_s
             } else {
@@ -296,6 +299,25 @@ mod tests {
         assert!((v[2] - v0[2] + k).abs() < 1e-12 && (v[4] - v0[4] - k).abs() < 1e-12, "{v:?}");
         g.centring_gain_per_s = 0.0;
         assert_eq!(g.command(&t, &carried), v0, "k_c = 0 is the paper's law alone");
+    }
+
+    #[test]
+    fn a_non_finite_force_reading_holds_its_joint_and_leaves_the_others_alone() {
+        let c = GraspConfig::default();
+        let g = GripRegulator::new(&c, Preshape::straight(FingerSet::Two), 4.0);
+        let q = [1.57, -0.1, 0.2, -0.1, 0.2, -1.45, 0.0];
+        let mut t = Tactile::default();
+        t.pad_force[1] = 3.0;
+        let finite = g.command(&t, &q);
+        for bad in [f64::NAN, f64::INFINITY] {
+            t.pad_force[3] = bad;
+            let v = g.command(&t, &q);
+            assert!(v.iter().all(|x| x.is_finite()), "{v:?}");
+            // Pad 3 is finger 1's distal pad, read by both of its joints.
+            assert_eq!((v[PROXIMAL[1]], v[DISTAL[1]]), (0.0, 0.0), "held: {v:?}");
+            assert_eq!(v[DISTAL[0]], finite[DISTAL[0]], "the other finger's law is unchanged");
+            assert_ne!(finite[DISTAL[0]], 0.0);
+        }
     }
 
     #[test]

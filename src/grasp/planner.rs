@@ -110,7 +110,7 @@ pub struct GraspPlan {
 struct Setting<'a> {
     annotations: &'a [GraspAnnotation],
     /// The believed object's points in the world.
-    points: PointIndex,
+    object: PointIndex,
     table_top: f64,
     q_start: [f64; 7],
     dt: f64,
@@ -306,7 +306,7 @@ impl MotionPlanner {
         }
         let setting = Setting {
             annotations,
-            points: PointIndex::new(model.points.iter().map(|p| world_from_model * p).collect()),
+            object: PointIndex::new(model.points.iter().map(|p| world_from_model * p).collect()),
             table_top: world.table_top_z(),
             q_start: world.arm_q(),
             dt: world.timestep(),
@@ -348,7 +348,7 @@ impl MotionPlanner {
         setting: &Setting<'_>,
         ik_tries: &mut usize,
     ) -> Result<GraspPlan, Rejection> {
-        let Setting { annotations, ref points, table_top, ref q_start, dt, config, ref obstacles } = *setting;
+        let Setting { annotations, ref object, table_top, ref q_start, dt, config, ref obstacles } = *setting;
         let ann = &annotations[cand.annotation];
         let fingers = cand.fingers;
         // 1. The opening: the narrowest at which every link of the grasping fingers keeps the
@@ -373,16 +373,16 @@ impl MotionPlanner {
                 .iter()
                 .map(|g| (g, if g.finger.is_some_and(|f| closing[f]) { clearance } else { palm_clearance }))
                 .collect();
-            let palm_point = |i: usize| world_from_grasp.inverse_transform_point(&points.points[i]) + grasp_in_palm;
+            let palm_point = |i: usize| world_from_grasp.inverse_transform_point(&object.points[i]) + grasp_in_palm;
             // Openings next to each other collide at the same point: test the last one first.
             let last = last_inside.get();
-            if last < points.points.len() && margins.iter().any(|(g, m)| g.contains(&palm_point(last), *m)) {
+            if last < object.points.len() && margins.iter().any(|(g, m)| g.contains(&palm_point(last), *m)) {
                 return false;
             }
             for (g, m) in &margins {
                 let centre = world_from_grasp * Point3::from(g.palm_from_geom.translation.vector - grasp_in_palm);
                 if let Some(i) =
-                    points.near(&centre, g.bounding_radius() + m).into_iter().find(|&i| g.contains(&palm_point(i), *m))
+                    object.near(&centre, g.bounding_radius() + m).into_iter().find(|&i| g.contains(&palm_point(i), *m))
                 {
                     last_inside.set(i);
                     return false;
@@ -410,7 +410,7 @@ impl MotionPlanner {
         //    overlap the believed object at the grasp or on the straight way there.
         let along = -(world_from_palm.rotation * Vector3::z()).dot(&cand.retreat);
         let min_z =
-            points.points.iter().map(|p| world_from_palm.inverse_transform_point(p).z).fold(f64::INFINITY, f64::min);
+            object.points.iter().map(|p| world_from_palm.inverse_transform_point(p).z).fold(f64::INFINITY, f64::min);
         let clear_m = if along > 0.2 { (shape.tip_z + PREGRASP_MARGIN - min_z) / along } else { 0.0 };
         let approach_m = config.approach_m.max(clear_m).max(0.0);
         for k in 0..=APPROACH_SAMPLES {
@@ -423,12 +423,12 @@ impl MotionPlanner {
                 .iter()
                 .filter_map(|g| {
                     let centre = pose * Point3::from(g.palm_from_geom.translation.vector);
-                    let near = points.near(&centre, g.bounding_radius() + HAND_MARGIN);
-                    near.into_iter().filter(|&i| g.contains(&(inv * points.points[i]), HAND_MARGIN)).min()
+                    let near = object.near(&centre, g.bounding_radius() + HAND_MARGIN);
+                    near.into_iter().filter(|&i| g.contains(&(inv * object.points[i]), HAND_MARGIN)).min()
                 })
                 .min();
             if let Some(i) = first {
-                return Err(Rejection::Overlap { before_m: s, at: points.points[i] });
+                return Err(Rejection::Overlap { before_m: s, at: object.points[i] });
             }
         }
         // The same path against the convex parts (no gap between samples) and the table; the
