@@ -11,7 +11,7 @@ use super::seg_data::{FrameGenerator, LabelledFrame, SkippedFrame, Split};
 use crate::models::object::{CollisionMode, ObjectSource, ObjectSpec};
 use crate::segmentation::learned::train::{EpochStats, TrainConfig, TrainSample, Trainer};
 use crate::segmentation::learned::{ClassMapModel, LearnedModel, ModelError};
-use crate::segmentation::postprocess::{RefineParams, boundary_error_px, class_mask};
+use crate::segmentation::postprocess::{ClassMaps, RefineParams, boundary_error_px, class_mask};
 use crate::sim::mujoco::Scene;
 
 /// Density of a BOP model's objects, kg/m³ (water's): BOP publishes no masses, and training
@@ -136,6 +136,15 @@ pub struct ObjectSegScore {
     pub mean_iou: f64,
     /// Mean symmetric boundary distance, pixels, over the frames with a mask.
     pub mean_boundary_px: f64,
+    /// Of its visible pixels in all its frames, the share whose cell on the network's own
+    /// grid (before the post-processing) is most probably background: the object not seen.
+    #[serde(default)]
+    pub pixels_as_background: f64,
+    /// The share whose cell is most probably another object: the object seen but taken for
+    /// another. Beside `pixels_as_background` this says whether the misses are of finding or
+    /// of recognising.
+    #[serde(default)]
+    pub pixels_as_other_object: f64,
 }
 
 /// Training frames rendered at once before they are reduced to samples.
@@ -220,7 +229,10 @@ pub fn train_segmenter(
         seed: options.seed,
     };
     let mut trainer = match options.resume {
-        true => Trainer::resume(out, &config)?.unwrap_or(Trainer::new(config.clone())?),
+        true => {
+            check_resumed_frame_counts(out, options)?;
+            Trainer::resume(out, &config)?.unwrap_or(Trainer::new(config.clone())?)
+        }
         false => {
             if out.join(crate::segmentation::learned::CARD_FILE).exists() {
                 return Err(TrainSegError::Input(format!(
@@ -308,6 +320,32 @@ pub fn check_skipped(skipped: &[SkippedFrame], split: Split, requested: usize) -
     }
 }
 
+/// Refuses to resume the run in `out` when its model card says it rendered other frame counts
+/// than `options` ask for: its remaining epochs would train on other frames than its first,
+/// and the card would name the new counts for them all. A missing or unreadable card is left
+/// to the loading of the checkpoint to report.
+fn check_resumed_frame_counts(out: &Path, options: &TrainSegOptions) -> Result<(), TrainSegError> {
+    let path = out.join(crate::segmentation::learned::CARD_FILE);
+    let Some(card) = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|text| serde_json::from_str::<crate::segmentation::learned::ModelCard>(&text).ok())
+    else {
+        return Ok(());
+    };
+    for (key, asked) in [("images", options.images), ("validation_images", options.validation_images)] {
+        match card.training.get(key).and_then(|v| v.as_u64()) {
+            Some(had) if had != asked as u64 => {
+                return Err(TrainSegError::Input(format!(
+                    "{}: the run being resumed rendered training.{key} = {had} frames, this one asks for {asked}; pass the same, or train into a new folder",
+                    path.display()
+                )));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// IoU and boundary error per object of `model` on `frames` (labels: class `i + 1` is
 /// `objects[i]`), after the trial's post-processing.
 pub fn evaluate_segmentation(
@@ -319,8 +357,13 @@ pub fn evaluate_segmentation(
     let model_classes: Vec<Option<usize>> = objects.iter().map(|o| model.class_of(o).ok()).collect();
     // Per object: frames, misses, IoU sum, boundary sum, frames with a boundary.
     let mut sums = vec![(0usize, 0usize, 0f64, 0f64, 0usize); objects.len()];
+    // Per object: visible pixels, those whose cell is background, those whose cell is another object.
+    let mut cells = vec![[0usize; 3]; objects.len()];
     for f in frames {
         let maps = model.class_maps(&f.rgb, f.width, f.height).ok();
+        if let Some(maps) = &maps {
+            tally_cell_classes(maps, f, &model_classes, &mut cells);
+        }
         for (i, s) in sums.iter_mut().enumerate() {
             let truth = f.mask((i + 1) as u8);
             if truth.area() < MIN_VISIBLE_PX {
@@ -346,14 +389,44 @@ pub fn evaluate_segmentation(
     objects
         .iter()
         .zip(sums)
-        .map(|(name, (n, missed, iou, boundary, boundary_n))| ObjectSegScore {
+        .zip(cells)
+        .map(|((name, (n, missed, iou, boundary, boundary_n)), [visible, as_background, as_other])| ObjectSegScore {
             object: name.clone(),
             frames: n,
             missed,
             mean_iou: iou / n.max(1) as f64,
             mean_boundary_px: if boundary_n > 0 { boundary / boundary_n as f64 } else { f64::NAN },
+            pixels_as_background: as_background as f64 / visible.max(1) as f64,
+            pixels_as_other_object: as_other as f64 / visible.max(1) as f64,
         })
         .collect()
+}
+
+/// Adds to `cells[i]`, for object `i` (label `i + 1`), its visible pixels in `frame` and
+/// those whose cell of `maps` is most probably background or another class than its own
+/// (`model_classes[i]`; an object the model lacks counts every pixel as another's).
+fn tally_cell_classes(
+    maps: &ClassMaps,
+    frame: &LabelledFrame,
+    model_classes: &[Option<usize>],
+    cells: &mut [[usize; 3]],
+) {
+    let winner = maps.argmax();
+    let cell = |px: usize, cells: usize| ((px as f64 / maps.scale) as usize).min(cells - 1);
+    for y in 0..frame.height {
+        let row = cell(y, maps.height) * maps.width;
+        for x in 0..frame.width {
+            let label = frame.labels[y * frame.width + x] as usize;
+            let Some(counts) = label.checked_sub(1).and_then(|i| cells.get_mut(i)) else { continue };
+            let won = winner[row + cell(x, maps.width)];
+            counts[0] += 1;
+            if won == 0 {
+                counts[1] += 1;
+            } else if Some(won) != model_classes[label - 1] {
+                counts[2] += 1;
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -374,5 +447,46 @@ mod tests {
         let e = check_skipped(&frames, Split::Validation, 5).unwrap_err().to_string();
         assert!(e.contains("3 of 5 Validation frames") && e.contains("frame 1: unstable"), "{e}");
         assert!(check_skipped(&frames, Split::Training, 3).is_err(), "2 of 3");
+    }
+
+    #[test]
+    fn a_resume_with_other_frame_counts_is_refused_naming_the_card_and_the_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let options = TrainSegOptions::default();
+        assert!(check_resumed_frame_counts(dir.path(), &options).is_ok(), "nothing to resume yet");
+        let card = crate::segmentation::learned::ModelCard {
+            format: crate::segmentation::learned::FORMAT,
+            classes: vec!["cup".into()],
+            base_channels: 4,
+            input_scale: 4,
+            frame_size: [64, 48],
+            training: serde_json::json!({ "images": options.images, "validation_images": 7 }),
+        };
+        std::fs::write(dir.path().join("model.json"), serde_json::to_string(&card).unwrap()).unwrap();
+        let same = TrainSegOptions { validation_images: 7, ..options.clone() };
+        assert!(check_resumed_frame_counts(dir.path(), &same).is_ok());
+        let err = check_resumed_frame_counts(dir.path(), &options).unwrap_err().to_string();
+        assert!(err.contains("model.json") && err.contains("validation_images = 7"), "{err}");
+        let fewer = TrainSegOptions { images: 8, ..same };
+        let err = check_resumed_frame_counts(dir.path(), &fewer).unwrap_err().to_string();
+        assert!(err.contains("training.images") && err.contains("asks for 8"), "{err}");
+    }
+
+    #[test]
+    fn each_objects_pixels_are_tallied_by_the_class_of_their_cell() {
+        // A 4×2 frame on a 2×1 grid of 2-pixel cells; classes: background, a, b.
+        let frame = LabelledFrame { width: 4, height: 2, rgb: vec![0; 24], labels: vec![1, 1, 2, 2, 1, 0, 2, 1] };
+        // The left cell is most probably a, the right one background.
+        let maps = ClassMaps { width: 2, height: 1, classes: 3, data: vec![0.2, 0.9, 0.7, 0.1, 0.1, 0.0], scale: 2.0 };
+        let mut cells = vec![[0; 3]; 2];
+        tally_cell_classes(&maps, &frame, &[Some(1), Some(2)], &mut cells);
+        // a: three pixels on the left (its own), one on the right (background).
+        assert_eq!(cells[0], [4, 1, 0]);
+        // b: three pixels on the right, all background.
+        assert_eq!(cells[1], [3, 3, 0]);
+        // With the classes the other way round, a's left pixels are another object's.
+        let mut swapped = vec![[0; 3]; 2];
+        tally_cell_classes(&maps, &frame, &[Some(2), Some(1)], &mut swapped);
+        assert_eq!(swapped[0], [4, 1, 3]);
     }
 }

@@ -55,6 +55,13 @@ pub struct TrainSegArgs {
     /// Channels of the network's first layer.
     #[arg(long, default_value_t = TrainSegOptions::default().base_channels, value_parser = super::count_in(2, 128))]
     pub base_channels: usize,
+    /// Frame pixels per network input pixel: the frame is averaged over blocks of this side
+    /// (2 sees thin parts twice as wide as 4, for four times the inference cost).
+    #[arg(long, default_value_t = TrainSegOptions::default().input_scale, value_parser = super::count_in(1, 8))]
+    pub input_scale: usize,
+    /// Side of the square training crops, network input pixels (a multiple of 8).
+    #[arg(long, default_value_t = TrainSegOptions::default().crop, value_parser = super::count_in(8, 1024))]
+    pub crop: usize,
     /// Adam's initial step size.
     #[arg(long, default_value_t = TrainSegOptions::default().learning_rate, value_parser = super::number_in(1e-6, 1.0))]
     pub learning_rate: f64,
@@ -112,9 +119,9 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         epochs: args.epochs,
         batch: args.batch,
         base_channels: args.base_channels,
-        input_scale: TrainSegOptions::default().input_scale,
+        input_scale: args.input_scale,
         learning_rate: args.learning_rate,
-        crop: TrainSegOptions::default().crop,
+        crop: args.crop,
         seed: args.seed,
         resume: args.resume,
     };
@@ -154,8 +161,14 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
     let width = super::name_width(summary.validation.iter().map(|s| &s.object), 8);
     for s in &summary.validation {
         println!(
-            "  {:<width$}  IoU {:.3}  boundary {:.2} px  ({} frames, {} missed)",
-            s.object, s.mean_iou, s.mean_boundary_px, s.frames, s.missed
+            "  {:<width$}  IoU {:.3}  boundary {:.2} px  ({} frames, {} missed; on the grid {:.0} % of its pixels as background, {:.0} % as another object)",
+            s.object,
+            s.mean_iou,
+            s.mean_boundary_px,
+            s.frames,
+            s.missed,
+            100.0 * s.pixels_as_background,
+            100.0 * s.pixels_as_other_object
         );
     }
     if summary.interrupted {
