@@ -404,13 +404,16 @@ pub fn evaluate_segmentation(
 
 /// Adds to `cells[i]`, for object `i` (label `i + 1`), its visible pixels in `frame` and
 /// those whose cell of `maps` is most probably background or another class than its own
-/// (`model_classes[i]`; an object the model lacks counts every pixel as another's).
+/// (`model_classes[i]`; for an object the model lacks, every cell not background is another's).
 fn tally_cell_classes(
     maps: &ClassMaps,
     frame: &LabelledFrame,
     model_classes: &[Option<usize>],
     cells: &mut [[usize; 3]],
 ) {
+    if maps.width == 0 || maps.height == 0 {
+        return;
+    }
     let winner = maps.argmax();
     let cell = |px: usize, cells: usize| ((px as f64 / maps.scale) as usize).min(cells - 1);
     for y in 0..frame.height {
