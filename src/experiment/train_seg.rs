@@ -325,13 +325,8 @@ pub fn check_skipped(skipped: &[SkippedFrame], split: Split, requested: usize) -
 /// and the card would name the new counts for them all. A missing or unreadable card is left
 /// to the loading of the checkpoint to report.
 fn check_resumed_frame_counts(out: &Path, options: &TrainSegOptions) -> Result<(), TrainSegError> {
+    let Ok(card) = crate::segmentation::learned::ModelCard::read(out) else { return Ok(()) };
     let path = out.join(crate::segmentation::learned::CARD_FILE);
-    let Some(card) = std::fs::read_to_string(&path)
-        .ok()
-        .and_then(|text| serde_json::from_str::<crate::segmentation::learned::ModelCard>(&text).ok())
-    else {
-        return Ok(());
-    };
     for (key, asked) in [("images", options.images), ("validation_images", options.validation_images)] {
         match card.training.get(key).and_then(|v| v.as_u64()) {
             Some(had) if had != asked as u64 => {

@@ -44,6 +44,32 @@ pub struct ModelCard {
     pub training: serde_json::Value,
 }
 
+impl ModelCard {
+    /// Reads and checks the card of model folder `folder`; errors name `model.json`.
+    pub fn read(folder: &Path) -> Result<Self, ModelError> {
+        let card_path = folder.join(CARD_FILE);
+        let text = std::fs::read_to_string(&card_path)
+            .map_err(|e| ModelError::Unreadable { path: card_path.clone(), detail: e.to_string() })?;
+        let card: ModelCard = serde_json::from_str(&text).map_err(|e| ModelError::Corrupt {
+            path: card_path.clone(),
+            detail: format!("not a model card ({e}); expected the `model.json` that `grasp-testbed train-seg` writes"),
+        })?;
+        if card.format != FORMAT {
+            return Err(ModelError::Corrupt {
+                path: card_path,
+                detail: format!("format {} is not the format {FORMAT} this build reads", card.format),
+            });
+        }
+        if card.classes.is_empty() || card.base_channels == 0 || card.input_scale == 0 {
+            return Err(ModelError::Corrupt {
+                path: card_path,
+                detail: "classes must be non-empty and base_channels, input_scale positive".into(),
+            });
+        }
+        Ok(card)
+    }
+}
+
 /// Errors loading or running a segmentation model. Each names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
@@ -119,25 +145,7 @@ impl LearnedModel {
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let folder =
             if path.is_dir() { path.to_path_buf() } else { path.parent().unwrap_or(Path::new(".")).to_path_buf() };
-        let card_path = folder.join(CARD_FILE);
-        let text = std::fs::read_to_string(&card_path)
-            .map_err(|e| ModelError::Unreadable { path: card_path.clone(), detail: e.to_string() })?;
-        let card: ModelCard = serde_json::from_str(&text).map_err(|e| ModelError::Corrupt {
-            path: card_path.clone(),
-            detail: format!("not a model card ({e}); expected the `model.json` that `grasp-testbed train-seg` writes"),
-        })?;
-        if card.format != FORMAT {
-            return Err(ModelError::Corrupt {
-                path: card_path,
-                detail: format!("format {} is not the format {FORMAT} this build reads", card.format),
-            });
-        }
-        if card.classes.is_empty() || card.base_channels == 0 || card.input_scale == 0 {
-            return Err(ModelError::Corrupt {
-                path: card_path,
-                detail: "classes must be non-empty and base_channels, input_scale positive".into(),
-            });
-        }
+        let card = ModelCard::read(&folder)?;
         let weights_path = folder.join(WEIGHTS_FILE);
         let bytes = std::fs::read(&weights_path)
             .map_err(|e| ModelError::Unreadable { path: weights_path.clone(), detail: e.to_string() })?;
