@@ -8,7 +8,7 @@
 //! input (a quarter of the frame) an output cell is 8×8 frame pixels; the post-processing
 //! ([`crate::segmentation::postprocess`]) refines the boundary at full resolution.
 
-use candle_core::{CpuStorage, CustomOp1, CustomOp3, DType, Device, Layout, Shape, Tensor, Var};
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, DType, Device, Layout, Shape, Tensor, Var};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -160,6 +160,7 @@ impl SegNet {
         self.params.iter().map(|p| p.elem_count()).sum()
     }
 
+    /// Convolution `i` and its bias (the head's: the other layers are [`SegNet::block`]s).
     fn conv(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
         let l = &self.layers[i];
         let p = self.first[i];
@@ -167,12 +168,34 @@ impl SegNet {
         y.broadcast_add(&self.params[p + 1].as_tensor().reshape((1, l.output, 1, 1))?)
     }
 
-    /// Convolution `i`, group normalisation and ReLU.
+    /// Convolution `i`, its bias, group normalisation and ReLU (the last three one op).
     fn block(&self, i: usize, x: &Tensor) -> candle_core::Result<Tensor> {
-        let y = self.conv(i, x)?.contiguous()?;
+        let l = &self.layers[i];
+        let y = patch_conv(x, self.params[self.first[i]].as_tensor(), l.padding(), l.stride, l.dilation)?;
+        self.normalise(i, &y)
+    }
+
+    /// Layer `i`'s bias, group normalisation and ReLU of its convolution `y`.
+    fn normalise(&self, i: usize, y: &Tensor) -> candle_core::Result<Tensor> {
         let p = self.first[i];
-        let groups = (y.dim(1)? / GROUP_CHANNELS).max(1);
-        y.apply_op3(self.params[p + 2].as_tensor(), self.params[p + 3].as_tensor(), GroupNormRelu { groups })
+        let groups = (self.layers[i].output / GROUP_CHANNELS).max(1);
+        let affine = Tensor::stack(&[1, 2, 3].map(|k| self.params[p + k].as_tensor()), 0)?;
+        y.contiguous()?.apply_op2(&affine, GroupNormRelu { groups })
+    }
+
+    /// Decoder mix `i`: the block of the 1×1 convolution of `coarse` upsampled to `skip`'s
+    /// size and `skip`, channels concatenated. The coarse channels are mixed at their own
+    /// resolution and the result upsampled: the same sum (nearest upsampling commutes with a
+    /// 1×1 convolution), with no concatenation and a quarter of their multiply-adds.
+    fn mix_block(&self, i: usize, coarse: &Tensor, skip: &Tensor) -> candle_core::Result<Tensor> {
+        let kernel = self.params[self.first[i]].as_tensor();
+        let from = coarse.dim(1)?;
+        let part = |x: &Tensor, start: usize, len: usize| -> candle_core::Result<Tensor> {
+            patch_conv(x, &kernel.narrow(1, start, len)?.contiguous()?, 0, 1, 1)
+        };
+        let (_, _, h, w) = skip.dims4()?;
+        let y = (upsample(&part(coarse, 0, from)?, h, w)? + part(skip, from, self.layers[i].input - from)?)?;
+        self.normalise(i, &y)
     }
 
     /// Class logits `[batch, classes, h/2, w/2]` of a normalised input `[batch, 3, h, w]`
@@ -183,14 +206,8 @@ impl SegNet {
         let e3 = self.block(2, &e2)?;
         let e3 = (&e3 + self.block(3, &e3)?)?;
         let e3 = (&e3 + self.block(4, &e3)?)?;
-        let (_, _, h2, w2) = e2.dims4()?;
-        let d2 = Tensor::cat(&[&e3.upsample_nearest2d(h2, w2)?, &e2], 1)?;
-        let d2 = self.block(5, &d2)?;
-        let d2 = self.block(6, &d2)?;
-        let (_, _, h1, w1) = e1.dims4()?;
-        let d1 = Tensor::cat(&[&d2.upsample_nearest2d(h1, w1)?, &e1], 1)?;
-        let d1 = self.block(7, &d1)?;
-        let d1 = self.block(8, &d1)?;
+        let d2 = self.block(6, &self.mix_block(5, &e3, &e2)?)?;
+        let d1 = self.block(8, &self.mix_block(7, &d2, &e1)?)?;
         self.conv(9, &d1)
     }
 }
@@ -340,21 +357,49 @@ impl CustomOp1 for Col2Im {
     }
 }
 
-/// Group normalisation (biased variance, ε [`NORM_EPS`]), a scale and shift per channel, then
-/// ReLU, of `[batch, channels, h, w]`, in one pass and with its gradient written out: as
-/// candle's elementwise ops, it was most of the network's time on one core.
+/// A convolution's bias, group normalisation (biased variance, ε [`NORM_EPS`]), a scale and
+/// shift per channel, then ReLU, of `[batch, channels, h, w]`, in one pass and with its
+/// gradient written out: as candle's elementwise ops, it was most of the network's time on
+/// one core. The second operand is `[3, channels]`: bias, scale, shift.
 struct GroupNormRelu {
     groups: usize,
 }
 
-/// Per batch and group: the mean and 1/√(variance + ε) of `x` `[batch, channels, plane]`.
-fn group_statistics(x: &[f32], batch: usize, channels: usize, plane: usize, groups: usize) -> Vec<(f32, f32)> {
-    let n = channels / groups * plane;
+/// Lanes of the partial sums below: eight running sums vectorise, one is a serial chain.
+const LANES: usize = 8;
+
+/// Σ f(x) over `xs`, in [`LANES`] interleaved partial sums.
+fn lane_sum(xs: &[f32], f: impl Fn(f32) -> f64) -> f64 {
+    let mut acc = [0f64; LANES];
+    let mut chunks = xs.chunks_exact(LANES);
+    for chunk in &mut chunks {
+        for (a, &v) in acc.iter_mut().zip(chunk) {
+            *a += f(v);
+        }
+    }
+    acc.iter().sum::<f64>() + chunks.remainder().iter().map(|&v| f(v)).sum::<f64>()
+}
+
+/// Per batch and group: the mean and 1/√(variance + ε) of `x + bias` (`x` `[batch, channels,
+/// plane]`, `bias` per channel).
+fn group_statistics(
+    x: &[f32],
+    bias: &[f32],
+    batch: usize,
+    channels: usize,
+    plane: usize,
+    groups: usize,
+) -> Vec<(f32, f32)> {
+    let per_group = channels / groups;
+    let n = (per_group * plane) as f64;
+    let channel = |b: usize, c: usize| &x[(b * channels + c) * plane..(b * channels + c + 1) * plane];
     (0..batch * groups)
         .map(|bg| {
-            let values = &x[bg * n..(bg + 1) * n];
-            let mean = values.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
-            let var = values.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n as f64;
+            let (b, g) = (bg / groups, bg % groups);
+            let members = g * per_group..(g + 1) * per_group;
+            let mean = members.clone().map(|c| lane_sum(channel(b, c), |v| (v + bias[c]) as f64)).sum::<f64>() / n;
+            let var =
+                members.map(|c| lane_sum(channel(b, c), |v| ((v + bias[c]) as f64 - mean).powi(2))).sum::<f64>() / n;
             (mean as f32, (1.0 / (var + NORM_EPS).sqrt()) as f32)
         })
         .collect()
@@ -365,9 +410,9 @@ fn dims_of(layout: &Layout) -> candle_core::Result<(usize, usize, usize)> {
     Ok((b, c, h * w))
 }
 
-impl CustomOp3 for GroupNormRelu {
+impl CustomOp2 for GroupNormRelu {
     fn name(&self) -> &'static str {
-        "group-norm-relu"
+        "bias-group-norm-relu"
     }
 
     fn cpu_fwd(
@@ -376,13 +421,12 @@ impl CustomOp3 for GroupNormRelu {
         l1: &Layout,
         s2: &CpuStorage,
         l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let x = contiguous_f32(s1, l1, "group-norm-relu")?;
-        let (scale, shift) = (contiguous_f32(s2, l2, "group-norm-relu")?, contiguous_f32(s3, l3, "group-norm-relu")?);
+        let x = contiguous_f32(s1, l1, "bias-group-norm-relu")?;
+        let affine = contiguous_f32(s2, l2, "bias-group-norm-relu")?;
         let (batch, channels, plane) = dims_of(l1)?;
-        let stats = group_statistics(x, batch, channels, plane, self.groups);
+        let (bias, scale, shift) = (&affine[..channels], &affine[channels..2 * channels], &affine[2 * channels..]);
+        let stats = group_statistics(x, bias, batch, channels, plane, self.groups);
         let per_group = channels / self.groups;
         let mut y = vec![0f32; x.len()];
         for b in 0..batch {
@@ -391,7 +435,7 @@ impl CustomOp3 for GroupNormRelu {
                 let (a, s) = (scale[c] * inv, shift[c] - scale[c] * inv * mean);
                 let at = (b * channels + c) * plane;
                 for (out, &v) in y[at..at + plane].iter_mut().zip(&x[at..at + plane]) {
-                    *out = (a * v + s).max(0.0);
+                    *out = (a * (v + bias[c]) + s).max(0.0);
                 }
             }
         }
@@ -401,58 +445,139 @@ impl CustomOp3 for GroupNormRelu {
     fn bwd(
         &self,
         x: &Tensor,
-        scale: &Tensor,
-        _shift: &Tensor,
+        affine: &Tensor,
         y: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
         let (batch, channels, h, w) = x.dims4()?;
         let plane = h * w;
         let flat = |t: &Tensor| t.flatten_all().and_then(|t| t.to_vec1::<f32>());
-        let (xv, yv, dy, gamma) = (flat(x)?, flat(y)?, flat(grad)?, flat(scale)?);
-        let stats = group_statistics(&xv, batch, channels, plane, self.groups);
+        let (xv, yv, dy, affine_v) = (flat(x)?, flat(y)?, flat(grad)?, flat(affine)?);
+        let (bias, gamma) = (&affine_v[..channels], &affine_v[channels..2 * channels]);
+        let stats = group_statistics(&xv, bias, batch, channels, plane, self.groups);
         let per_group = channels / self.groups;
         let n = (per_group * plane) as f64;
-        let (mut d_scale, mut d_shift) = (vec![0f64; channels], vec![0f64; channels]);
+        let (mut d_bias, mut d_scale, mut d_shift) = (vec![0f64; channels], vec![0f64; channels], vec![0f64; channels]);
         let mut dx = vec![0f32; xv.len()];
         for b in 0..batch {
             for g in 0..self.groups {
                 let (mean, inv) = stats[b * self.groups + g];
                 let channels_of_group = g * per_group..(g + 1) * per_group;
-                // Σ dx̂ and Σ dx̂·x̂ over the group, where dx̂ = dz·γ and dz = dy where y > 0.
+                // Per channel Σ dz and Σ dz·x̂, where dz = dy where y > 0; then over the group
+                // Σ dx̂ and Σ dx̂·x̂, where dx̂ = dz·γ.
                 let (mut sum, mut sum_xhat) = (0f64, 0f64);
                 for c in channels_of_group.clone() {
                     let at = (b * channels + c) * plane;
-                    for k in at..at + plane {
-                        if yv[k] > 0.0 {
-                            let xhat = ((xv[k] - mean) * inv) as f64;
-                            let dz = dy[k] as f64;
-                            d_scale[c] += dz * xhat;
-                            d_shift[c] += dz;
-                            sum += dz * gamma[c] as f64;
-                            sum_xhat += dz * gamma[c] as f64 * xhat;
-                        }
+                    let (xs, ys, ds) = (&xv[at..at + plane], &yv[at..at + plane], &dy[at..at + plane]);
+                    let (mut dz_sum, mut dz_xhat) = ([0f64; LANES], [0f64; LANES]);
+                    for k in 0..plane {
+                        let dz = if ys[k] > 0.0 { ds[k] as f64 } else { 0.0 };
+                        let xhat = ((xs[k] + bias[c] - mean) * inv) as f64;
+                        dz_sum[k % LANES] += dz;
+                        dz_xhat[k % LANES] += dz * xhat;
                     }
+                    let (dz_sum, dz_xhat) = (dz_sum.iter().sum::<f64>(), dz_xhat.iter().sum::<f64>());
+                    d_scale[c] += dz_xhat;
+                    d_shift[c] += dz_sum;
+                    sum += dz_sum * gamma[c] as f64;
+                    sum_xhat += dz_xhat * gamma[c] as f64;
                 }
                 let (mean_d, mean_dx) = (sum / n, sum_xhat / n);
                 for c in channels_of_group {
                     let at = (b * channels + c) * plane;
-                    for k in at..at + plane {
-                        let xhat = ((xv[k] - mean) * inv) as f64;
-                        let dxhat = if yv[k] > 0.0 { dy[k] as f64 * gamma[c] as f64 } else { 0.0 };
-                        dx[k] = (inv as f64 * (dxhat - mean_d - xhat * mean_dx)) as f32;
+                    let (xs, ys, ds) = (&xv[at..at + plane], &yv[at..at + plane], &dy[at..at + plane]);
+                    let out = &mut dx[at..at + plane];
+                    let mut d_sum = [0f64; LANES];
+                    for k in 0..plane {
+                        let xhat = ((xs[k] + bias[c] - mean) * inv) as f64;
+                        let dxhat = if ys[k] > 0.0 { ds[k] as f64 * gamma[c] as f64 } else { 0.0 };
+                        let d = inv as f64 * (dxhat - mean_d - xhat * mean_dx);
+                        out[k] = d as f32;
+                        d_sum[k % LANES] += d;
                     }
+                    d_bias[c] += d_sum.iter().sum::<f64>();
                 }
             }
         }
         let device = x.device();
-        let to_f32 = |v: Vec<f64>| v.into_iter().map(|v| v as f32).collect::<Vec<f32>>();
-        Ok((
-            Some(Tensor::from_vec(dx, x.shape(), device)?),
-            Some(Tensor::from_vec(to_f32(d_scale), channels, device)?),
-            Some(Tensor::from_vec(to_f32(d_shift), channels, device)?),
-        ))
+        let d_affine: Vec<f32> = d_bias.into_iter().chain(d_scale).chain(d_shift).map(|v| v as f32).collect();
+        Ok((Some(Tensor::from_vec(dx, x.shape(), device)?), Some(Tensor::from_vec(d_affine, (3, channels), device)?)))
     }
+}
+
+/// Nearest-neighbour upsampling of `[batch, channels, h, w]` by an integer factor, with its
+/// gradient (the sum over each block) written out: candle's own gradient is a grouped
+/// convolution, one channel at a time.
+struct Upsample {
+    factor: usize,
+}
+
+/// The adjoint of [`Upsample`]: the sum over each `factor`×`factor` block.
+struct BlockSum {
+    factor: usize,
+}
+
+impl CustomOp1 for Upsample {
+    fn name(&self) -> &'static str {
+        "upsample-nearest"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let src = contiguous_f32(storage, layout, "upsample-nearest")?;
+        let (b, c, h, w) = layout.shape().dims4()?;
+        let f = self.factor;
+        let (oh, ow) = (h * f, w * f);
+        let mut dst = vec![0f32; b * c * oh * ow];
+        for (plane, out) in dst.chunks_exact_mut(oh * ow).enumerate() {
+            let from = &src[plane * h * w..(plane + 1) * h * w];
+            for (y, row) in out.chunks_exact_mut(ow).enumerate() {
+                let line = &from[(y / f) * w..(y / f + 1) * w];
+                for (x, v) in row.iter_mut().enumerate() {
+                    *v = line[x / f];
+                }
+            }
+        }
+        Ok((CpuStorage::F32(dst), Shape::from((b, c, oh, ow))))
+    }
+
+    fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(grad_res.contiguous()?.apply_op1_no_bwd(&BlockSum { factor: self.factor })?))
+    }
+}
+
+impl CustomOp1 for BlockSum {
+    fn name(&self) -> &'static str {
+        "block-sum"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let src = contiguous_f32(storage, layout, "block-sum")?;
+        let (b, c, oh, ow) = layout.shape().dims4()?;
+        let f = self.factor;
+        let (h, w) = (oh / f, ow / f);
+        let mut dst = vec![0f32; b * c * h * w];
+        for (plane, out) in dst.chunks_exact_mut(h * w).enumerate() {
+            let from = &src[plane * oh * ow..(plane + 1) * oh * ow];
+            for (y, row) in from.chunks_exact(ow).enumerate() {
+                let line = &mut out[(y / f) * w..(y / f + 1) * w];
+                for (x, &v) in row.iter().enumerate() {
+                    line[x / f] += v;
+                }
+            }
+        }
+        Ok((CpuStorage::F32(dst), Shape::from((b, c, h, w))))
+    }
+}
+
+/// `x` `[batch, channels, h, w]` upsampled (nearest) to `height`×`width`, integer multiples
+/// of h and w with the same factor.
+fn upsample(x: &Tensor, height: usize, width: usize) -> candle_core::Result<Tensor> {
+    let (_, _, h, w) = x.dims4()?;
+    let factor = height / h.max(1);
+    if factor == 0 || factor * h != height || factor * w != width {
+        candle_core::bail!("upsampling {h}×{w} to {height}×{width} is not by one integer factor");
+    }
+    x.contiguous()?.apply_op1(Upsample { factor })
 }
 
 /// A convolution without bias, `x` `[batch, in, h, w]` and `kernel` `[out, in, k, k]`, as the
@@ -600,23 +725,68 @@ mod tests {
     }
 
     #[test]
-    fn the_fused_group_normalisation_and_its_gradients_match_candles_ops() {
+    fn the_fused_bias_and_group_normalisation_and_their_gradients_match_candles_ops() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for (b, c, h, w, groups) in [(2, 8, 5, 7, 2), (1, 4, 6, 6, 1), (3, 12, 4, 3, 3)] {
             let x = Var::from_tensor(&random(&[b, c, h, w], &mut rng)).unwrap();
+            let bias = Var::from_tensor(&random(&[c], &mut rng)).unwrap();
             let scale = Var::from_tensor(&(random(&[c], &mut rng) + 1.0).unwrap()).unwrap();
             let shift = Var::from_tensor(&random(&[c], &mut rng)).unwrap();
-            let ours = x.as_tensor().apply_op3(scale.as_tensor(), shift.as_tensor(), GroupNormRelu { groups }).unwrap();
-            let theirs = reference_group_norm_relu(x.as_tensor(), scale.as_tensor(), shift.as_tensor(), groups);
+            let affine = Tensor::stack(&[bias.as_tensor(), scale.as_tensor(), shift.as_tensor()], 0).unwrap();
+            let ours = x.as_tensor().apply_op2(&affine, GroupNormRelu { groups }).unwrap();
+            let biased = x.as_tensor().broadcast_add(&bias.as_tensor().reshape((1, c, 1, 1)).unwrap()).unwrap();
+            let theirs = reference_group_norm_relu(&biased, scale.as_tensor(), shift.as_tensor(), groups);
             assert!(max_difference(&ours, &theirs) < 1e-5, "forward, groups {groups}");
             let weights = random(ours.dims(), &mut rng);
             let g_ours = (&ours * &weights).unwrap().sum_all().unwrap().backward().unwrap();
             let g_theirs = (&theirs * &weights).unwrap().sum_all().unwrap().backward().unwrap();
-            for (v, what) in [(&x, "input"), (&scale, "scale"), (&shift, "shift")] {
+            for (v, what) in [(&x, "input"), (&bias, "bias"), (&scale, "scale"), (&shift, "shift")] {
                 let (a, b) = (g_ours.get(v).unwrap(), g_theirs.get(v).unwrap());
                 assert!(max_difference(a, b) < 1e-4, "gradient of the {what}, groups {groups}");
             }
         }
+    }
+
+    #[test]
+    fn the_split_decoder_mix_matches_the_convolution_of_the_concatenation() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let net = SegNet::new(8, 3, &mut rng).unwrap();
+        for v in net.vars() {
+            // Non-zero biases and shifts, so every parameter's part is tested.
+            v.set(&(v.as_tensor() + random(v.dims(), &mut rng)).unwrap()).unwrap();
+        }
+        let (coarse, skip) = (random(&[2, 24, 3, 5], &mut rng), random(&[2, 16, 6, 10], &mut rng));
+        let ours = net.mix_block(5, &coarse, &skip).unwrap();
+        let joined = Tensor::cat(&[&coarse.upsample_nearest2d(6, 10).unwrap(), &skip], 1).unwrap();
+        let theirs = net.block(5, &joined).unwrap();
+        assert!(max_difference(&ours, &theirs) < 1e-4);
+        let weights = random(ours.dims(), &mut rng);
+        let g_ours = (&ours * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+        let g_theirs = (&theirs * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+        let p = net.first[5];
+        for v in &net.vars()[p..p + 4] {
+            assert!(max_difference(g_ours.get(v).unwrap(), g_theirs.get(v).unwrap()) < 1e-3);
+        }
+    }
+
+    #[test]
+    fn the_upsampling_and_its_gradient_match_candles() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (b, c, h, w, factor) in [(2, 3, 4, 5, 2), (1, 2, 3, 3, 3), (1, 1, 2, 6, 1)] {
+            let x = Var::from_tensor(&random(&[b, c, h, w], &mut rng)).unwrap();
+            let ours = upsample(x.as_tensor(), h * factor, w * factor).unwrap();
+            let theirs = x.as_tensor().upsample_nearest2d(h * factor, w * factor).unwrap();
+            assert_eq!(ours.dims(), theirs.dims());
+            assert_eq!(max_difference(&ours, &theirs), 0.0, "forward, factor {factor}");
+            let weights = random(ours.dims(), &mut rng);
+            let g_ours = (&ours * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+            let g_theirs = (&theirs * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+            assert!(
+                max_difference(g_ours.get(&x).unwrap(), g_theirs.get(&x).unwrap()) < 1e-5,
+                "gradient, factor {factor}"
+            );
+        }
+        assert!(upsample(&random(&[1, 1, 3, 4], &mut rng), 6, 9).is_err(), "two factors are refused");
     }
 
     #[test]
