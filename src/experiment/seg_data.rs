@@ -4,11 +4,11 @@
 //! testbed's shading (Tobin et al., "Domain randomization", IROS 2017).
 //!
 //! Per frame: the table's and floor's colours and an image-space texture on the table, the
-//! background, the robot's colours, a colour jitter of the objects, one to three directional
-//! lights (direction, intensity) and the ambient term, the light's colour, the camera's pose
-//! (about 1.5° and 1 cm), up to four distractor primitives, a random occluding patch, sensor
-//! noise, blur and JPEG artefacts. Labels are the renderer's ids: class `i + 1` for object
-//! `i` of the scene, 0 for everything else.
+//! background, the robot's colours (its own, grey or painted), a colour jitter of the
+//! objects, one to three directional lights (direction, intensity) and the ambient term, the
+//! light's colour, the camera's pose (about 1.5° and 1 cm), up to four distractor primitives,
+//! a random occluding patch, sensor noise, blur and JPEG artefacts. Labels are the renderer's
+//! ids: class `i + 1` for object `i` of the scene, 0 for everything else.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -180,8 +180,7 @@ impl<'a> FrameGenerator<'a> {
         let lighting = random_lighting(&mut rng);
         let table_colour = random_colour(&mut rng, 0.05, 0.95);
         let floor_colour = random_colour(&mut rng, 0.05, 0.95);
-        let grey = rng.random_range(0.2..0.9);
-        let robot_tint = random_colour(&mut rng, 0.9, 1.1);
+        let robot_look = RobotLook::random(&mut rng);
         let object_gain = random_colour(&mut rng, 0.8, 1.2);
         let colour = |v: &crate::sim::physics::Visual| -> [f32; 3] {
             match v.seg_id {
@@ -190,7 +189,7 @@ impl<'a> FrameGenerator<'a> {
                 // Not clipped here: a white object's vertex colours take the gain, and the
                 // rasterizer clips the shaded colour.
                 id if seg::object_index(id).is_some() => std::array::from_fn(|k| v.color[k] * object_gain[k]),
-                _ => std::array::from_fn(|k| (grey * robot_tint[k]).min(1.0)),
+                _ => robot_look.colour(v.color),
             }
         };
         let distractors = random_distractors(&mut rng);
@@ -238,6 +237,42 @@ impl<'a> FrameGenerator<'a> {
             rgb = jpeg_round_trip(&rgb, w, h, rng.random_range(40..95));
         }
         Ok(LabelledFrame { width: w, height: h, rgb, labels })
+    }
+}
+
+/// How the robot is painted in one frame. Its own colours must be among the looks: a network
+/// that has only seen a grey robot takes an orange arm for an orange object.
+enum RobotLook {
+    /// Its model's colours, each channel scaled.
+    Own([f32; 3]),
+    /// One grey, slightly tinted.
+    Grey([f32; 3]),
+    /// Two random colours: one for its light parts, one for its dark ones.
+    Painted { light: [f32; 3], dark: [f32; 3] },
+}
+
+impl RobotLook {
+    fn random(rng: &mut ChaCha8Rng) -> Self {
+        match rng.random_range(0..3) {
+            0 => RobotLook::Own(random_colour(rng, 0.8, 1.2)),
+            1 => {
+                let grey = rng.random_range(0.2..0.9);
+                RobotLook::Grey(random_colour(rng, 0.9, 1.1).map(|t| (grey * t).min(1.0)))
+            }
+            _ => RobotLook::Painted { light: random_colour(rng, 0.05, 0.95), dark: random_colour(rng, 0.05, 0.95) },
+        }
+    }
+
+    /// The colour of a robot visual whose model colour is `own`.
+    fn colour(&self, own: [f32; 3]) -> [f32; 3] {
+        match self {
+            RobotLook::Own(gain) => std::array::from_fn(|k| (own[k] * gain[k]).min(1.0)),
+            RobotLook::Grey(grey) => *grey,
+            RobotLook::Painted { light, dark } => {
+                let luminance = 0.299 * own[0] + 0.587 * own[1] + 0.114 * own[2];
+                if luminance > 0.3 { *light } else { *dark }
+            }
+        }
     }
 }
 
@@ -434,5 +469,31 @@ fn jpeg_round_trip(rgb: &[u8], w: usize, h: usize, quality: u8) -> Vec<u8> {
     match image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg) {
         Ok(img) => img.to_rgb8().into_raw(),
         Err(_) => rgb.to_vec(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_robot_is_drawn_in_its_own_colours_grey_and_painted() {
+        let orange = [1.0, 0.45, 0.05];
+        let black = [0.1, 0.1, 0.1];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let looks: Vec<RobotLook> = (0..60).map(|_| RobotLook::random(&mut rng)).collect();
+        let own = looks.iter().filter(|l| matches!(l, RobotLook::Own(_))).count();
+        let grey = looks.iter().filter(|l| matches!(l, RobotLook::Grey(_))).count();
+        assert!(own >= 10 && grey >= 10 && looks.len() - own - grey >= 10, "own {own}, grey {grey} of 60");
+        for look in &looks {
+            let (a, b) = (look.colour(orange), look.colour(black));
+            match look {
+                // An orange arm stays orange: red above green above blue.
+                RobotLook::Own(_) => assert!(a[0] > a[1] && a[1] > a[2] && b.iter().all(|&v| v < 0.2)),
+                RobotLook::Grey(g) => assert!(a == *g && b == *g),
+                // Light and dark parts get colours of their own.
+                RobotLook::Painted { light, dark } => assert!(a == *light && b == *dark),
+            }
+        }
     }
 }

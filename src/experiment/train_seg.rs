@@ -101,7 +101,7 @@ impl Default for TrainSegOptions {
         TrainSegOptions {
             images: 1200,
             validation_images: 100,
-            epochs: 30,
+            epochs: 40,
             batch: 8,
             base_channels: 16,
             input_scale: 4,

@@ -365,3 +365,39 @@ fn a_bop_models_folder_gives_coloured_objects_to_train_on() {
     let err = bop_model_objects(&models).unwrap_err().to_string();
     assert!(err.contains("obj_000002.ply"), "{err}");
 }
+
+#[test]
+fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
+    use grasp_testbed::experiment::run::{RunOptions, run};
+    use grasp_testbed::experiment::scenario::Override;
+    use grasp_testbed::experiment::trial::PerceptionMode;
+
+    let folder = common::repo().join("models/segmentation/paper");
+    let model = LearnedModel::load(&folder).expect("the shipped model loads");
+    assert_eq!(model.card.classes, ["box", "spoon", "bottle", "cup", "plate"], "the paper's five objects");
+    // The objects the shipped model segments well in trials (README, "From RGB to pose"): the
+    // mean over both cameras of the mask's IoU against the renderer's, in the trial's own RGB
+    // frames. (The plate's top view alone is not: mean 0.90, 0.86 at worst in 50 trials.)
+    let sets = [
+        "perception.segmenter=learned",
+        "perception.segmenter_model=../models/segmentation/paper",
+        "objects=[\"bottle\", \"cup\", \"plate\"]",
+    ];
+    let overrides: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
+    let scenario = Scenario::load_with(&common::repo().join("scenarios/paper.toml"), &overrides).unwrap();
+    let opts = RunOptions {
+        trials_per_object: Some(1),
+        perception: Some(PerceptionMode::Estimated),
+        seed: Some(2026),
+        ..Default::default()
+    };
+    let records = run(&scenario, &common::repo().join("models"), &opts).unwrap();
+    assert_eq!(records.len(), 3);
+    for r in &records {
+        assert_eq!(r.segmentation.len(), 2, "{}: both cameras", r.object);
+        assert!(r.segmentation.iter().all(|c| c.segmenter == "learned"));
+        let ious: Vec<f64> = r.segmentation.iter().map(|c| c.iou.unwrap_or(0.0)).collect();
+        let mean = ious.iter().sum::<f64>() / 2.0;
+        assert!(mean > 0.9, "{}: IoU {ious:.3?}", r.object);
+    }
+}

@@ -1,7 +1,8 @@
 //! Project tasks: provision MuJoCo from the PyPI wheel, then run the main job or the tests.
 //!
 //! `cargo xtask setup`  – make `.mujoco/3.17.0/lib/libmujoco.so` available (idempotent).
-//! `cargo xtask run`    – setup, then the main job on `scenarios/paper.toml`.
+//! `cargo xtask run`    – setup, then the main job on `scenarios/paper.toml`, with ground-truth
+//!                        and then learned masks.
 //! `cargo xtask test`   – setup, then every test the project has (Rust, then the Python package's).
 //! `cargo xtask bench`  – setup, then the benchmarks quoted in the README.
 
@@ -152,24 +153,25 @@ fn check(mut cmd: Command, what: &str) -> Result<(), String> {
     if status.success() { Ok(()) } else { Err(format!("{what} failed ({status})")) }
 }
 
+/// The paper's protocol twice: masks from the renderer's ids (`out/paper`), then from the RGB
+/// frames through the shipped segmenter (`out/paper_rgb`).
 fn run_main_job(extra: &[String]) -> Result<(), String> {
-    let mut cmd = cargo();
-    cmd.args([
-        "run",
-        "--release",
-        "-p",
-        "grasp-testbed-cli",
-        "--bin",
-        "grasp-testbed",
-        "--",
-        "run",
-        "scenarios/paper.toml",
-        "--out",
-        "out/paper",
-        "--overwrite",
-    ]);
-    cmd.args(extra);
-    check(cmd, "the main job")
+    let run = |out: &str, sets: &[&str], what: &str| {
+        let mut cmd = cargo();
+        cmd.args(["run", "--release", "-p", "grasp-testbed-cli", "--bin", "grasp-testbed", "--", "run"]);
+        cmd.args(["scenarios/paper.toml", "--out", out, "--overwrite"]);
+        for s in sets {
+            cmd.args(["--set", s]);
+        }
+        cmd.args(extra);
+        check(cmd, what)
+    };
+    run("out/paper", &[], "the main job")?;
+    run(
+        "out/paper_rgb",
+        &["perception.segmenter=learned", "perception.segmenter_model=../models/segmentation/paper"],
+        "the main job through the learned segmenter",
+    )
 }
 
 fn run_tests(extra: &[String]) -> Result<(), String> {

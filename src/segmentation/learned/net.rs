@@ -574,6 +574,9 @@ impl CustomOp1 for BlockSum {
 fn upsample(x: &Tensor, height: usize, width: usize) -> candle_core::Result<Tensor> {
     let (_, _, h, w) = x.dims4()?;
     let factor = height / h.max(1);
+    if h == 0 || w == 0 {
+        candle_core::bail!("upsampling an empty {h}×{w} tensor");
+    }
     if factor == 0 || factor * h != height || factor * w != width {
         candle_core::bail!("upsampling {h}×{w} to {height}×{width} is not by one integer factor");
     }
@@ -787,6 +790,8 @@ mod tests {
             );
         }
         assert!(upsample(&random(&[1, 1, 3, 4], &mut rng), 6, 9).is_err(), "two factors are refused");
+        let empty = Tensor::zeros((1, 1, 3, 0), DType::F32, &Device::Cpu).unwrap();
+        assert!(upsample(&empty, 6, 0).is_err(), "an empty tensor is refused, not a panic");
     }
 
     #[test]
