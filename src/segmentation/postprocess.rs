@@ -56,9 +56,12 @@ pub struct RefineParams {
 
 impl Default for RefineParams {
     fn default() -> Self {
-        // A window of one cell either side spans the bilinear ramp of a coarse edge; ε = 1e-3
-        // keeps contrasts of about 3 % of full scale (He et al. use 1e-2 to 1e-6).
-        RefineParams { radius_per_cell: 1.0, epsilon: 1e-3 }
+        // A window of four cells either side: a coarse edge is often a cell or two off the
+        // image's edge, and inside a window that sees only the spill, where the probability
+        // is flat, the filter cannot move it (one cell either side gave box IoU 0.68 in
+        // trials, four 0.98; README). ε = 1e-3 keeps contrasts of about 3 % of full scale (He
+        // et al. use 1e-2 to 1e-6).
+        RefineParams { radius_per_cell: 4.0, epsilon: 1e-3 }
     }
 }
 
@@ -316,6 +319,20 @@ mod tests {
         let plain = class_mask(&maps, 1, &blurred_guide, 160, 120, &RefineParams::default()).unwrap();
         let plain_wrong = plain.mask.data.iter().zip(&truth.data).filter(|(a, b)| a != b).count();
         assert!(wrong < plain_wrong, "guided {wrong} against unguided {plain_wrong} wrong pixels");
+    }
+
+    #[test]
+    fn a_coarse_mask_that_spills_past_the_edge_is_pulled_back_onto_it() {
+        let (rgb, truth) = disc(240, 200, (118.4, 97.1), 40.0, [200, 120, 40], [150, 110, 80]);
+        // The network's disc a cell and a half too wide all round, as its coarse edges often are.
+        let (_, spilled) = disc(240, 200, (118.4, 97.1), 52.0, [0; 3], [0; 3]);
+        let maps = coarse(&[(1, &spilled)], 2, 8);
+        let iou =
+            |params: &RefineParams| class_mask(&maps, 1, &rgb, 240, 200, params).unwrap().mask.iou(&truth).unwrap();
+        let default = iou(&RefineParams::default());
+        let one_cell = iou(&RefineParams { radius_per_cell: 1.0, ..RefineParams::default() });
+        assert!(default > 0.97, "IoU {default}");
+        assert!(one_cell < 0.8, "a window of one cell either side sees only the spill: IoU {one_cell}");
     }
 
     #[test]

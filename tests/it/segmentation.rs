@@ -375,13 +375,13 @@ fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
     let folder = common::repo().join("models/segmentation/paper");
     let model = LearnedModel::load(&folder).expect("the shipped model loads");
     assert_eq!(model.card.classes, ["box", "spoon", "bottle", "cup", "plate"], "the paper's five objects");
-    // The objects the shipped model segments well in trials (README, "From RGB to pose"): the
-    // mean over both cameras of the mask's IoU against the renderer's, in the trial's own RGB
-    // frames. (The plate's top view alone is not: mean 0.90, 0.86 at worst in 50 trials.)
+    // The objects the shipped model segments in trials (README, "From RGB to pose"; not the
+    // spoon): the mean over both cameras of the mask's IoU against the renderer's, in the
+    // trial's own RGB frames.
     let sets = [
         "perception.segmenter=learned",
         "perception.segmenter_model=../models/segmentation/paper",
-        "objects=[\"bottle\", \"cup\", \"plate\"]",
+        "objects=[\"box\", \"bottle\", \"cup\", \"plate\"]",
     ];
     let overrides: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
     let scenario = Scenario::load_with(&common::repo().join("scenarios/paper.toml"), &overrides).unwrap();
@@ -392,7 +392,7 @@ fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
         ..Default::default()
     };
     let records = run(&scenario, &common::repo().join("models"), &opts).unwrap();
-    assert_eq!(records.len(), 3);
+    assert_eq!(records.len(), 4);
     for r in &records {
         assert_eq!(r.segmentation.len(), 2, "{}: both cameras", r.object);
         assert!(r.segmentation.iter().all(|c| c.segmenter == "learned"));
