@@ -699,7 +699,15 @@ pub fn load_bop(
                     let predicted = match model {
                         None => None,
                         Some(m) => {
-                            Some(segment_bop_image(m, &mut maps_cache, &scene_dir, *im_id, &objects[&gt.obj_id].name)?)
+                            let shown: Vec<&str> = gts.iter().map(|g| objects[&g.obj_id].name.as_str()).collect();
+                            Some(segment_bop_image(
+                                m,
+                                &mut maps_cache,
+                                &scene_dir,
+                                *im_id,
+                                &shown,
+                                &objects[&gt.obj_id].name,
+                            )?)
                         }
                     };
                     let (data, w, h) = match (&predicted, has_truth) {
@@ -791,12 +799,14 @@ type MapsCache =
 
 /// The mask of object `name` that `model` finds in image `im_id` of BOP scene folder
 /// `scene_dir` (`rgb/` PNG or JPEG), with its confidence; an empty mask where it finds
-/// nothing.
+/// nothing. The maps are conditioned on the image showing the objects `shown` (its
+/// `scene_gt.json`), as BOP's localisation task gives a method the objects in an image.
 fn segment_bop_image(
     model: &dyn crate::segmentation::learned::ClassMapModel,
     cache: &mut MapsCache,
     scene_dir: &Path,
     im_id: u32,
+    shown: &[&str],
     name: &str,
 ) -> Result<(Mask, f64), EvalError> {
     use crate::segmentation::postprocess::{RefineParams, class_mask};
@@ -811,6 +821,8 @@ fn segment_bop_image(
             })?;
         let (rgb, w, h) = crate::render::io::read_rgb(&path).map_err(|e| EvalError::Dataset(e.to_string()))?;
         let maps = model.class_maps(&rgb, w, h).map_err(|e| EvalError::Dataset(format!("{}: {e}", path.display())))?;
+        let present: Vec<usize> = shown.iter().filter_map(|o| model.class_of(o).ok()).collect();
+        let maps = maps.given_present(&present);
         *cache = Some((scene_dir.to_path_buf(), im_id, rgb, (w, h), maps));
     }
     let (_, _, rgb, (w, h), maps) = cache.as_ref().expect("filled above");

@@ -342,7 +342,8 @@ fn check_resumed_frame_counts(out: &Path, options: &TrainSegOptions) -> Result<(
 }
 
 /// IoU and boundary error per object of `model` on `frames` (labels: class `i + 1` is
-/// `objects[i]`), after the trial's post-processing.
+/// `objects[i]`), after the trial's post-processing: the maps conditioned on the objects
+/// placed in the frame, then [`class_mask`].
 pub fn evaluate_segmentation(
     model: &dyn ClassMapModel,
     objects: &[String],
@@ -355,7 +356,12 @@ pub fn evaluate_segmentation(
     // Per object: visible pixels, those whose cell is background, those whose cell is another object.
     let mut cells = vec![[0usize; 3]; objects.len()];
     for f in frames {
-        let maps = model.class_maps(&f.rgb, f.width, f.height).ok();
+        let present: Vec<usize> = f
+            .placed
+            .iter()
+            .filter_map(|&l| (l as usize).checked_sub(1).and_then(|i| model_classes.get(i)).copied().flatten())
+            .collect();
+        let maps = model.class_maps(&f.rgb, f.width, f.height).ok().map(|m| m.given_present(&present));
         if let Some(maps) = &maps {
             tally_cell_classes(maps, f, &model_classes, &mut cells);
         }
@@ -473,7 +479,13 @@ mod tests {
     #[test]
     fn each_objects_pixels_are_tallied_by_the_class_of_their_cell() {
         // A 4×2 frame on a 2×1 grid of 2-pixel cells; classes: background, a, b.
-        let frame = LabelledFrame { width: 4, height: 2, rgb: vec![0; 24], labels: vec![1, 1, 2, 2, 1, 0, 2, 1] };
+        let frame = LabelledFrame {
+            width: 4,
+            height: 2,
+            rgb: vec![0; 24],
+            labels: vec![1, 1, 2, 2, 1, 0, 2, 1],
+            placed: vec![1, 2],
+        };
         // The left cell is most probably a, the right one background.
         let maps = ClassMaps { width: 2, height: 1, classes: 3, data: vec![0.2, 0.9, 0.7, 0.1, 0.1, 0.0], scale: 2.0 };
         let mut cells = vec![[0; 3]; 2];

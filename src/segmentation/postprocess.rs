@@ -32,6 +32,28 @@ impl ClassMaps {
         self.data[class * self.width * self.height + y * self.width + x]
     }
 
+    /// The maps conditioned on the frame showing only the object classes `present` (and
+    /// background): every other class's probability is set to zero and each cell
+    /// renormalised, p(c | x, c ∈ present). A scenario knows which objects it placed, as
+    /// BOP's localisation task tells a method which objects an image shows; without this a
+    /// class the scene cannot hold can win a cell. A cell with no mass left is background.
+    pub fn given_present(&self, present: &[usize]) -> ClassMaps {
+        let n = self.width * self.height;
+        let kept = |c: usize| c == 0 || present.contains(&c);
+        let mut data = self.data.clone();
+        for i in 0..n {
+            let total: f32 = (0..self.classes).filter(|&c| kept(c)).map(|c| self.data[c * n + i]).sum();
+            for c in 0..self.classes {
+                data[c * n + i] = match (kept(c), total > 0.0) {
+                    (true, true) => self.data[c * n + i] / total,
+                    (_, false) => (c == 0) as u8 as f32,
+                    (false, true) => 0.0,
+                };
+            }
+        }
+        ClassMaps { data, ..*self }
+    }
+
     /// The most probable class of each cell, row-major.
     pub fn argmax(&self) -> Vec<usize> {
         let n = self.width * self.height;
@@ -365,6 +387,33 @@ mod tests {
             ..maps
         };
         assert!(class_mask(&none, 2, &rgb, 160, 120, &RefineParams::default()).is_none());
+    }
+
+    #[test]
+    fn a_class_the_frame_cannot_hold_gives_its_cells_to_the_others() {
+        // Three cells, classes background, 1 and 2; class 2 is not in the frame.
+        let maps = ClassMaps {
+            width: 3,
+            height: 1,
+            classes: 3,
+            data: vec![0.1, 0.5, 0.0, 0.3, 0.4, 0.0, 0.6, 0.1, 1.0],
+            scale: 8.0,
+        };
+        let given = maps.given_present(&[1]);
+        assert_eq!(maps.argmax(), vec![2, 0, 2]);
+        assert_eq!(given.argmax(), vec![1, 0, 0], "the first cell goes to class 1, which beats background there");
+        for i in 0..3 {
+            let sum: f32 = (0..3).map(|c| given.data[c * 3 + i]).sum();
+            assert!((sum - 1.0).abs() < 1e-6 || i == 2);
+            assert_eq!(given.at(2, i, 0), 0.0);
+        }
+        assert!((given.at(1, 0, 0) - 0.75).abs() < 1e-6);
+        assert_eq!((given.at(0, 2, 0), given.at(1, 2, 0)), (1.0, 0.0), "a cell with no mass left is background");
+        let all = maps.given_present(&[1, 2]);
+        assert!(
+            all.data.iter().zip(&maps.data).all(|(a, b)| (a - b).abs() < 1e-6),
+            "with every class present nothing changes"
+        );
     }
 
     #[test]

@@ -216,7 +216,8 @@ impl ClassMapModel for LearnedModel {
 }
 
 /// A segmenter from any class-map model: instance `i` of the scene is the model's class for
-/// the `i`-th object name it was built with.
+/// the `i`-th object name it was built with, and the maps are conditioned on those classes
+/// ([`ClassMaps::given_present`]).
 pub struct ClassMapSegmenter {
     model: Arc<dyn ClassMapModel>,
     instance_classes: Vec<usize>,
@@ -249,7 +250,8 @@ impl Segmenter for ClassMapSegmenter {
         let maps = self
             .model
             .class_maps(rgb, frame.width, frame.height)
-            .map_err(|e| SegmentationError::ModelFailed { detail: e.to_string() })?;
+            .map_err(|e| SegmentationError::ModelFailed { detail: e.to_string() })?
+            .given_present(&self.instance_classes);
         Ok((0..instances)
             .map(|i| {
                 let class = *self.instance_classes.get(i).ok_or(SegmentationError::NotVisible {
