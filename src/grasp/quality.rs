@@ -181,10 +181,13 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
     let tolerance = 1e-12 * scale;
     let mut ridges: Vec<u128> = Vec::new();
     let mut horizon: Vec<[usize; 5]> = Vec::new();
-    for (i, p) in pts.iter().enumerate() {
-        if simplex.contains(&i) {
-            continue;
-        }
+    // Farthest from the interior first: those are the likeliest hull vertices, so fewer
+    // facets are made only to be removed, and points inside the hull are met when it is
+    // already large enough to hold them.
+    let mut order: Vec<usize> = (0..pts.len()).filter(|i| !simplex.contains(i)).collect();
+    order.sort_by(|&a, &b| (pts[b] - interior).norm_squared().total_cmp(&(pts[a] - interior).norm_squared()));
+    for i in order {
+        let p = &pts[i];
         let visible: Vec<usize> =
             (0..facets.len()).filter(|&f| facets[f].normal.dot(p) - facets[f].offset > tolerance).collect();
         if visible.is_empty() {
