@@ -445,7 +445,8 @@ impl EstimatorPool {
 /// cameras, masks from the renderer's segmentation (degraded by `noise`).
 ///
 /// `segmenter` makes the masks: the renderer's ground truth with noise, or a network on the
-/// RGB frame (instance `i` is object `i` of the scene).
+/// RGB frame (instance `i` is object `i` of the scene), told that the image shows only the
+/// one object placed in it ([`FrameInput::shown`]), as a trial's segmenter is.
 pub fn synthetic_samples(
     scene: &Arc<Scene>,
     scenes: usize,
@@ -476,7 +477,11 @@ pub fn synthetic_samples(
                 for (c, cam) in cameras.iter().enumerate() {
                     let frame = renderer.render_with(sim, cam, outputs);
                     let mask = segmenter
-                        .segment(&FrameInput::from_frame(&frame, c), object + 1, &mut rng)
+                        .segment(
+                            &FrameInput { shown: Some(&[object]), ..FrameInput::from_frame(&frame, c) },
+                            object + 1,
+                            &mut rng,
+                        )
                         .and_then(|mut found| found.swap_remove(object))
                         .map_or_else(|_| Mask::empty(frame.width, frame.height), |d| d.mask);
                     let truth =

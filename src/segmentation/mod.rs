@@ -102,6 +102,10 @@ pub struct FrameInput<'a> {
     pub depth: Option<&'a [f32]>,
     /// Segmentation ids ([`crate::render::seg`]).
     pub ids: Option<&'a [u16]>,
+    /// The scene's instances the frame is known to show, when only some are in view (`None`:
+    /// any of them), as BOP's localisation task tells a method which objects an image shows.
+    /// A class-map segmenter conditions its maps on these.
+    pub shown: Option<&'a [usize]>,
 }
 
 impl<'a> FrameInput<'a> {
@@ -114,6 +118,7 @@ impl<'a> FrameInput<'a> {
             rgb: frame.rgb.as_deref(),
             depth: Some(&frame.depth),
             ids: Some(&frame.seg),
+            shown: None,
         }
     }
 

@@ -206,7 +206,8 @@ fn an_onnx_network_built_here_segments_through_the_contract() {
         let model = Arc::new(OnnxModel::load(&path).unwrap());
         assert_eq!(model.classes(), ["disc".to_string()]);
         let segmenter = ClassMapSegmenter::new(model.clone(), &["disc"], "onnx").unwrap();
-        let frame = FrameInput { camera: 0, width: 1024, height: 736, rgb: Some(&rgb), depth: None, ids: None };
+        let frame =
+            FrameInput { camera: 0, width: 1024, height: 736, rgb: Some(&rgb), depth: None, ids: None, shown: None };
         let found = segmenter.segment(&frame, 1, &mut rng).unwrap().remove(0).expect("the disc is found");
         let iou = found.mask.iou(&truth).unwrap();
         let boundary = grasp_testbed::segmentation::postprocess::boundary_error_px(&found.mask, &truth).unwrap();

@@ -216,8 +216,9 @@ impl ClassMapModel for LearnedModel {
 }
 
 /// A segmenter from any class-map model: instance `i` of the scene is the model's class for
-/// the `i`-th object name it was built with, and the maps are conditioned on those classes
-/// ([`ClassMaps::given_present`]).
+/// the `i`-th object name it was built with, and the maps are conditioned on those classes,
+/// or on the instances the frame shows where it says ([`FrameInput::shown`],
+/// [`ClassMaps::given_present`]).
 pub struct ClassMapSegmenter {
     model: Arc<dyn ClassMapModel>,
     instance_classes: Vec<usize>,
@@ -250,8 +251,12 @@ impl Segmenter for ClassMapSegmenter {
         let maps = self
             .model
             .class_maps(rgb, frame.width, frame.height)
-            .map_err(|e| SegmentationError::ModelFailed { detail: e.to_string() })?
-            .given_present(&self.instance_classes);
+            .map_err(|e| SegmentationError::ModelFailed { detail: e.to_string() })?;
+        let present: Vec<usize> = match frame.shown {
+            Some(shown) => shown.iter().filter_map(|&i| self.instance_classes.get(i).copied()).collect(),
+            None => self.instance_classes.clone(),
+        };
+        let maps = maps.given_present(&present);
         Ok((0..instances)
             .map(|i| {
                 let class = *self.instance_classes.get(i).ok_or(SegmentationError::NotVisible {
