@@ -653,6 +653,8 @@ pub fn load_bop(
         let (_, gts1) = &scenes[0];
         for (im_id, gts) in gts1 {
             let mut taken: BTreeMap<u32, usize> = BTreeMap::new();
+            // An unknown obj_id is an error below, when its instance is reached.
+            let shown: Vec<&str> = gts.iter().filter_map(|g| objects.get(&g.obj_id)).map(|o| o.name.as_str()).collect();
             for (gt_id, gt) in gts.iter().enumerate() {
                 let rotation = nalgebra::Matrix3::from_row_slice(&gt.cam_R_m2c);
                 let orthonormal = (rotation.transpose() * rotation - nalgebra::Matrix3::identity()).amax() < 1e-3
@@ -703,17 +705,14 @@ pub fn load_bop(
                     let has_truth = path.is_file();
                     let predicted = match model {
                         None => None,
-                        Some(m) => {
-                            let shown: Vec<&str> = gts.iter().map(|g| objects[&g.obj_id].name.as_str()).collect();
-                            Some(segment_bop_image(
-                                m,
-                                &mut maps_cache,
-                                &scene_dir,
-                                *im_id,
-                                &shown,
-                                &objects[&gt.obj_id].name,
-                            )?)
-                        }
+                        Some(m) => Some(segment_bop_image(
+                            m,
+                            &mut maps_cache,
+                            &scene_dir,
+                            *im_id,
+                            &shown,
+                            &objects[&gt.obj_id].name,
+                        )?),
                     };
                     let (data, w, h) = match (&predicted, has_truth) {
                         (Some((p, _)), false) => (vec![false; p.width * p.height], p.width, p.height),

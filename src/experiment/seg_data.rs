@@ -38,7 +38,7 @@ pub struct LabelledFrame {
     pub rgb: Vec<u8>,
     /// Class per pixel: 0 background, `i + 1` object `i` of the scene.
     pub labels: Vec<u8>,
-    /// The classes of the objects placed in the frame (some may be hidden), ascending.
+    /// The classes of the objects placed in the frame (some may be hidden).
     pub placed: Vec<u8>,
 }
 
@@ -238,8 +238,7 @@ impl<'a> FrameGenerator<'a> {
         if rng.random_bool(0.3) {
             rgb = jpeg_round_trip(&rgb, w, h, rng.random_range(40..95));
         }
-        let mut placed: Vec<u8> = chosen.iter().map(|&o| (o + 1).min(255) as u8).collect();
-        placed.sort_unstable();
+        let placed = chosen.iter().map(|&o| (o + 1).min(255) as u8).collect();
         Ok(LabelledFrame { width: w, height: h, rgb, labels, placed })
     }
 }

@@ -44,10 +44,12 @@ impl ClassMaps {
         for i in 0..n {
             let total: f32 = (0..self.classes).filter(|&c| kept(c)).map(|c| self.data[c * n + i]).sum();
             for c in 0..self.classes {
-                data[c * n + i] = match (kept(c), total > 0.0) {
-                    (true, true) => self.data[c * n + i] / total,
-                    (_, false) => (c == 0) as u8 as f32,
-                    (false, true) => 0.0,
+                data[c * n + i] = if total <= 0.0 {
+                    if c == 0 { 1.0 } else { 0.0 }
+                } else if kept(c) {
+                    self.data[c * n + i] / total
+                } else {
+                    0.0
                 };
             }
         }
