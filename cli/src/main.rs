@@ -21,6 +21,7 @@ fn main() -> ExitCode {
         // SAFETY: no other thread exists yet to read the environment.
         unsafe { std::env::set_var("CANDLE_NUM_THREADS", "1") };
     }
+    keep_freed_memory();
     let cli = cli::Cli::parse();
     match cli::run(cli) {
         Ok(code) => code,
@@ -31,3 +32,23 @@ fn main() -> ExitCode {
         }
     }
 }
+
+/// glibc's malloc hands freed memory above its trim threshold back to the system, so every
+/// network pass page-faulted its tensors in afresh: a third of `bench segment`'s time in a
+/// profile, and 28.5 ms against 16.0 ms without it (README, "From RGB to pose"). A 32 MB mmap
+/// threshold (glibc's largest) and a 1 GB trim threshold keep the memory for reuse. Settings a
+/// user gives in `GLIBC_TUNABLES` win.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn keep_freed_memory() {
+    let user_set = std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc."));
+    if !user_set {
+        // SAFETY: mallopt only sets the allocator's parameters; no other thread runs yet.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        }
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}

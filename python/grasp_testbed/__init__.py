@@ -29,6 +29,27 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
 # candle reads this once, when its pool starts, so it is set before the extension runs.
 os.environ.setdefault("CANDLE_NUM_THREADS", "1")
 
+
+def _keep_freed_memory() -> None:
+    """As the CLI does (`keep_freed_memory` in cli/src/main.rs): glibc's malloc would hand the
+    network's freed tensors back to the system and page-fault them in again on every pass.
+    A user's own `GLIBC_TUNABLES` malloc settings win; elsewhere than glibc nothing is done."""
+    if "glibc.malloc." in os.environ.get("GLIBC_TUNABLES", ""):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None)
+        mallopt, _ = libc.mallopt, libc.gnu_get_libc_version
+    except (OSError, AttributeError):
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+    mallopt(m_mmap_threshold, 32 << 20)
+    mallopt(m_trim_threshold, 1 << 30)
+
+
+_keep_freed_memory()
+
 from . import _native  # noqa: E402
 from ._native import (  # noqa: E402
     BopError,
