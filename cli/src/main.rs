@@ -35,7 +35,8 @@ fn main() -> ExitCode {
 
 /// glibc's malloc hands freed memory above its trim threshold back to the system, so every
 /// network pass page-faulted its tensors in afresh: a third of `bench segment`'s time in a
-/// profile, and 28.5 ms against 16.0 ms without it (README, "From RGB to pose"). A 32 MB mmap
+/// profile, 28.5 ms per frame with glibc's defaults against 16.0 ms with these settings
+/// (README, "From RGB to pose"). A 32 MB mmap
 /// threshold (glibc's largest) and a 1 GB trim threshold keep the memory for reuse. Settings a
 /// user gives in `GLIBC_TUNABLES` win.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]

@@ -40,7 +40,8 @@ def _keep_freed_memory() -> None:
         import ctypes
 
         libc = ctypes.CDLL(None)
-        mallopt, _ = libc.mallopt, libc.gnu_get_libc_version
+        libc.gnu_get_libc_version  # only glibc has it; mallopt's parameters are glibc's
+        mallopt = libc.mallopt
     except (OSError, AttributeError):
         return
     m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h

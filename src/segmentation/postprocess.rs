@@ -40,17 +40,15 @@ impl ClassMaps {
     pub fn given_present(&self, present: &[usize]) -> ClassMaps {
         let n = self.width * self.height;
         let kept = |c: usize| c == 0 || present.contains(&c);
-        let mut data = self.data.clone();
+        let mut data = vec![0f32; self.data.len()];
         for i in 0..n {
             let total: f32 = (0..self.classes).filter(|&c| kept(c)).map(|c| self.data[c * n + i]).sum();
-            for c in 0..self.classes {
-                data[c * n + i] = if total <= 0.0 {
-                    if c == 0 { 1.0 } else { 0.0 }
-                } else if kept(c) {
-                    self.data[c * n + i] / total
-                } else {
-                    0.0
-                };
+            if total <= 0.0 {
+                data[i] = 1.0;
+                continue;
+            }
+            for c in (0..self.classes).filter(|&c| kept(c)) {
+                data[c * n + i] = self.data[c * n + i] / total;
             }
         }
         ClassMaps { data, ..*self }
