@@ -831,7 +831,9 @@ fn segment_bop_image(
     }
     let (_, _, rgb, (w, h), maps) = cache.as_ref().expect("filled above");
     let class = model.class_of(name).map_err(|e| EvalError::Dataset(e.to_string()))?;
-    Ok(match class_mask(maps, class, rgb, *w, *h, &RefineParams::default()) {
+    let found = class_mask(maps, class, rgb, *w, *h, &RefineParams::default(), model.refiner())
+        .map_err(|e| EvalError::Dataset(format!("{}: image {im_id}: {e}", scene_dir.display())))?;
+    Ok(match found {
         Some(found) => (found.mask, found.score),
         None => (Mask::empty(*w, *h), 0.0),
     })

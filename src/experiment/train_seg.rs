@@ -10,9 +10,10 @@ use super::Scenario;
 use super::seg_data::{FrameGenerator, LabelledFrame, SkippedFrame, Split};
 use crate::models::object::{CollisionMode, ObjectSource, ObjectSpec};
 use crate::segmentation::learned::train::{EpochStats, TrainConfig, TrainSample, Trainer};
-use crate::segmentation::learned::{ClassMapModel, LearnedModel, ModelError};
+use crate::segmentation::learned::{ClassMapModel, LearnedModel, ModelError, refine};
 use crate::segmentation::postprocess::{ClassMaps, RefineParams, boundary_error_px, class_mask};
 use crate::sim::mujoco::Scene;
+use rand::SeedableRng;
 
 /// Density of a BOP model's objects, kg/m³ (water's): BOP publishes no masses, and training
 /// frames need the objects only to come to rest on the table, whatever they weigh.
@@ -94,6 +95,13 @@ pub struct TrainSegOptions {
     pub seed: u64,
     /// Continue the checkpoint in the output folder.
     pub resume: bool,
+    /// Epochs of the crop refiner ([`crate::segmentation::learned::refine`]), trained after
+    /// the frame network; 0 trains none.
+    pub refiner_epochs: usize,
+    /// The refiner's input side, pixels (a multiple of 8).
+    pub refiner_side: usize,
+    /// Refiner training crops per visible object and frame.
+    pub refiner_crops: usize,
 }
 
 impl Default for TrainSegOptions {
@@ -109,6 +117,9 @@ impl Default for TrainSegOptions {
             crop: 128,
             seed: 0,
             resume: false,
+            refiner_epochs: 20,
+            refiner_side: 96,
+            refiner_crops: 2,
         }
     }
 }
@@ -121,6 +132,8 @@ pub trait TrainProgress: Sync {
     fn step(&self, epoch: usize, step: usize, steps: usize, loss: f64);
     /// An epoch ended.
     fn epoch(&self, stats: &EpochStats);
+    /// The crop refiner's training begins (its epochs are counted from 1 again).
+    fn refiner_started(&self, _crops: usize) {}
 }
 
 /// One object's segmentation scores on a set of frames.
@@ -190,6 +203,8 @@ pub struct TrainSegSummary {
     pub epochs: usize,
     /// Full-resolution scores on the validation frames.
     pub validation: Vec<ObjectSegScore>,
+    /// The same without the crop refiner, when one was trained.
+    pub validation_without_refiner: Option<Vec<ObjectSegScore>>,
     /// Seconds spent rendering frames in this call.
     pub render_s: f64,
     /// Seconds spent training in this call.
@@ -213,6 +228,15 @@ pub fn train_segmenter(
     if options.images == 0 || options.validation_images == 0 || options.batch == 0 || options.epochs == 0 {
         return Err(TrainSegError::Input("images, validation images, batch and epochs must be positive".into()));
     }
+    if options.refiner_epochs > 0
+        && (options.refiner_side == 0 || options.refiner_side % crate::segmentation::learned::net::INPUT_MULTIPLE != 0)
+    {
+        return Err(TrainSegError::Input(format!(
+            "the refiner's side must be a positive multiple of {}, not {}",
+            crate::segmentation::learned::net::INPUT_MULTIPLE,
+            options.refiner_side
+        )));
+    }
     let camera = scene.cameras().first().ok_or_else(|| TrainSegError::Input("the scenario has no camera".into()))?;
     let frame_size = [camera.width as usize, camera.height as usize];
     let generator = FrameGenerator::new(scenario, scene.clone(), options.seed);
@@ -220,6 +244,7 @@ pub fn train_segmenter(
     let config = TrainConfig {
         classes: classes.clone(),
         base_channels: options.base_channels,
+        input_channels: 3,
         input_scale: options.input_scale,
         frame_size,
         epochs: options.epochs,
@@ -257,13 +282,42 @@ pub fn train_segmenter(
             .map(|f| TrainSample::from_frame(&f.rgb, &f.labels, f.width, f.height, options.input_scale, n_classes))
             .collect()
     };
+    // Each frame's crops draw from their own stream, so they do not depend on the chunking.
+    let refiner_crops = |frames: &[LabelledFrame], split: Split, first: usize| -> Vec<TrainSample> {
+        if options.refiner_epochs == 0 {
+            return Vec::new();
+        }
+        frames
+            .iter()
+            .enumerate()
+            .flat_map(|(k, f)| {
+                let stream = (0xC809_u64 << 40) ^ ((split as u64) << 32) ^ (first + k) as u64;
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.seed ^ stream);
+                refine::refiner_samples(
+                    &f.rgb,
+                    &f.labels,
+                    f.width,
+                    f.height,
+                    &f.placed,
+                    options.input_scale * crate::segmentation::learned::net::OUTPUT_STRIDE,
+                    options.refiner_side,
+                    options.refiner_crops,
+                    &mut rng,
+                )
+            })
+            .collect()
+    };
     let validation_frames = render(Split::Validation, 0..options.validation_images as u64);
     let validation = to_samples(&validation_frames);
+    let refiner_validation = refiner_crops(&validation_frames, Split::Validation, 0);
     // Training frames become samples a chunk at a time: full frames are 25 times larger.
     let mut training = Vec::with_capacity(options.images);
+    let mut refiner_training = Vec::new();
     for start in (0..options.images as u64).step_by(FRAME_CHUNK) {
         let end = (start + FRAME_CHUNK as u64).min(options.images as u64);
-        training.extend(to_samples(&render(Split::Training, start..end)));
+        let frames = render(Split::Training, start..end);
+        refiner_training.extend(refiner_crops(&frames, Split::Training, start as usize));
+        training.extend(to_samples(&frames));
     }
     check_skipped(&skipped, Split::Validation, options.validation_images)?;
     check_skipped(&skipped, Split::Training, options.images)?;
@@ -289,14 +343,55 @@ pub fn train_segmenter(
         trainer.save(out, notes(&trainer, None))?;
         progress.epoch(&stats);
     }
+    trainer.save(out, notes(&trainer, None))?;
+    let refiner_dir = out.join(refine::REFINER_DIR);
+    let refined = options.refiner_epochs > 0 && !refiner_training.is_empty();
+    if refined && !stopped() {
+        let config = TrainConfig {
+            classes: vec![refine::REFINER_CLASS.to_string()],
+            input_channels: refine::REFINER_INPUTS,
+            input_scale: 1,
+            frame_size: [options.refiner_side; 2],
+            epochs: options.refiner_epochs,
+            crop: 0,
+            seed: options.seed ^ 0xC809,
+            ..config
+        };
+        let mut refiner = match options.resume {
+            true => Trainer::resume(&refiner_dir, &config)?.unwrap_or(Trainer::new(config.clone())?),
+            false => Trainer::new(config)?,
+        };
+        progress.refiner_started(refiner_training.len());
+        let refiner_notes = |r: &Trainer| {
+            serde_json::json!({
+                "crops": refiner_training.len(),
+                "validation_crops": refiner_validation.len(),
+                "crops_per_object": options.refiner_crops,
+                "epochs": r.history.len(),
+                "parameters": r.net().parameter_count(),
+                "history": r.history,
+            })
+        };
+        while refiner.history.len() < options.refiner_epochs && !stopped() {
+            let epoch = refiner.history.len() + 1;
+            let stats = refiner
+                .train_epoch(&refiner_training, &refiner_validation, |s, n, loss| progress.step(epoch, s, n, loss))?;
+            refiner.save(&refiner_dir, refiner_notes(&refiner))?;
+            progress.epoch(&stats);
+        }
+    }
     let train_s = t.elapsed().as_secs_f64();
     // Scored as a trial loads it: from the saved files.
-    trainer.save(out, notes(&trainer, None))?;
-    let scores = evaluate_segmentation(&LearnedModel::load(out)?, &classes, &validation_frames);
-    trainer.save(out, notes(&trainer, Some(&scores)))?;
+    let model = LearnedModel::load(out)?;
+    let scores = evaluate_segmentation(&model, &classes, &validation_frames, true);
+    let without = model.refiner().is_some().then(|| evaluate_segmentation(&model, &classes, &validation_frames, false));
+    let mut card_notes = notes(&trainer, Some(&scores));
+    card_notes["validation_without_refiner"] = serde_json::json!(without);
+    trainer.save(out, card_notes)?;
     Ok(TrainSegSummary {
         epochs: trainer.history.len(),
         validation: scores,
+        validation_without_refiner: without,
         render_s,
         train_s,
         skipped_frames: skipped,
@@ -343,13 +438,15 @@ fn check_resumed_frame_counts(out: &Path, options: &TrainSegOptions) -> Result<(
 
 /// IoU and boundary error per object of `model` on `frames` (labels: class `i + 1` is
 /// `objects[i]`), after the trial's post-processing: the maps conditioned on the objects
-/// placed in the frame, then [`class_mask`].
+/// placed in the frame, then [`class_mask`], with the model's crop refiner if `use_refiner`.
 pub fn evaluate_segmentation(
     model: &dyn ClassMapModel,
     objects: &[String],
     frames: &[LabelledFrame],
+    use_refiner: bool,
 ) -> Vec<ObjectSegScore> {
     let params = RefineParams::default();
+    let refiner = model.refiner().filter(|_| use_refiner);
     let model_classes: Vec<Option<usize>> = objects.iter().map(|o| model.class_of(o).ok()).collect();
     // Per object: frames, misses, IoU sum, boundary sum, frames with a boundary.
     let mut sums = vec![(0usize, 0usize, 0f64, 0f64, 0usize); objects.len()];
@@ -374,7 +471,7 @@ pub fn evaluate_segmentation(
             let found = maps
                 .as_ref()
                 .zip(model_classes[i])
-                .and_then(|(maps, c)| class_mask(maps, c, &f.rgb, f.width, f.height, &params));
+                .and_then(|(maps, c)| class_mask(maps, c, &f.rgb, f.width, f.height, &params, refiner).ok().flatten());
             match found {
                 None => s.1 += 1,
                 Some(m) => {
@@ -462,6 +559,7 @@ mod tests {
             format: crate::segmentation::learned::FORMAT,
             classes: vec!["cup".into()],
             base_channels: 4,
+            input_channels: 3,
             input_scale: 4,
             frame_size: [64, 48],
             training: serde_json::json!({ "images": options.images, "validation_images": 7 }),
@@ -487,7 +585,14 @@ mod tests {
             placed: vec![1, 2],
         };
         // The left cell is most probably a, the right one background.
-        let maps = ClassMaps { width: 2, height: 1, classes: 3, data: vec![0.2, 0.9, 0.7, 0.1, 0.1, 0.0], scale: 2.0 };
+        let maps = ClassMaps {
+            width: 2,
+            height: 1,
+            classes: 3,
+            data: vec![0.2, 0.9, 0.7, 0.1, 0.1, 0.0],
+            scale: 2.0,
+            unconditioned_background: None,
+        };
         let mut cells = vec![[0; 3]; 2];
         tally_cell_classes(&maps, &frame, &[Some(1), Some(2)], &mut cells);
         // a: three pixels on the left (its own), one on the right (background).

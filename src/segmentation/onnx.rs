@@ -201,7 +201,7 @@ impl ClassMapModel for OnnxModel {
                 }
             }
         }
-        Ok(ClassMaps { width: cw, height: ch, classes, data, scale: scale as f64 })
+        Ok(ClassMaps { width: cw, height: ch, classes, data, scale: scale as f64, unconditioned_background: None })
     }
 }
 

@@ -6,6 +6,13 @@
 //! chosen component is upsampled inside a crop around it and refined with a colour guided
 //! filter (He, Sun and Tang, "Guided Image Filtering", TPAMI 2013, algorithm 2 with a colour
 //! guide), which moves the 0.5 level onto the image's own edges.
+//!
+//! A coarse grid of 8-pixel cells cannot hold a spoon's handle, and a class the network
+//! confused (a spoon's bowl taken for a plate) leaves a part out that no filter can put back.
+//! So a model may add a [`CropRefiner`]: a second network that sees a square crop around
+//! the component at a finer scale, with the coarse maps as hints, and gives the object's
+//! probability on its own grid; its crop grows when what it finds reaches the edge. The
+//! guided filter then refines that.
 
 use super::components::{label_components, largest_component};
 use super::mask::Mask;
@@ -24,6 +31,9 @@ pub struct ClassMaps {
     /// Full-resolution pixels per cell along each axis: cell (i, j) covers pixels
     /// `[i·scale, (i+1)·scale)`.
     pub scale: f64,
+    /// The background's probability per cell before [`ClassMaps::given_present`] conditioned
+    /// the maps (`None` before): what the network said of "some object here", whichever.
+    pub unconditioned_background: Option<Vec<f32>>,
 }
 
 impl ClassMaps {
@@ -51,7 +61,16 @@ impl ClassMaps {
                 data[c * n + i] = self.data[c * n + i] / total;
             }
         }
-        ClassMaps { data, ..*self }
+        let unconditioned_background =
+            Some(self.unconditioned_background.clone().unwrap_or_else(|| self.data[..n].to_vec()));
+        ClassMaps { data, unconditioned_background, ..*self }
+    }
+
+    /// The probability that cell (x, y) holds some object, of any class, as the network said it
+    /// before conditioning.
+    pub fn objectness(&self, x: usize, y: usize) -> f32 {
+        let i = y * self.width + x;
+        1.0 - self.unconditioned_background.as_ref().map_or(self.data[i], |b| b[i])
     }
 
     /// The most probable class of each cell, row-major.
@@ -74,6 +93,8 @@ pub struct RefineParams {
     /// Guided-filter regulariser ε on intensities in 0–1: edges with a colour variance below
     /// it are smoothed over.
     pub epsilon: f64,
+    /// With a [`CropRefiner`], the guided filter's radius in the refiner's output cells.
+    pub radius_per_refined_cell: f64,
 }
 
 impl Default for RefineParams {
@@ -82,8 +103,10 @@ impl Default for RefineParams {
         // image's edge, and inside a window that sees only the spill, where the probability
         // is flat, the filter cannot move it (one cell either side gave box IoU 0.68 in
         // trials, four 0.98; README). ε = 1e-3 keeps contrasts of about 3 % of full scale (He
-        // et al. use 1e-2 to 1e-6).
-        RefineParams { radius_per_cell: 4.0, epsilon: 1e-3 }
+        // et al. use 1e-2 to 1e-6). After a refiner, twelve of its cells (a quarter of its
+        // crop) either side: chosen on the validation frames from 2, 4, 8, 12 and 16 (README),
+        // where small windows kept the refiner's own ragged edge.
+        RefineParams { radius_per_cell: 4.0, epsilon: 1e-3, radius_per_refined_cell: 12.0 }
     }
 }
 
@@ -96,17 +119,196 @@ pub struct ClassMask {
     pub score: f64,
 }
 
-/// The mask of class `class` in a `width`×`height` frame with RGB8 `rgb`: the largest coarse
-/// component where the class wins, refined at full resolution, holes filled. `None` when the
-/// class wins nowhere.
-pub fn class_mask(
+/// A square window of a frame, frame pixels (it may reach past the frame's edges): the crop a
+/// [`CropRefiner`] sees, resampled to its input side.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CropWindow {
+    /// Left edge.
+    pub x0: f64,
+    /// Top edge.
+    pub y0: f64,
+    /// Side.
+    pub side: f64,
+}
+
+/// How much larger than a coarse component's bounding box its crop window is: the part of an
+/// object the coarse grid missed (a spoon's bowl beside the handle it found) must be inside.
+const WINDOW_GROWTH: f64 = 0.25;
+/// Frame pixels added on each side of a crop window, and its least side's half.
+const WINDOW_MARGIN_PX: f64 = 16.0;
+/// Refiner passes at most: when what a pass finds reaches its crop's edge, the next pass
+/// sees a window around it ([`CropWindow::regrown`]).
+pub const REFINER_PASSES: usize = 3;
+
+impl CropWindow {
+    /// The window around the pixel box `[x0, x1) × [y0, y1)`: centred on it, its larger side
+    /// grown by a quarter and 16 px each side.
+    pub fn around(x0: f64, y0: f64, x1: f64, y1: f64) -> Self {
+        let side = (x1 - x0).max(y1 - y0) * (1.0 + WINDOW_GROWTH) + 2.0 * WINDOW_MARGIN_PX;
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        CropWindow { x0: cx - side / 2.0, y0: cy - side / 2.0, side }
+    }
+
+    /// The window around the cells of `gate` on a grid of `scale` pixels per cell.
+    pub fn around_cells(gate: &Mask, scale: f64) -> Option<Self> {
+        let (cx0, cy0, cx1, cy1) = gate.bbox()?;
+        Some(Self::around(cx0 as f64 * scale, cy0 as f64 * scale, (cx1 + 1) as f64 * scale, (cy1 + 1) as f64 * scale))
+    }
+
+    /// The window around what a refiner found in this window (`grid`, its `cells`² output,
+    /// over 0.5 where the object is), when that reaches the window's edge and the new window
+    /// reaches past this one: the object goes on beyond the crop. `None` when it does not.
+    pub fn regrown(&self, grid: &[f32], cells: usize) -> Option<CropWindow> {
+        let on = Mask::from_fn(cells, cells, |x, y| grid[y * cells + x] > 0.5);
+        let (gx0, gy0, gx1, gy1) = on.bbox()?;
+        if gx0 > 0 && gy0 > 0 && gx1 + 1 < cells && gy1 + 1 < cells {
+            return None;
+        }
+        let c = self.side / cells as f64;
+        let (x0, y0) = (self.x0 + gx0 as f64 * c, self.y0 + gy0 as f64 * c);
+        let wider = CropWindow::around(x0, y0, self.x0 + (gx1 + 1) as f64 * c, self.y0 + (gy1 + 1) as f64 * c);
+        let inside = wider.x0 >= self.x0
+            && wider.y0 >= self.y0
+            && wider.x0 + wider.side <= self.x0 + self.side
+            && wider.y0 + wider.side <= self.y0 + self.side;
+        (!inside).then_some(wider)
+    }
+
+    /// The frame position of the centre of pixel (u, v) of an `n`×`n` resampling.
+    pub fn point(&self, n: usize, u: usize, v: usize) -> (f64, f64) {
+        let s = self.side / n as f64;
+        (self.x0 + (u as f64 + 0.5) * s, self.y0 + (v as f64 + 0.5) * s)
+    }
+
+    /// The window's frame pixels, clipped to a `width`×`height` frame: (x0, y0, x1, y1).
+    pub fn pixels(&self, width: usize, height: usize) -> (usize, usize, usize, usize) {
+        let clip = |v: f64, max: usize| (v.max(0.0) as usize).min(max);
+        (
+            clip(self.x0.floor(), width),
+            clip(self.y0.floor(), height),
+            clip((self.x0 + self.side).ceil(), width),
+            clip((self.y0 + self.side).ceil(), height),
+        )
+    }
+
+    /// `K` values per pixel of a `width`×`height` frame (`value(x, y)`) resampled to `n`×`n`
+    /// over the window: where a resampled pixel covers frame pixels' centres, their mean, else
+    /// (the window magnifies) the frame bilinearly at its centre; `outside` beyond the frame.
+    pub fn resample<const K: usize>(
+        &self,
+        width: usize,
+        height: usize,
+        n: usize,
+        outside: [f32; K],
+        value: impl Fn(usize, usize) -> [f32; K],
+    ) -> Vec<[f32; K]> {
+        let s = self.side / n as f64;
+        let mut out = vec![outside; n * n];
+        // Frame pixels whose centres lie in [a, b).
+        let centres = |a: f64, b: f64, max: usize| -> std::ops::Range<usize> {
+            let first = (a - 0.5).ceil().max(0.0) as usize;
+            let end = ((b - 0.5).ceil().max(0.0) as usize).min(max);
+            first.min(end)..end
+        };
+        for v in 0..n {
+            let (ya, yb) = (self.y0 + v as f64 * s, self.y0 + (v + 1) as f64 * s);
+            for u in 0..n {
+                let (xa, xb) = (self.x0 + u as f64 * s, self.x0 + (u + 1) as f64 * s);
+                let (cx, cy) = ((xa + xb) / 2.0, (ya + yb) / 2.0);
+                if cx < 0.0 || cy < 0.0 || cx >= width as f64 || cy >= height as f64 {
+                    continue;
+                }
+                let (xs, ys) = (centres(xa, xb, width), centres(ya, yb, height));
+                out[v * n + u] = if s >= 1.0 && !xs.is_empty() && !ys.is_empty() {
+                    let mut sum = [0f32; K];
+                    for y in ys.clone() {
+                        for x in xs.clone() {
+                            sum.iter_mut().zip(value(x, y)).for_each(|(t, v)| *t += v);
+                        }
+                    }
+                    let count = (xs.len() * ys.len()) as f32;
+                    sum.map(|t| t / count)
+                } else {
+                    bilinear(cx - 0.5, cy - 0.5, width, height, &value).map(|v| v as f32)
+                };
+            }
+        }
+        out
+    }
+}
+
+/// `value` bilinearly at (x, y) in pixel-index coordinates, clamped to the `width`×`height` grid.
+fn bilinear<const K: usize>(
+    x: f64,
+    y: f64,
+    width: usize,
+    height: usize,
+    value: &impl Fn(usize, usize) -> [f32; K],
+) -> [f64; K] {
+    let clamp = |v: f64, max: usize| v.clamp(0.0, (max - 1) as f64);
+    let (x, y) = (clamp(x, width), clamp(y, height));
+    let (xa, ya) = (x.floor() as usize, y.floor() as usize);
+    let (xb, yb) = ((xa + 1).min(width - 1), (ya + 1).min(height - 1));
+    let (tx, ty) = (x - xa as f64, y - ya as f64);
+    let (a, b, c, d) = (value(xa, ya), value(xb, ya), value(xa, yb), value(xb, yb));
+    std::array::from_fn(|k| {
+        let top = a[k] as f64 * (1.0 - tx) + b[k] as f64 * tx;
+        let bottom = c[k] as f64 * (1.0 - tx) + d[k] as f64 * tx;
+        top * (1.0 - ty) + bottom * ty
+    })
+}
+
+/// A network that refines one object's coarse mask inside a crop: it sees the crop's colour
+/// and the coarse maps' hints ([`REFINER_HINTS`]), all resampled to its input side, and
+/// answers with the object's probability on a grid of half that side (Mask R-CNN's per-box
+/// mask head, given the coarse mask as CascadePSP gives it).
+pub trait CropRefiner: Send + Sync {
+    /// The input's side, pixels.
+    fn input_side(&self) -> usize;
+    /// The object's probabilities on the (side/2)² output grid, row-major, of an RGB8 crop
+    /// (`side`² pixels, interleaved) and its hints ×255 ([`REFINER_HINTS`] planes of `side`²,
+    /// row-major).
+    fn refine(&self, rgb: &[u8], hints: &[u8]) -> Result<Vec<f32>, String>;
+}
+
+/// Hint planes a [`CropRefiner`] sees beside the colour: the class's coarse probability, and
+/// the probability of some object of any class ([`ClassMaps::objectness`]). The second keeps
+/// what conditioning took away: a spoon's bowl the network called a plate is still an object.
+pub const REFINER_HINTS: usize = 2;
+
+/// A refiner's input of one object: the crop's colour in `window` and its
+/// [`REFINER_HINTS`] planes from `maps` for class `class`, ×255.
+pub fn refiner_input(
     maps: &ClassMaps,
     class: usize,
     rgb: &[u8],
     width: usize,
     height: usize,
-    params: &RefineParams,
-) -> Option<ClassMask> {
+    side: usize,
+    window: CropWindow,
+) -> (Vec<u8>, Vec<u8>) {
+    let colour = window.resample(width, height, side, [128.0; 3], |x, y| {
+        let i = 3 * (y * width + x);
+        [rgb[i] as f32, rgb[i + 1] as f32, rgb[i + 2] as f32]
+    });
+    let colour = colour.iter().flat_map(|px| px.map(|v| v.round().clamp(0.0, 255.0) as u8)).collect();
+    let cell = |x: usize, y: usize| [maps.at(class, x, y), maps.objectness(x, y)];
+    let mut hints = vec![0u8; REFINER_HINTS * side * side];
+    for i in 0..side * side {
+        let (fx, fy) = window.point(side, i % side, i / side);
+        let s = maps.scale;
+        let h = bilinear(fx / s - 0.5, fy / s - 0.5, maps.width, maps.height, &cell);
+        for (k, v) in h.iter().enumerate() {
+            hints[k * side * side + i] = (255.0 * v).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    (colour, hints)
+}
+
+/// The largest coarse component where class `class` wins, grown by a cell (cells next to it may
+/// hold its soft edge; farther cells belong to others), and the class's mean probability over
+/// the component.
+pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
     let winners = maps.argmax();
     let coarse = Mask::from_fn(maps.width, maps.height, |x, y| winners[y * maps.width + x] == class);
     let component = largest_component(&coarse)?;
@@ -116,38 +318,81 @@ pub fn class_mask(
         .enumerate()
         .filter(|(_, on)| **on)
         .fold((0usize, 0f64), |(n, s), (i, _)| (n + 1, s + maps.at(class, i % maps.width, i / maps.width) as f64));
-    let score = sum / n.max(1) as f64;
-    // Cells next to the component may hold its soft edge; farther cells belong to others.
-    let gate = component.dilate(1);
-    let (cx0, cy0, cx1, cy1) = gate.bbox()?;
+    Some((component.dilate(1), sum / n.max(1) as f64))
+}
+
+/// Class `class`'s probability at frame position (fx, fy), bilinear between the cell centres
+/// of `maps`, zero in cells outside `gate`.
+fn gated_probability(maps: &ClassMaps, class: usize, gate: &Mask, fx: f64, fy: f64) -> f64 {
+    let gated = |gx: usize, gy: usize| [if gate.get(gx, gy) { maps.at(class, gx, gy) } else { 0.0 }];
     let s = maps.scale;
-    let margin = s.ceil() as usize;
-    let x0 = ((cx0 as f64 * s) as usize).saturating_sub(margin);
-    let y0 = ((cy0 as f64 * s) as usize).saturating_sub(margin);
-    let x1 = ((((cx1 + 1) as f64) * s).ceil() as usize + margin).min(width);
-    let y1 = ((((cy1 + 1) as f64) * s).ceil() as usize + margin).min(height);
+    bilinear(fx / s - 0.5, fy / s - 0.5, maps.width, maps.height, &gated)[0]
+}
+
+/// The mask of class `class` in a `width`×`height` frame with RGB8 `rgb`: the largest coarse
+/// component where the class wins, refined at full resolution (by `refiner` in a crop around
+/// it where there is one, then by the colour guided filter), holes filled. `Ok(None)` when the
+/// class wins nowhere or the refinement keeps nothing; `Err` when the refiner fails.
+pub fn class_mask(
+    maps: &ClassMaps,
+    class: usize,
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    params: &RefineParams,
+    refiner: Option<&dyn CropRefiner>,
+) -> Result<Option<ClassMask>, String> {
+    let Some((gate, score)) = coarse_component(maps, class) else { return Ok(None) };
+    let s = maps.scale;
+    let (x0, y0, x1, y1, radius, p) = match refiner {
+        None => {
+            let Some((cx0, cy0, cx1, cy1)) = gate.bbox() else { return Ok(None) };
+            let margin = s.ceil() as usize;
+            let x0 = ((cx0 as f64 * s) as usize).saturating_sub(margin);
+            let y0 = ((cy0 as f64 * s) as usize).saturating_sub(margin);
+            let x1 = ((((cx1 + 1) as f64) * s).ceil() as usize + margin).min(width);
+            let y1 = ((((cy1 + 1) as f64) * s).ceil() as usize + margin).min(height);
+            let p: Vec<f64> = (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .map(|(x, y)| gated_probability(maps, class, &gate, x as f64 + 0.5, y as f64 + 0.5))
+                .collect();
+            (x0, y0, x1, y1, params.radius_per_cell * s, p)
+        }
+        Some(refiner) => {
+            let Some(mut window) = CropWindow::around_cells(&gate, s) else { return Ok(None) };
+            let side = refiner.input_side();
+            let cells = side / 2;
+            let mut pass = 1;
+            let grid = loop {
+                let (colour, hints) = refiner_input(maps, class, rgb, width, height, side, window);
+                let grid = refiner.refine(&colour, &hints)?;
+                if grid.len() != cells * cells {
+                    return Err(format!("the refiner gave {} values, not {cells}²", grid.len()));
+                }
+                match window.regrown(&grid, cells).filter(|_| pass < REFINER_PASSES) {
+                    Some(wider) => window = wider,
+                    None => break grid,
+                }
+                pass += 1;
+            };
+            let cell = window.side / cells as f64;
+            let (x0, y0, x1, y1) = window.pixels(width, height);
+            let at = |gx: usize, gy: usize| [grid[gy * cells + gx]];
+            let p: Vec<f64> = (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .map(|(x, y)| {
+                    let (gx, gy) =
+                        ((x as f64 + 0.5 - window.x0) / cell - 0.5, (y as f64 + 0.5 - window.y0) / cell - 0.5);
+                    bilinear(gx, gy, cells, cells, &at)[0]
+                })
+                .collect();
+            (x0, y0, x1, y1, params.radius_per_refined_cell * cell, p)
+        }
+    };
     if x1 <= x0 || y1 <= y0 {
-        return None;
+        return Ok(None);
     }
     let (cw, ch) = (x1 - x0, y1 - y0);
-    let gated = |gx: isize, gy: isize| -> f64 {
-        let gx = gx.clamp(0, maps.width as isize - 1) as usize;
-        let gy = gy.clamp(0, maps.height as isize - 1) as usize;
-        if gate.get(gx, gy) { maps.at(class, gx, gy) as f64 } else { 0.0 }
-    };
-    let mut p = vec![0f64; cw * ch];
-    for y in 0..ch {
-        // The cell-centre coordinate of this pixel centre.
-        let gy = ((y0 + y) as f64 + 0.5) / s - 0.5;
-        let (gy0, ty) = (gy.floor() as isize, gy - gy.floor());
-        for x in 0..cw {
-            let gx = ((x0 + x) as f64 + 0.5) / s - 0.5;
-            let (gx0, tx) = (gx.floor() as isize, gx - gx.floor());
-            let top = gated(gx0, gy0) * (1.0 - tx) + gated(gx0 + 1, gy0) * tx;
-            let bottom = gated(gx0, gy0 + 1) * (1.0 - tx) + gated(gx0 + 1, gy0 + 1) * tx;
-            p[y * cw + x] = top * (1.0 - ty) + bottom * ty;
-        }
-    }
     let guide: Vec<[f64; 3]> = (0..cw * ch)
         .map(|i| {
             let (x, y) = (x0 + i % cw, y0 + i / cw);
@@ -155,15 +400,42 @@ pub fn class_mask(
             [px[0] as f64 / 255.0, px[1] as f64 / 255.0, px[2] as f64 / 255.0]
         })
         .collect();
-    let radius = (params.radius_per_cell * s).round().max(1.0) as usize;
-    let q = guided_filter(&guide, &p, cw, ch, radius, params.epsilon);
+    let q = guided_filter(&guide, &p, cw, ch, radius.round().max(1.0) as usize, params.epsilon);
     // Components and holes are found in the crop: outside it the mask is empty, so a crop
     // pixel's background reaches the frame's border exactly when it reaches the crop's.
     let crop = Mask::from_fn(cw, ch, |x, y| q[y * cw + x] > 0.5);
-    let crop = fill_holes(&largest_component(&crop)?);
+    let crop = match refiner {
+        None => largest_component(&crop),
+        // A refiner's wider window may hold other things it took for objects: keep the part
+        // on the coarse component.
+        Some(_) => most_on_cells(&crop, &gate, s, x0, y0),
+    };
+    let Some(crop) = crop else { return Ok(None) };
+    let crop = fill_holes(&crop);
     let mask =
         Mask::from_fn(width, height, |x, y| (x0..x1).contains(&x) && (y0..y1).contains(&y) && crop.get(x - x0, y - y0));
-    Some(ClassMask { mask, score })
+    Ok(Some(ClassMask { mask, score }))
+}
+
+/// The component of `crop` (whose pixel (0, 0) is frame pixel (x0, y0)) with the most pixels
+/// in the cells of `gate` (a grid of `scale` pixels per cell), the larger on a tie; the
+/// largest when none has any. `None` when `crop` is empty.
+fn most_on_cells(crop: &Mask, gate: &Mask, scale: f64, x0: usize, y0: usize) -> Option<Mask> {
+    let labels = label_components(crop);
+    let mut on = vec![0usize; labels.components.len() + 1];
+    for (i, &l) in labels.labels.iter().enumerate() {
+        let (gx, gy) =
+            (((x0 + i % crop.width) as f64 / scale) as usize, ((y0 + i / crop.width) as f64 / scale) as usize);
+        if l != 0 && gx < gate.width && gy < gate.height && gate.get(gx, gy) {
+            on[l as usize] += 1;
+        }
+    }
+    // Components come largest first, so the first of the most wins a tie.
+    let best = labels.components.iter().fold(None, |best: Option<&super::components::Component>, c| match best {
+        Some(b) if on[b.label as usize] >= on[c.label as usize] => Some(b),
+        _ => Some(c),
+    })?;
+    Some(labels.mask_of(best.label))
 }
 
 /// The mean symmetric distance between the boundaries of two masks, pixels: each boundary
@@ -324,21 +596,22 @@ mod tests {
                 data[y * w + x] = 1.0 - taken;
             }
         }
-        ClassMaps { width: w, height: h, classes, data, scale: scale as f64 }
+        ClassMaps { width: w, height: h, classes, data, scale: scale as f64, unconditioned_background: None }
     }
 
     #[test]
     fn the_refined_boundary_follows_the_image_edge_to_a_pixel() {
         let (rgb, truth) = disc(160, 120, (70.3, 55.7), 31.2, [200, 60, 40], [90, 95, 100]);
         let maps = coarse(&[(1, &truth)], 2, 8);
-        let found = class_mask(&maps, 1, &rgb, 160, 120, &RefineParams::default()).expect("the disc is found");
+        let found =
+            class_mask(&maps, 1, &rgb, 160, 120, &RefineParams::default(), None).unwrap().expect("the disc is found");
         let iou = found.mask.iou(&truth).unwrap();
         let wrong = found.mask.data.iter().zip(&truth.data).filter(|(a, b)| a != b).count();
         // The disc's perimeter is about 196 px; a boundary within a pixel gets fewer wrong ones.
         assert!(iou > 0.98 && wrong < 100, "IoU {iou}, {wrong} wrong pixels");
         // Upsampling alone, without the guide, is visibly worse.
         let blurred_guide = vec![128u8; rgb.len()];
-        let plain = class_mask(&maps, 1, &blurred_guide, 160, 120, &RefineParams::default()).unwrap();
+        let plain = class_mask(&maps, 1, &blurred_guide, 160, 120, &RefineParams::default(), None).unwrap().unwrap();
         let plain_wrong = plain.mask.data.iter().zip(&truth.data).filter(|(a, b)| a != b).count();
         assert!(wrong < plain_wrong, "guided {wrong} against unguided {plain_wrong} wrong pixels");
     }
@@ -349,8 +622,9 @@ mod tests {
         // The network's disc a cell and a half too wide all round, as its coarse edges often are.
         let (_, spilled) = disc(240, 200, (118.4, 97.1), 52.0, [0; 3], [0; 3]);
         let maps = coarse(&[(1, &spilled)], 2, 8);
-        let iou =
-            |params: &RefineParams| class_mask(&maps, 1, &rgb, 240, 200, params).unwrap().mask.iou(&truth).unwrap();
+        let iou = |params: &RefineParams| {
+            class_mask(&maps, 1, &rgb, 240, 200, params, None).unwrap().unwrap().mask.iou(&truth).unwrap()
+        };
         let default = iou(&RefineParams::default());
         let one_cell = iou(&RefineParams { radius_per_cell: 1.0, ..RefineParams::default() });
         assert!(default > 0.97, "IoU {default}");
@@ -376,17 +650,17 @@ mod tests {
             })
             .collect();
         let maps = coarse(&[(1, &both), (2, &other)], 3, 8);
-        let one = class_mask(&maps, 1, &rgb, 160, 120, &RefineParams::default()).unwrap();
+        let one = class_mask(&maps, 1, &rgb, 160, 120, &RefineParams::default(), None).unwrap().unwrap();
         assert!(one.mask.iou(&big).unwrap() > 0.95, "the big disc, not both");
         assert!(one.mask.get(50, 60) && !one.mask.get(130, 30));
-        let two = class_mask(&maps, 2, &rgb, 160, 120, &RefineParams::default()).unwrap();
+        let two = class_mask(&maps, 2, &rgb, 160, 120, &RefineParams::default(), None).unwrap().unwrap();
         assert!(two.mask.iou(&other).unwrap() > 0.95);
         assert!(one.score > 0.5 && one.score <= 1.0);
         let none = ClassMaps {
             data: maps.data.iter().enumerate().map(|(i, &v)| if i < 300 { 1.0 } else { v * 0.0 }).collect(),
             ..maps
         };
-        assert!(class_mask(&none, 2, &rgb, 160, 120, &RefineParams::default()).is_none());
+        assert!(class_mask(&none, 2, &rgb, 160, 120, &RefineParams::default(), None).unwrap().is_none());
     }
 
     #[test]
@@ -398,6 +672,7 @@ mod tests {
             classes: 3,
             data: vec![0.1, 0.5, 0.0, 0.3, 0.4, 0.0, 0.6, 0.1, 1.0],
             scale: 8.0,
+            unconditioned_background: None,
         };
         let given = maps.given_present(&[1]);
         assert_eq!(maps.argmax(), vec![2, 0, 2]);
@@ -414,6 +689,79 @@ mod tests {
             all.data.iter().zip(&maps.data).all(|(a, b)| (a - b).abs() < 1e-6),
             "with every class present nothing changes"
         );
+    }
+
+    /// A refiner that sees the object as its crop's red pixels, on its half-side grid.
+    struct RedRefiner(usize);
+
+    impl CropRefiner for RedRefiner {
+        fn input_side(&self) -> usize {
+            self.0
+        }
+
+        fn refine(&self, rgb: &[u8], hints: &[u8]) -> Result<Vec<f32>, String> {
+            assert_eq!((rgb.len(), hints.len()), (3 * self.0 * self.0, REFINER_HINTS * self.0 * self.0));
+            let red = |u: usize, v: usize| (rgb[3 * (v * self.0 + u)] > 150) as u8 as f32;
+            let cells = self.0 / 2;
+            Ok((0..cells * cells)
+                .map(|i| {
+                    let (u, v) = (2 * (i % cells), 2 * (i / cells));
+                    (red(u, v) + red(u + 1, v) + red(u, v + 1) + red(u + 1, v + 1)) / 4.0
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn a_crop_refiner_completes_a_part_the_coarse_grid_missed() {
+        // A spoon-like shape: a handle bar and a bowl; the coarse grid found only the handle.
+        let (w, h) = (200, 160);
+        let truth = Mask::from_fn(w, h, |x, y| {
+            let bar = (60..120).contains(&x) && (72..88).contains(&y);
+            bar || (x as f64 - 136.0).hypot(y as f64 - 80.0) <= 18.0
+        });
+        let rgb: Vec<u8> = truth.data.iter().flat_map(|&on| if on { [220, 40, 40] } else { [90, 95, 100] }).collect();
+        let handle = Mask::from_fn(w, h, |x, y| truth.get(x, y) && x < 112);
+        let maps = coarse(&[(1, &handle)], 2, 8);
+        let params = RefineParams::default();
+        let plain = class_mask(&maps, 1, &rgb, w, h, &params, None).unwrap().unwrap();
+        let refined = class_mask(&maps, 1, &rgb, w, h, &params, Some(&RedRefiner(64))).unwrap().unwrap();
+        let (plain_iou, refined_iou) = (plain.mask.iou(&truth).unwrap(), refined.mask.iou(&truth).unwrap());
+        assert!(refined_iou > 0.95, "the refiner's mask: IoU {refined_iou}");
+        assert!(plain_iou < 0.8, "the coarse grid alone keeps to the handle: IoU {plain_iou}");
+        assert!(refined.mask.get(140, 80), "the bowl is found");
+        assert_eq!(refined.score, plain.score, "the confidence is the coarse component's");
+        struct Empty;
+        impl CropRefiner for Empty {
+            fn input_side(&self) -> usize {
+                16
+            }
+            fn refine(&self, _: &[u8], _: &[u8]) -> Result<Vec<f32>, String> {
+                Ok(Vec::new())
+            }
+        }
+        let err = class_mask(&maps, 1, &rgb, w, h, &params, Some(&Empty)).unwrap_err();
+        assert!(err.contains("0 values, not 8²"), "{err}");
+    }
+
+    #[test]
+    fn a_window_resamples_by_the_mean_when_it_shrinks_and_bilinearly_when_it_magnifies() {
+        // A 4×2 frame whose value is its pixel's x.
+        let value = |x: usize, _y: usize| [x as f32];
+        let shrink = CropWindow { x0: 0.0, y0: 0.0, side: 4.0 };
+        let half = shrink.resample(4, 2, 2, [-1.0], value);
+        // Two pixels' mean in each of the top cells; the bottom row lies beyond the frame.
+        assert_eq!(half, vec![[0.5], [2.5], [-1.0], [-1.0]]);
+        let magnify = CropWindow { x0: 1.0, y0: 0.0, side: 1.0 };
+        let quarter = magnify.resample(4, 2, 2, [-1.0], value);
+        // Centres at x = 1.25 and 1.75: pixel-index coordinates 0.75 and 1.25.
+        assert!((quarter[0][0] - 0.75).abs() < 1e-6 && (quarter[1][0] - 1.25).abs() < 1e-6, "{quarter:?}");
+        let around = CropWindow::around(10.0, 20.0, 30.0, 30.0);
+        assert!((around.side - (20.0 * 1.25 + 2.0 * WINDOW_MARGIN_PX)).abs() < 1e-9);
+        assert!(
+            (around.x0 + around.side / 2.0 - 20.0).abs() < 1e-9 && (around.y0 + around.side / 2.0 - 25.0).abs() < 1e-9
+        );
+        assert_eq!(CropWindow { x0: -3.2, y0: 5.5, side: 10.0 }.pixels(8, 12), (0, 5, 7, 12));
     }
 
     #[test]

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use grasp_testbed::experiment::seg_data::{FrameGenerator, Split};
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::segmentation::learned::train::{
-    TrainConfig, TrainSample, Trainer, constant_predictor_loss, mean_loss,
+    CHECKPOINT_DIR, TrainConfig, TrainSample, Trainer, constant_predictor_loss, mean_loss,
 };
 use grasp_testbed::segmentation::learned::{ClassMapModel, ClassMapSegmenter, LearnedModel, ModelError};
 use grasp_testbed::segmentation::onnx::OnnxModel;
@@ -43,17 +43,7 @@ fn a_tiny_network_trains_beats_a_constant_predictor_and_resumes_exactly() {
             .all(|s| s.target.len() == n * (s.width.next_multiple_of(8) / 2) * (s.height.next_multiple_of(8) / 2)),
         "targets on the padded output grid"
     );
-    let config = TrainConfig {
-        classes: classes.clone(),
-        base_channels: 4,
-        input_scale: 4,
-        frame_size: [1024, 736],
-        epochs: EPOCHS,
-        batch: 4,
-        learning_rate: 3e-3,
-        crop: 96,
-        seed: 3,
-    };
+    let config = tiny_frame_config(classes.clone(), EPOCHS);
     let mut straight = Trainer::new(config.clone()).unwrap();
     for _ in 0..EPOCHS {
         straight.train_epoch(&training, &validation, |_, _, _| {}).unwrap();
@@ -76,6 +66,17 @@ fn a_tiny_network_trains_beats_a_constant_predictor_and_resumes_exactly() {
     resumed.train_epoch(&training, &validation, |_, _, _| {}).unwrap();
     let resumed_loss = mean_loss(resumed.net(), &validation, n).unwrap();
     assert!((resumed_loss - after).abs() < 1e-4 * after, "resumed {resumed_loss} against straight {after}");
+    // A finished model without its checkpoint (as shipped) resumes with nothing to train;
+    // asked for more epochs it is refused, not trained afresh over.
+    let done = tempfile::tempdir().unwrap();
+    resumed.save(done.path(), serde_json::json!({ "history": resumed.history })).unwrap();
+    std::fs::remove_dir_all(done.path().join(CHECKPOINT_DIR)).unwrap();
+    let finished = Trainer::resume(done.path(), &config).unwrap().expect("a finished model");
+    assert_eq!(finished.history, resumed.history);
+    assert_eq!(mean_loss(finished.net(), &validation, n).unwrap(), resumed_loss);
+    let more = TrainConfig { epochs: EPOCHS + 1, ..config.clone() };
+    let err = Trainer::resume(done.path(), &more).unwrap_err().to_string();
+    assert!(err.contains("model.json") && err.contains("no checkpoint/"), "{err}");
     // Other settings than the checkpoint's are refused, naming the file.
     let other = TrainConfig { base_channels: 6, ..config };
     let err = Trainer::resume(dir.path(), &other).unwrap_err().to_string();
@@ -85,6 +86,88 @@ fn a_tiny_network_trains_beats_a_constant_predictor_and_resumes_exactly() {
     let f = &frames(Split::Validation, 1)[0];
     let maps = model.class_maps(&f.rgb, f.width, f.height).unwrap();
     assert_eq!((maps.width, maps.height, maps.classes, maps.scale), (128, 92, n, 8.0));
+}
+
+#[test]
+fn a_tiny_crop_refiner_trains_beats_a_constant_predictor_and_loads_beside_its_network() {
+    use grasp_testbed::segmentation::learned::refine::{REFINER_DIR, REFINER_INPUTS, refiner_samples};
+    let scenario = common::paper_scenario();
+    let scene = all_paper_objects_scene(&scenario);
+    let generator = FrameGenerator::new(&scenario, scene, 8);
+    let side = 32;
+    let crops = |split, count: u64, seed: u64| -> Vec<TrainSample> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        generator
+            .frames(split, 0..count, None, &|| {})
+            .frames
+            .iter()
+            .flat_map(|f| refiner_samples(&f.rgb, &f.labels, f.width, f.height, &f.placed, 8, side, 2, &mut rng))
+            .collect()
+    };
+    let training = crops(Split::Training, 16, 1);
+    let validation = crops(Split::Validation, 4, 2);
+    assert!(training.len() >= 16 && !validation.is_empty(), "{} crops", training.len());
+    for s in &training {
+        assert_eq!((s.width, s.height, s.planes()), (side, side, REFINER_INPUTS));
+        assert_eq!(s.target.len(), 2 * (side / 2) * (side / 2));
+    }
+    let config = TrainConfig {
+        classes: vec!["object".into()],
+        base_channels: 4,
+        input_channels: REFINER_INPUTS,
+        input_scale: 1,
+        frame_size: [side, side],
+        epochs: EPOCHS,
+        batch: 8,
+        learning_rate: 3e-3,
+        crop: 0,
+        seed: 5,
+    };
+    let mut refiner = Trainer::new(config).unwrap();
+    let constant = constant_predictor_loss(&training, &validation, 2);
+    for _ in 0..EPOCHS {
+        refiner.train_epoch(&training, &validation, |_, _, _| {}).unwrap();
+    }
+    let after = mean_loss(refiner.net(), &validation, 2).unwrap();
+    assert!(after < constant, "the refiner ({after}) beats the best constant predictor ({constant})");
+
+    // Saved beside a frame network, it loads with it.
+    let dir = tempfile::tempdir().unwrap();
+    Trainer::new(tiny_frame_config(generator.classes(), 1)).unwrap().save(dir.path(), serde_json::json!({})).unwrap();
+    assert!(LearnedModel::load(dir.path()).unwrap().refiner().is_none());
+    refiner.save(&dir.path().join(REFINER_DIR), serde_json::json!({})).unwrap();
+    let model = LearnedModel::load(dir.path()).unwrap();
+    assert_eq!(model.refiner().map(|r| r.input_side()), Some(side));
+    // A refiner folder is not a frame's segmenter, and a frame's network is not a refiner.
+    let as_frame_model = LearnedModel::load(&dir.path().join(REFINER_DIR)).unwrap();
+    let err = as_frame_model.class_maps(&[0; 3 * 64 * 64], 64, 64).unwrap_err().to_string();
+    assert!(err.contains("refiner") && err.contains("model.json"), "{err}");
+    std::fs::remove_dir_all(dir.path().join(REFINER_DIR)).unwrap();
+    Trainer::new(TrainConfig { epochs: 1, ..refiner.config.clone() })
+        .unwrap()
+        .save(&dir.path().join(REFINER_DIR), serde_json::json!({}))
+        .unwrap();
+    let card_path = dir.path().join(REFINER_DIR).join("model.json");
+    let card = std::fs::read_to_string(&card_path).unwrap().replace("\"object\"", "\"cup\"");
+    std::fs::write(&card_path, card).unwrap();
+    let err = LearnedModel::load(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("refiner/model.json") && err.contains("not a crop refiner"), "{err}");
+}
+
+/// The tiny frame network the training tests train: 4 base channels, 1024 × 736 frames.
+fn tiny_frame_config(classes: Vec<String>, epochs: usize) -> TrainConfig {
+    TrainConfig {
+        classes,
+        base_channels: 4,
+        input_channels: 3,
+        input_scale: 4,
+        frame_size: [1024, 736],
+        epochs,
+        batch: 4,
+        learning_rate: 3e-3,
+        crop: 96,
+        seed: 3,
+    }
 }
 
 /// A 1024 × 736 frame of a magenta disc on grey, and its mask.
@@ -376,14 +459,12 @@ fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
     let folder = common::repo().join("models/segmentation/paper");
     let model = LearnedModel::load(&folder).expect("the shipped model loads");
     assert_eq!(model.card.classes, ["box", "spoon", "bottle", "cup", "plate"], "the paper's five objects");
-    // The objects the shipped model segments in trials (README, "From RGB to pose"; not the
-    // spoon): the mean over both cameras of the mask's IoU against the renderer's, in the
-    // trial's own RGB frames.
-    let sets = [
-        "perception.segmenter=learned",
-        "perception.segmenter_model=../models/segmentation/paper",
-        "objects=[\"box\", \"bottle\", \"cup\", \"plate\"]",
-    ];
+    assert!(model.refiner().is_some(), "the shipped model has its crop refiner");
+    // The mean over both cameras of the mask's IoU against the renderer's, in the trial's own
+    // RGB frames: above 0.9 for the objects it segments well in trials (README, "From RGB to
+    // pose"), and above 0.5 for the spoon, which the frame network alone misses (0.05–0.08)
+    // and the crop refiner finds (0.87 over 50 trials).
+    let sets = ["perception.segmenter=learned", "perception.segmenter_model=../models/segmentation/paper"];
     let overrides: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
     let scenario = Scenario::load_with(&common::repo().join("scenarios/paper.toml"), &overrides).unwrap();
     let opts = RunOptions {
@@ -393,12 +474,13 @@ fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
         ..Default::default()
     };
     let records = run(&scenario, &common::repo().join("models"), &opts).unwrap();
-    assert_eq!(records.len(), 4);
+    assert_eq!(records.len(), 5);
     for r in &records {
         assert_eq!(r.segmentation.len(), 2, "{}: both cameras", r.object);
         assert!(r.segmentation.iter().all(|c| c.segmenter == "learned"));
         let ious: Vec<f64> = r.segmentation.iter().map(|c| c.iou.unwrap_or(0.0)).collect();
         let mean = ious.iter().sum::<f64>() / 2.0;
-        assert!(mean > 0.9, "{}: IoU {ious:.3?}", r.object);
+        let least = if r.object == "spoon" { 0.5 } else { 0.9 };
+        assert!(mean > least, "{}: IoU {ious:.3?}", r.object);
     }
 }

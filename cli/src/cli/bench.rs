@@ -97,17 +97,22 @@ fn bench_segment(scenario: &Scenario, models: &Path, model: Option<&Path>) -> an
     let generator = FrameGenerator::new(scenario, scene, 99);
     let frames = generator.frames(Split::Validation, 0..12, None, &|| {}).frames;
     anyhow::ensure!(!frames.is_empty(), "bench segment: no frame of the scenario could be simulated");
-    let (mut network, mut post) = (Vec::new(), Vec::new());
+    let (mut network, mut post, mut refined) = (Vec::new(), Vec::new(), Vec::new());
     on_threads(Some(1), || -> anyhow::Result<()> {
         for f in &frames {
             let t = Instant::now();
             let maps = net.class_maps(&f.rgb, f.width, f.height)?;
             network.push(t.elapsed().as_secs_f64());
-            let t = Instant::now();
             // A trial's segmenter refines its one object; the frame's first class stands in.
             let class = f.labels.iter().copied().find(|&l| l > 0).unwrap_or(1) as usize;
-            let _ = class_mask(&maps, class, &f.rgb, f.width, f.height, &RefineParams::default());
+            let t = Instant::now();
+            let _ = class_mask(&maps, class, &f.rgb, f.width, f.height, &RefineParams::default(), None);
             post.push(t.elapsed().as_secs_f64());
+            if let Some(refiner) = net.refiner() {
+                let t = Instant::now();
+                let _ = class_mask(&maps, class, &f.rgb, f.width, f.height, &RefineParams::default(), Some(refiner));
+                refined.push(t.elapsed().as_secs_f64());
+            }
         }
         Ok(())
     })?;
@@ -125,6 +130,13 @@ fn bench_segment(scenario: &Scenario, models: &Path, model: Option<&Path>) -> an
         frames.len(),
         n + p
     );
+    if !refined.is_empty() {
+        let r = median(&mut refined);
+        println!(
+            "  with the crop refiner: post-processing {r:.1} ms (refiner and guided filter, one object), total {:.1} ms",
+            n + r
+        );
+    }
     Ok(())
 }
 

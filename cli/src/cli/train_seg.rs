@@ -20,9 +20,11 @@ use grasp_testbed::segmentation::learned::train::EpochStats;
 /// colours, textures, lights, camera pose, distractors, occluders, noise, blur and JPEG),
 /// then trains with a progress bar showing the loss. After every epoch the model
 /// (`OUT/model.json`, `OUT/weights.safetensors`) and a checkpoint (`OUT/checkpoint/`) are
-/// written, with the validation IoU; `--resume` continues from the checkpoint. At the end the
-/// model is scored at full resolution on the validation frames (IoU and boundary error per
-/// object), and the card records it.
+/// written, with the validation IoU; `--resume` continues from the checkpoint. Then the crop
+/// refiner trains on crops around each object in the same frames (`OUT/refiner/`, its own
+/// card, weights and checkpoint). At the end the model is scored at full resolution on the
+/// validation frames (IoU and boundary error per object, with and without the refiner), and
+/// the card records it.
 ///
 /// Example: `grasp-testbed train-seg scenarios/paper.toml --out models/segmentation/paper`,
 /// or `grasp-testbed train-seg scenarios/paper.toml --bop-models lm/models --out /tmp/lm-seg`
@@ -71,6 +73,16 @@ pub struct TrainSegArgs {
     /// Continue the checkpoint in `--out`.
     #[arg(long)]
     pub resume: bool,
+    /// Epochs of the crop refiner, trained after the frame network on crops around each
+    /// object (`OUT/refiner/`); 0 trains none.
+    #[arg(long, default_value_t = TrainSegOptions::default().refiner_epochs, value_parser = super::count_in(0, 1000))]
+    pub refiner_epochs: usize,
+    /// The crop refiner's input side, pixels (a multiple of 8).
+    #[arg(long, default_value_t = TrainSegOptions::default().refiner_side, value_parser = super::count_in(16, 512))]
+    pub refiner_side: usize,
+    /// Crop refiner training crops per visible object and frame.
+    #[arg(long, default_value_t = TrainSegOptions::default().refiner_crops, value_parser = super::count_in(1, 16))]
+    pub refiner_crops: usize,
 }
 
 struct Bars {
@@ -89,6 +101,10 @@ impl TrainProgress for Bars {
         }
         self.train.set_position(step as u64);
         self.train.set_message(format!("epoch {epoch}, loss {loss:.4}"));
+    }
+
+    fn refiner_started(&self, crops: usize) {
+        self.train.println(format!("crop refiner: {crops} training crops"));
     }
 
     fn epoch(&self, stats: &EpochStats) {
@@ -124,6 +140,9 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         crop: args.crop,
         seed: args.seed,
         resume: args.resume,
+        refiner_epochs: args.refiner_epochs,
+        refiner_side: args.refiner_side,
+        refiner_crops: args.refiner_crops,
     };
     let style = |t: &str| ProgressStyle::with_template(t).expect("a valid template");
     let bars = Bars {
@@ -170,6 +189,15 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
             100.0 * s.pixels_as_background,
             100.0 * s.pixels_as_other_object
         );
+    }
+    if let Some(without) = &summary.validation_without_refiner {
+        println!("without the crop refiner:");
+        for s in without {
+            println!(
+                "  {:<width$}  IoU {:.3}  boundary {:.2} px  ({} missed)",
+                s.object, s.mean_iou, s.mean_boundary_px, s.missed
+            );
+        }
     }
     if summary.interrupted {
         eprintln!("interrupted: the model and checkpoint of the last finished epoch are saved; --resume continues");

@@ -7,6 +7,7 @@
 //! [`super::onnx`]) into a [`super::Segmenter`] through the shared post-processing.
 
 pub mod net;
+pub mod refine;
 pub mod train;
 
 use std::path::{Path, PathBuf};
@@ -14,7 +15,7 @@ use std::sync::Arc;
 
 use candle_core::{Device, Tensor};
 
-use super::postprocess::{ClassMaps, RefineParams, class_mask};
+use super::postprocess::{ClassMaps, CropRefiner, RefineParams, class_mask};
 use super::{Detection, FrameInput, InstanceResult, SegmentationError, Segmenter};
 pub use net::SegNet;
 
@@ -24,6 +25,12 @@ pub const CARD_FILE: &str = "model.json";
 pub const WEIGHTS_FILE: &str = "weights.safetensors";
 /// The model format this build reads and writes.
 pub const FORMAT: u32 = 1;
+
+/// Input planes of a network that sees colour only (cards and checkpoints from before the
+/// crop refiner have no `input_channels`).
+pub fn colour_planes() -> usize {
+    3
+}
 
 /// What a model folder says of itself.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -35,6 +42,10 @@ pub struct ModelCard {
     pub classes: Vec<String>,
     /// Channels of the first layer (the network's width).
     pub base_channels: usize,
+    /// Input planes: 3 (colour) for a frame's network, [`refine::REFINER_INPUTS`] for a crop
+    /// refiner (colour and the coarse maps' hints, [`refine`]).
+    #[serde(default = "colour_planes")]
+    pub input_channels: usize,
     /// Frame pixels per input pixel along each side.
     pub input_scale: usize,
     /// Frame size the network was trained on (width, height).
@@ -60,10 +71,10 @@ impl ModelCard {
                 detail: format!("format {} is not the format {FORMAT} this build reads", card.format),
             });
         }
-        if card.classes.is_empty() || card.base_channels == 0 || card.input_scale == 0 {
+        if card.classes.is_empty() || card.base_channels == 0 || card.input_scale == 0 || card.input_channels == 0 {
             return Err(ModelError::Corrupt {
                 path: card_path,
-                detail: "classes must be non-empty and base_channels, input_scale positive".into(),
+                detail: "classes must be non-empty and base_channels, input_channels, input_scale positive".into(),
             });
         }
         Ok(card)
@@ -121,6 +132,11 @@ pub trait ClassMapModel: Send + Sync {
     /// Class probabilities of a `width`×`height` RGB8 frame.
     fn class_maps(&self, rgb: &[u8], width: usize, height: usize) -> Result<ClassMaps, ModelError>;
 
+    /// The crop refiner that sharpens each class's mask, if the model has one.
+    fn refiner(&self) -> Option<&dyn CropRefiner> {
+        None
+    }
+
     /// The class of object `name`, or an error naming the model's classes.
     fn class_of(&self, name: &str) -> Result<usize, ModelError> {
         self.classes().iter().position(|c| c == name).map(|i| i + 1).ok_or_else(|| ModelError::UnknownObject {
@@ -138,6 +154,8 @@ pub struct LearnedModel {
     pub card: ModelCard,
     net: SegNet,
     folder: PathBuf,
+    /// Its crop refiner ([`refine::REFINER_DIR`] inside the folder), if it has one.
+    refiner: Option<Box<LearnedModel>>,
 }
 
 impl LearnedModel {
@@ -153,17 +171,26 @@ impl LearnedModel {
             path: weights_path.clone(),
             detail: format!("not a safetensors file ({e})"),
         })?;
-        let net = SegNet::from_tensors(card.base_channels, card.classes.len() + 1, &tensors).map_err(|detail| {
-            ModelError::Corrupt {
+        let net = SegNet::from_tensors(card.input_channels, card.base_channels, card.classes.len() + 1, &tensors)
+            .map_err(|detail| ModelError::Corrupt {
                 path: weights_path.clone(),
                 detail: format!(
-                    "{detail} (model.json says {} base channels, {} classes)",
+                    "{detail} (model.json says {} input channels, {} base channels, {} classes)",
+                    card.input_channels,
                     card.base_channels,
                     card.classes.len()
                 ),
+            })?;
+        let refiner_folder = folder.join(refine::REFINER_DIR);
+        let refiner = match refiner_folder.join(CARD_FILE).exists() {
+            true => {
+                let refiner = LearnedModel::load(&refiner_folder)?;
+                refiner.check_refiner()?;
+                Some(Box::new(refiner))
             }
-        })?;
-        Ok(LearnedModel { card, net, folder })
+            false => None,
+        };
+        Ok(LearnedModel { card, net, folder, refiner })
     }
 
     /// Writes the card and weights into `folder`.
@@ -193,7 +220,7 @@ pub fn maps_from_logits(logits: &Tensor, width: usize, height: usize, scale: usi
     let (classes, h, w) = probs.dims3()?;
     let (cw, ch) = (width.div_ceil(scale).min(w), height.div_ceil(scale).min(h));
     let data = probs.narrow(1, 0, ch)?.narrow(2, 0, cw)?.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
-    Ok(ClassMaps { width: cw, height: ch, classes, data, scale: scale as f64 })
+    Ok(ClassMaps { width: cw, height: ch, classes, data, scale: scale as f64, unconditioned_background: None })
 }
 
 impl ClassMapModel for LearnedModel {
@@ -205,7 +232,20 @@ impl ClassMapModel for LearnedModel {
         &self.folder
     }
 
+    fn refiner(&self) -> Option<&dyn CropRefiner> {
+        self.refiner.as_deref().map(|r| r as &dyn CropRefiner)
+    }
+
     fn class_maps(&self, rgb: &[u8], width: usize, height: usize) -> Result<ClassMaps, ModelError> {
+        if self.card.input_channels != colour_planes() {
+            return Err(ModelError::Corrupt {
+                path: self.folder.join(CARD_FILE),
+                detail: format!(
+                    "a network of {} input channels is not a frame's segmenter (3, colour); is this a crop refiner's folder?",
+                    self.card.input_channels
+                ),
+            });
+        }
         let fail = |e: candle_core::Error| ModelError::Inference { path: self.folder.clone(), detail: e.to_string() };
         let scale = self.card.input_scale;
         let (input, iw, ih) = net::network_input(rgb, width, height, scale);
@@ -263,7 +303,8 @@ impl Segmenter for ClassMapSegmenter {
                     object_id: crate::render::seg::object_id(i),
                     erased_by_noise: false,
                 })?;
-                class_mask(&maps, class, rgb, frame.width, frame.height, &self.refine)
+                class_mask(&maps, class, rgb, frame.width, frame.height, &self.refine, self.model.refiner())
+                    .map_err(|detail| SegmentationError::ModelFailed { detail })?
                     .map(|found| Detection { mask: found.mask, score: found.score })
                     .ok_or(SegmentationError::NotFound { class: self.model.classes()[class - 1].clone() })
             })

@@ -34,11 +34,12 @@ impl Layer {
     }
 }
 
-/// The layers of a network with `c` base channels and `classes` outputs, in forward order.
-fn layers(c: usize, classes: usize) -> [Layer; 10] {
+/// The layers of a network with `inputs` input channels, `c` base channels and `classes`
+/// outputs, in forward order.
+fn layers(inputs: usize, c: usize, classes: usize) -> [Layer; 10] {
     let l = |name, input, output, kernel, stride, dilation| Layer { name, input, output, kernel, stride, dilation };
     [
-        l("enc1", 3, c, 3, 2, 1),
+        l("enc1", inputs, c, 3, 2, 1),
         l("enc2", c, 2 * c, 3, 2, 1),
         l("enc3", 2 * c, 3 * c, 3, 2, 1),
         l("ctx1", 3 * c, 3 * c, 3, 1, 2),
@@ -79,9 +80,10 @@ fn layer_tensors(layer: &Layer, normalised: bool) -> Vec<(&'static str, Vec<usiz
 }
 
 impl SegNet {
-    /// A freshly initialised network (He-normal kernels, zero biases, unit scales), from `rng`.
-    pub fn new(base_channels: usize, classes: usize, rng: &mut impl Rng) -> candle_core::Result<Self> {
-        let layers = layers(base_channels, classes);
+    /// A freshly initialised network of `inputs` input channels (He-normal kernels, zero
+    /// biases, unit scales), from `rng`.
+    pub fn new(inputs: usize, base_channels: usize, classes: usize, rng: &mut impl Rng) -> candle_core::Result<Self> {
+        let layers = layers(inputs, base_channels, classes);
         let mut params = Vec::new();
         let mut first = Vec::new();
         for (i, layer) in layers.iter().enumerate() {
@@ -103,11 +105,12 @@ impl SegNet {
     /// The network with the named tensors of a weights file; errors name the missing or
     /// misshapen tensor.
     pub fn from_tensors(
+        inputs: usize,
         base_channels: usize,
         classes: usize,
         tensors: &std::collections::HashMap<String, Tensor>,
     ) -> Result<Self, String> {
-        let layers = layers(base_channels, classes);
+        let layers = layers(inputs, base_channels, classes);
         let mut params = Vec::new();
         let mut first = Vec::new();
         for (i, layer) in layers.iter().enumerate() {
@@ -198,7 +201,12 @@ impl SegNet {
         self.normalise(i, &y)
     }
 
-    /// Class logits `[batch, classes, h/2, w/2]` of a normalised input `[batch, 3, h, w]`
+    /// Input channels.
+    pub fn inputs(&self) -> usize {
+        self.layers[0].input
+    }
+
+    /// Class logits `[batch, classes, h/2, w/2]` of a normalised input `[batch, inputs, h, w]`
     /// (h and w multiples of [`INPUT_MULTIPLE`]).
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let e1 = self.block(0, x)?;
@@ -654,6 +662,19 @@ pub fn normalise(small: &[u8], width: usize, height: usize) -> (Vec<f32>, usize,
     (out, pw, ph)
 }
 
+/// One plane of 0–255 values (`width`×`height`), normalised as a colour channel and padded
+/// as [`normalise`] pads.
+pub fn normalise_plane(plane: &[u8], width: usize, height: usize) -> Vec<f32> {
+    let (pw, ph) = (width.next_multiple_of(INPUT_MULTIPLE), height.next_multiple_of(INPUT_MULTIPLE));
+    let mut out = vec![0f32; pw * ph];
+    for y in 0..height {
+        for x in 0..width {
+            out[y * pw + x] = (plane[y * width + x] as f32 / 255.0 - INPUT_MEAN) / INPUT_STD;
+        }
+    }
+    out
+}
+
 /// The network's input of a frame: [`block_average`], then [`normalise`].
 pub fn network_input(rgb: &[u8], width: usize, height: usize, scale: usize) -> (Vec<f32>, usize, usize) {
     let (small, iw, ih) = block_average(rgb, width, height, scale);
@@ -753,7 +774,7 @@ mod tests {
     #[test]
     fn the_split_decoder_mix_matches_the_convolution_of_the_concatenation() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let net = SegNet::new(8, 3, &mut rng).unwrap();
+        let net = SegNet::new(3, 8, 3, &mut rng).unwrap();
         for v in net.vars() {
             // Non-zero biases and shifts, so every parameter's part is tested.
             v.set(&(v.as_tensor() + random(v.dims(), &mut rng)).unwrap()).unwrap();

@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::net::{self, OUTPUT_STRIDE, SegNet};
-use super::{FORMAT, LearnedModel, ModelCard, ModelError};
+use super::{CARD_FILE, FORMAT, LearnedModel, ModelCard, ModelError};
 
 /// One training image as the network sees it.
 #[derive(Clone, Debug, PartialEq)]
@@ -27,6 +27,9 @@ pub struct TrainSample {
     /// Class fractions ×255 per output cell ([`net::cell_fractions`]), class-major, on the
     /// padded output grid.
     pub target: Vec<u8>,
+    /// Further input planes after the colour (the crop refiner's hints), ×255, plane-major at
+    /// input resolution; empty for a frame.
+    pub extra: Vec<u8>,
 }
 
 impl TrainSample {
@@ -38,7 +41,12 @@ impl TrainSample {
             sh.next_multiple_of(net::INPUT_MULTIPLE) / OUTPUT_STRIDE,
         );
         let target = net::cell_fractions(labels, width, height, classes, scale * OUTPUT_STRIDE, gw, gh);
-        TrainSample { small, width: sw, height: sh, target }
+        TrainSample { small, width: sw, height: sh, target, extra: Vec::new() }
+    }
+
+    /// Input planes: colour and [`TrainSample::extra`].
+    pub fn planes(&self) -> usize {
+        3 + self.extra.len() / (self.width * self.height).max(1)
     }
 }
 
@@ -49,6 +57,10 @@ pub struct TrainConfig {
     pub classes: Vec<String>,
     /// The network's width.
     pub base_channels: usize,
+    /// Input planes: 3 (colour) for a frame's network, [`super::refine::REFINER_INPUTS`] for
+    /// the crop refiner (colour and hints).
+    #[serde(default = "super::colour_planes")]
+    pub input_channels: usize,
     /// Frame pixels per input pixel.
     pub input_scale: usize,
     /// The frame size (width, height).
@@ -134,19 +146,22 @@ impl Trainer {
     /// A run from freshly initialised weights.
     pub fn new(config: TrainConfig) -> candle_core::Result<Self> {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let net = SegNet::new(config.base_channels, config.classes.len() + 1, &mut rng)?;
+        let net = SegNet::new(config.input_channels, config.base_channels, config.classes.len() + 1, &mut rng)?;
         let adam = Adam::new(net.vars())?;
         Ok(Trainer { config, net, adam, history: Vec::new() })
     }
 
     /// The run checkpointed in model folder `folder`, if there is one. Errors when the
     /// checkpoint is unreadable or was made with other settings than `config` (other than
-    /// the epoch count, which may grow).
+    /// the epoch count, which may grow). A folder with a model but no checkpoint (a shipped
+    /// model, whose Adam moments were left out) resumes when it has all of `config`'s
+    /// epochs, so there is nothing to train (with fresh Adam moments); with fewer it is an
+    /// error, not a fresh start over the finished files.
     pub fn resume(folder: &Path, config: &TrainConfig) -> Result<Option<Self>, ModelError> {
         let dir = folder.join(CHECKPOINT_DIR);
         let state_path = dir.join("state.json");
         if !state_path.exists() {
-            return Ok(None);
+            return Self::finished(folder, config);
         }
         let text = std::fs::read_to_string(&state_path)
             .map_err(|e| ModelError::Unreadable { path: state_path.clone(), detail: e.to_string() })?;
@@ -182,6 +197,46 @@ impl Trainer {
             adam: Adam { step: state.adam_step, m, v },
             history: state.history,
         }))
+    }
+
+    /// The model in `folder` without a checkpoint, as a run that has trained all of
+    /// `config`'s epochs (`None` when the folder holds no model).
+    fn finished(folder: &Path, config: &TrainConfig) -> Result<Option<Self>, ModelError> {
+        let card_path = folder.join(CARD_FILE);
+        if !card_path.exists() {
+            return Ok(None);
+        }
+        let model = LearnedModel::load(folder)?;
+        let c = &model.card;
+        let history: Vec<EpochStats> =
+            c.training.get("history").and_then(|h| serde_json::from_value(h.clone()).ok()).ok_or_else(|| {
+                ModelError::Corrupt { path: card_path.clone(), detail: "has no training.history".into() }
+            })?;
+        let architecture = (&c.classes, c.base_channels, c.input_channels, c.input_scale, c.frame_size);
+        let wanted =
+            (&config.classes, config.base_channels, config.input_channels, config.input_scale, config.frame_size);
+        if architecture != wanted {
+            return Err(ModelError::Corrupt {
+                path: card_path,
+                detail: format!(
+                    "holds a model of other settings (classes, base channels, input channels, input scale, frame size {architecture:?}) than this run's ({wanted:?}); train into a new folder"
+                ),
+            });
+        }
+        if history.len() < config.epochs {
+            return Err(ModelError::Corrupt {
+                path: card_path,
+                detail: format!(
+                    "holds a model of {} epochs and no {CHECKPOINT_DIR}/ to continue it to {}; ask for {} epochs to keep it as it is, or train into a new folder",
+                    history.len(),
+                    config.epochs,
+                    history.len()
+                ),
+            });
+        }
+        let LearnedModel { net, .. } = model;
+        let adam = Adam::new(net.vars()).map_err(train_err(folder))?;
+        Ok(Some(Trainer { config: config.clone(), net, adam, history }))
     }
 
     /// The network being trained.
@@ -280,6 +335,7 @@ impl Trainer {
             format: FORMAT,
             classes: self.config.classes.clone(),
             base_channels: self.config.base_channels,
+            input_channels: self.config.input_channels,
             input_scale: self.config.input_scale,
             frame_size: self.config.frame_size,
             training,
@@ -335,7 +391,7 @@ fn soft_cross_entropy(logits: &Tensor, target: &Tensor) -> candle_core::Result<T
     (log_p * target)?.broadcast_mul(&weight)?.sum_all()?.affine(-1.0 / (b * h * w) as f64, 0.0)
 }
 
-/// Input `[b, 3, h, w]` and target `[b, classes, h/2, w/2]` tensors of `samples`. With
+/// Input `[b, planes, h, w]` and target `[b, classes, h/2, w/2]` tensors of `samples`. With
 /// `augment` (a stream and a crop side), each is cropped ([`TrainConfig::crop`]) and
 /// changed photometrically (a colour gain per channel, contrast, brightness, noise), and
 /// mirrored half the time.
@@ -347,24 +403,28 @@ fn batch_tensors(
     let mut inputs = Vec::new();
     let mut targets = Vec::new();
     let (mut out_w, mut out_h) = (0, 0);
+    let planes = samples.first().map_or(3, |s| s.planes());
     for s in samples {
         let mut small = s.small.clone();
         if let Some((rng, _)) = augment.as_mut() {
             photometric(&mut small, rng);
         }
-        let (x, pw, ph) = net::normalise(&small, s.width, s.height);
+        let (mut x, pw, ph) = net::normalise(&small, s.width, s.height);
+        for plane in s.extra.chunks_exact(s.width * s.height) {
+            x.extend(net::normalise_plane(plane, s.width, s.height));
+        }
         let (gw, gh) = (pw / OUTPUT_STRIDE, ph / OUTPUT_STRIDE);
         let (mut x, mut t, mut w, mut h) = (x, s.target.clone(), pw, ph);
         if let Some((rng, crop)) = augment.as_mut() {
             let c = (*crop).min(pw).min(ph) / net::INPUT_MULTIPLE * net::INPUT_MULTIPLE;
             if c > 0 && *crop > 0 {
                 let (ox, oy) = crop_origin(pw, ph, c, rng);
-                x = crop_planes(&x, pw, ph, 3, ox, oy, c);
+                x = crop_planes(&x, pw, ph, planes, ox, oy, c);
                 t = crop_planes(&t, gw, gh, classes, ox / OUTPUT_STRIDE, oy / OUTPUT_STRIDE, c / OUTPUT_STRIDE);
                 (w, h) = (c, c);
             }
             if rng.random_bool(0.5) {
-                mirror(&mut x, w, 3 * h);
+                mirror(&mut x, w, planes * h);
                 mirror(&mut t, w / OUTPUT_STRIDE, classes * h / OUTPUT_STRIDE);
             }
         }
@@ -373,7 +433,7 @@ fn batch_tensors(
         targets.extend(t.iter().map(|&v| v as f32 / 255.0));
     }
     let b = samples.len();
-    let x = Tensor::from_vec(inputs, (b, 3, out_h, out_w), &Device::Cpu)?;
+    let x = Tensor::from_vec(inputs, (b, planes, out_h, out_w), &Device::Cpu)?;
     let t = Tensor::from_vec(targets, (b, classes, out_h / OUTPUT_STRIDE, out_w / OUTPUT_STRIDE), &Device::Cpu)?;
     // Fractions rounded to 1/255 may not sum to one.
     let t = t.broadcast_div(&t.sum_keepdim(1)?.maximum(1e-6)?)?;
