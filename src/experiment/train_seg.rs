@@ -256,7 +256,7 @@ pub fn train_segmenter(
     let mut trainer = match options.resume {
         true => {
             check_resumed_frame_counts(out, options)?;
-            Trainer::resume(out, &config)?.unwrap_or(Trainer::new(config.clone())?)
+            resumed_or_new(out, &config)?
         }
         false => {
             if out.join(crate::segmentation::learned::CARD_FILE).exists() {
@@ -337,12 +337,7 @@ pub fn train_segmenter(
             "validation": scores,
         })
     };
-    while trainer.history.len() < options.epochs && !stopped() {
-        let epoch = trainer.history.len() + 1;
-        let stats = trainer.train_epoch(&training, &validation, |s, n, loss| progress.step(epoch, s, n, loss))?;
-        trainer.save(out, notes(&trainer, None))?;
-        progress.epoch(&stats);
-    }
+    train_remaining_epochs(&mut trainer, out, &training, &validation, |t| notes(t, None), progress, &stopped)?;
     trainer.save(out, notes(&trainer, None))?;
     let refiner_dir = out.join(refine::REFINER_DIR);
     let refined = options.refiner_epochs > 0 && !refiner_training.is_empty();
@@ -358,7 +353,7 @@ pub fn train_segmenter(
             ..config
         };
         let mut refiner = match options.resume {
-            true => Trainer::resume(&refiner_dir, &config)?.unwrap_or(Trainer::new(config.clone())?),
+            true => resumed_or_new(&refiner_dir, &config)?,
             false => Trainer::new(config)?,
         };
         progress.refiner_started(refiner_training.len());
@@ -372,13 +367,15 @@ pub fn train_segmenter(
                 "history": r.history,
             })
         };
-        while refiner.history.len() < options.refiner_epochs && !stopped() {
-            let epoch = refiner.history.len() + 1;
-            let stats = refiner
-                .train_epoch(&refiner_training, &refiner_validation, |s, n, loss| progress.step(epoch, s, n, loss))?;
-            refiner.save(&refiner_dir, refiner_notes(&refiner))?;
-            progress.epoch(&stats);
-        }
+        train_remaining_epochs(
+            &mut refiner,
+            &refiner_dir,
+            &refiner_training,
+            &refiner_validation,
+            refiner_notes,
+            progress,
+            &stopped,
+        )?;
     }
     let train_s = t.elapsed().as_secs_f64();
     // Scored as a trial loads it: from the saved files.
@@ -413,6 +410,34 @@ pub fn check_skipped(skipped: &[SkippedFrame], split: Split, requested: usize) -
         }),
         _ => Ok(()),
     }
+}
+
+/// The run checkpointed (or finished) in `folder`, else a fresh one.
+fn resumed_or_new(folder: &Path, config: &TrainConfig) -> Result<Trainer, TrainSegError> {
+    match Trainer::resume(folder, config)? {
+        Some(trainer) => Ok(trainer),
+        None => Ok(Trainer::new(config.clone())?),
+    }
+}
+
+/// Trains `trainer` up to its configured epochs, or until `stopped`, saving it into `folder`
+/// with `notes` after every epoch.
+fn train_remaining_epochs(
+    trainer: &mut Trainer,
+    folder: &Path,
+    training: &[TrainSample],
+    validation: &[TrainSample],
+    notes: impl Fn(&Trainer) -> serde_json::Value,
+    progress: &dyn TrainProgress,
+    stopped: &dyn Fn() -> bool,
+) -> Result<(), TrainSegError> {
+    while trainer.history.len() < trainer.config.epochs && !stopped() {
+        let epoch = trainer.history.len() + 1;
+        let stats = trainer.train_epoch(training, validation, |s, n, loss| progress.step(epoch, s, n, loss))?;
+        trainer.save(folder, notes(trainer))?;
+        progress.epoch(&stats);
+    }
+    Ok(())
 }
 
 /// Refuses to resume the run in `out` when its model card says it rendered other frame counts
