@@ -17,9 +17,11 @@
 //! moments its pads barely give, which ε, the worst wrench of every kind, does not single out.
 //! It does not depend on the torque scale.
 //!
-//! The hull is an incremental (beneath-beyond) hull in six dimensions: twenty to forty
-//! points, so brute force over the facets is quick. The points are joggled by a few parts in
-//! 10⁸ first, as qhull's `QJ` does, so every facet is a simplex; ε moves by as much.
+//! The hull is an incremental (beneath-beyond) hull in six dimensions over twenty to forty
+//! points. Facets know their neighbours, so a new point's horizon is found by looking across
+//! the visible facets' ridges, and each new facet's normal is a combination of the two at its
+//! horizon ridge (as in quickhull). The points are joggled by a few parts in 10⁸ first, as
+//! qhull's `QJ` does, so every facet is a simplex; ε moves by as much.
 
 use nalgebra::{Point3, SVector, Unit, Vector3};
 
@@ -165,94 +167,204 @@ pub fn hull_facets(points: &[Wrench]) -> Option<Vec<Facet>> {
     let pts: Vec<Wrench> = points.iter().map(|p| p + Wrench::from_fn(|_, _| next() * JOGGLE * scale)).collect();
     let simplex = initial_simplex(&pts, scale)?;
     let interior = simplex.iter().fold(Wrench::zeros(), |a, &i| a + pts[i]) / 7.0;
-    let mut facets: Vec<HullFacet> = Vec::new();
+    let tolerance = 1e-12 * scale;
+    let mut hull = Hull { pts: &pts, interior, scale, facets: Vec::with_capacity(128), free: Vec::new() };
     for skip in 0..7 {
-        let mut v = [0usize; 6];
+        let mut v = [0u16; 6];
         let mut k = 0;
         for (j, &i) in simplex.iter().enumerate() {
             if j != skip {
-                v[k] = i;
+                v[k] = i as u16;
                 k += 1;
             }
         }
         v.sort_unstable();
-        facets.push(HullFacet::new(v, &pts, &interior)?);
+        let mut facet = HullFacet::new(v, &pts, &interior)?;
+        // Across the ridge without vertex u lies the facet that skips u.
+        for (k, &u) in v.iter().enumerate() {
+            facet.neighbours[k] = simplex.iter().position(|&s| s == u as usize)? as u32;
+        }
+        hull.facets.push(facet);
     }
-    let tolerance = 1e-12 * scale;
-    let mut ridges: Vec<u128> = Vec::new();
-    let mut horizon: Vec<[usize; 5]> = Vec::new();
+    let mut visible: Vec<usize> = Vec::new();
+    let mut is_visible: Vec<bool> = Vec::new();
+    let mut horizon: Vec<HorizonRidge> = Vec::new();
+    // (the four vertices besides the new point, new facet slot × 6 + ridge slot)
+    let mut open_ridges: Vec<(u64, u32)> = Vec::new();
+    let mut table: Vec<(u64, u32)> = Vec::new();
     // Farthest from the interior first: those are the likeliest hull vertices, so fewer
     // facets are made only to be removed, and points inside the hull are met when it is
     // already large enough to hold them.
-    let mut order: Vec<usize> = (0..pts.len()).filter(|i| !simplex.contains(i)).collect();
-    order.sort_by(|&a, &b| (pts[b] - interior).norm_squared().total_cmp(&(pts[a] - interior).norm_squared()));
-    for i in order {
+    let mut order: Vec<(f64, usize)> =
+        (0..pts.len()).filter(|i| !simplex.contains(i)).map(|i| ((pts[i] - interior).norm_squared(), i)).collect();
+    order.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for (_, i) in order {
         let p = &pts[i];
-        let visible: Vec<usize> =
-            (0..facets.len()).filter(|&f| facets[f].normal.dot(p) - facets[f].offset > tolerance).collect();
+        visible.clear();
+        visible.extend((0..hull.facets.len()).filter(|&f| {
+            let facet = &hull.facets[f];
+            facet.alive && facet.normal.dot(p) - facet.offset > tolerance
+        }));
         if visible.is_empty() {
             continue;
         }
-        // A ridge of exactly one visible facet is on the horizon (simplicial facets): sorted,
-        // it is a run of length one.
-        ridges.clear();
+        is_visible.clear();
+        is_visible.resize(hull.facets.len(), false);
         for &f in &visible {
-            ridges.extend(facets[f].ridges().map(pack_ridge));
+            is_visible[f] = true;
         }
-        ridges.sort_unstable();
+        // The horizon: ridges between a visible facet and a hidden one (simplicial facets).
         horizon.clear();
-        let mut k = 0;
-        while k < ridges.len() {
-            let run = ridges[k..].iter().take_while(|r| **r == ridges[k]).count();
-            if run == 1 {
-                horizon.push(unpack_ridge(ridges[k]));
+        for &f in &visible {
+            let facet = &hull.facets[f];
+            for (slot, &g) in facet.neighbours.iter().enumerate() {
+                if !is_visible[g as usize] {
+                    let hidden = &hull.facets[g as usize];
+                    let slot_in_hidden = hidden.vertices.iter().position(|u| !facet.vertices.contains(u))?;
+                    horizon.push(HorizonRidge { visible: f, slot, hidden: g as usize, slot_in_hidden });
+                }
             }
-            k += run;
         }
-        for &f in visible.iter().rev() {
-            facets.swap_remove(f);
+        // New facets go into slots freed before this point, so the visible ones stay readable.
+        open_ridges.clear();
+        let new_point = i as u16;
+        for h in &horizon {
+            let facet = hull.cone_facet(h, new_point)?;
+            let at_point = facet.vertices.iter().position(|&u| u == new_point)?;
+            let slot = hull.place(facet);
+            let facet = &mut hull.facets[slot];
+            facet.neighbours[at_point] = h.hidden as u32;
+            for k in (0..6).filter(|&k| k != at_point) {
+                let others = facet.vertices.iter().enumerate().filter(|&(j, &u)| j != k && u != new_point);
+                let key = others.fold(0u64, |acc, (_, &u)| (acc << 16) | u as u64);
+                open_ridges.push((key, (slot * 6 + k) as u32));
+            }
+            hull.facets[h.hidden].neighbours[h.slot_in_hidden] = slot as u32;
         }
-        for &r in &horizon {
-            let mut v = [0usize; 6];
-            v[..5].copy_from_slice(&r);
-            v[5] = i;
-            v.sort_unstable();
-            facets.push(HullFacet::new(v, &pts, &interior)?);
+        for &f in &visible {
+            hull.facets[f].alive = false;
+            hull.free.push(f);
+        }
+        // The new facets meet each other across their ridges through the new point, in pairs
+        // (an open-addressing table: sorting them was the hull's largest cost).
+        let bits = (2 * open_ridges.len()).next_power_of_two().trailing_zeros().max(4);
+        table.clear();
+        table.resize(1 << bits, (EMPTY_KEY, 0));
+        let mut matched = 0;
+        for &(key, ridge) in &open_ridges {
+            let mut at = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> (64 - bits)) as usize;
+            loop {
+                let (k, other) = table[at];
+                if k == EMPTY_KEY {
+                    table[at] = (key, ridge);
+                    break;
+                }
+                if k == key {
+                    let (a, b) = (ridge as usize, other as usize);
+                    hull.facets[a / 6].neighbours[a % 6] = (b / 6) as u32;
+                    hull.facets[b / 6].neighbours[b % 6] = (a / 6) as u32;
+                    table[at].0 = MATCHED_KEY;
+                    matched += 2;
+                    break;
+                }
+                at = (at + 1) & ((1 << bits) - 1);
+            }
+        }
+        if matched != open_ridges.len() {
+            return None;
         }
     }
-    Some(facets.into_iter().map(|f| Facet { normal: f.normal, offset: f.offset }).collect())
+    Some(hull.facets.into_iter().filter(|f| f.alive).map(|f| Facet { normal: f.normal, offset: f.offset }).collect())
 }
 
-/// Most points [`hull_facets`] takes: a ridge's five vertex indices are packed into one
-/// `u128`, 24 bits each (sorting the ridges as arrays was over a third of the hull's time in
-/// a profile).
-pub const MAX_HULL_POINTS: usize = 1 << RIDGE_INDEX_BITS;
-const RIDGE_INDEX_BITS: u32 = 24;
+/// Most points [`hull_facets`] takes: vertex indices are 16 bits (a new facet's ridge through
+/// the new point is then one `u64` key, which its neighbour across it shares).
+pub const MAX_HULL_POINTS: usize = u16::MAX as usize;
 
-/// A sorted ridge as one integer whose order is the arrays' lexicographic order.
-fn pack_ridge(r: [usize; 5]) -> u128 {
-    r.iter().fold(0u128, |acc, &v| (acc << RIDGE_INDEX_BITS) | v as u128)
+/// Keys no ridge has (four 16-bit indices below `u16::MAX`): a free table entry, and one
+/// whose pair was found (kept, so later probes pass over it).
+const EMPTY_KEY: u64 = u64::MAX;
+const MATCHED_KEY: u64 = u64::MAX - 1;
+
+/// A ridge of the horizon: `slot` of the `visible` facet, `slot_in_hidden` of the `hidden` one.
+#[derive(Clone, Copy)]
+struct HorizonRidge {
+    visible: usize,
+    slot: usize,
+    hidden: usize,
+    slot_in_hidden: usize,
 }
 
-fn unpack_ridge(packed: u128) -> [usize; 5] {
-    let mask = (1u128 << RIDGE_INDEX_BITS) - 1;
-    std::array::from_fn(|k| ((packed >> (RIDGE_INDEX_BITS * (4 - k as u32))) & mask) as usize)
+/// A hull under construction: facets with their neighbours, removed ones kept for reuse.
+struct Hull<'a> {
+    pts: &'a [Wrench],
+    interior: Wrench,
+    scale: f64,
+    facets: Vec<HullFacet>,
+    free: Vec<usize>,
+}
+
+impl Hull<'_> {
+    /// The facet through horizon ridge `h` and point `i`. Its normal lies in the plane of the
+    /// two normals at the ridge, so it comes from them without an elimination (as quickhull
+    /// does), unless they are too near opposite or the result misses a vertex.
+    fn cone_facet(&self, h: &HorizonRidge, i: u16) -> Option<HullFacet> {
+        let seen = &self.facets[h.visible];
+        let hidden = &self.facets[h.hidden];
+        let mut vertices = seen.vertices;
+        vertices[h.slot] = i;
+        vertices.sort_unstable();
+        let on_ridge = seen.vertices[(h.slot + 1) % 6] as usize;
+        let d = self.pts[i as usize] - self.pts[on_ridge];
+        let (a, b) = (seen.normal.dot(&d), hidden.normal.dot(&d));
+        let n = hidden.normal * a - seen.normal * b;
+        let norm = n.norm();
+        if norm > 1e-3 * (a.abs() + b.abs()) {
+            let normal = n / norm;
+            let offset = normal.dot(&self.pts[vertices[0] as usize]);
+            let off_plane =
+                vertices.iter().map(|&u| (normal.dot(&self.pts[u as usize]) - offset).abs()).fold(0.0, f64::max);
+            if off_plane <= 1e-13 * self.scale && normal.dot(&self.interior) < offset {
+                return Some(HullFacet { vertices, normal, offset, neighbours: [u32::MAX; 6], alive: true });
+            }
+        }
+        HullFacet::new(vertices, self.pts, &self.interior)
+    }
+
+    /// Stores `facet` in a free slot, or a new one.
+    fn place(&mut self, facet: HullFacet) -> usize {
+        match self.free.pop() {
+            Some(slot) => {
+                self.facets[slot] = facet;
+                slot
+            }
+            None => {
+                self.facets.push(facet);
+                self.facets.len() - 1
+            }
+        }
+    }
 }
 
 /// A simplicial facet under construction.
 struct HullFacet {
-    vertices: [usize; 6],
+    /// Sorted vertex indices.
+    vertices: [u16; 6],
     normal: Wrench,
     offset: f64,
+    /// The facet across each ridge: `neighbours[k]` shares every vertex but `vertices[k]`.
+    neighbours: [u32; 6],
+    /// False once removed (its slot is then free).
+    alive: bool,
 }
 
 impl HullFacet {
     /// The facet through `vertices`, oriented away from `interior`; `None` if they are flat.
-    fn new(vertices: [usize; 6], pts: &[Wrench], interior: &Wrench) -> Option<Self> {
-        let p0 = pts[vertices[0]];
+    fn new(vertices: [u16; 6], pts: &[Wrench], interior: &Wrench) -> Option<Self> {
+        let p0 = pts[vertices[0] as usize];
         let mut rows = [[0.0; 6]; 5];
         for (row, &i) in rows.iter_mut().zip(&vertices[1..]) {
-            let d = pts[i] - p0;
+            let d = pts[i as usize] - p0;
             row.copy_from_slice(d.as_slice());
         }
         let mut normal = null_direction(rows)?;
@@ -261,22 +373,7 @@ impl HullFacet {
             normal = -normal;
             offset = -offset;
         }
-        Some(HullFacet { vertices, normal, offset })
-    }
-
-    /// Its six ridges, each a sorted set of five vertices.
-    fn ridges(&self) -> impl Iterator<Item = [usize; 5]> + '_ {
-        (0..6).map(move |skip| {
-            let mut r = [0usize; 5];
-            let mut k = 0;
-            for (j, &v) in self.vertices.iter().enumerate() {
-                if j != skip {
-                    r[k] = v;
-                    k += 1;
-                }
-            }
-            r
-        })
+        Some(HullFacet { vertices, normal, offset, neighbours: [u32::MAX; 6], alive: true })
     }
 }
 
@@ -353,14 +450,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn packed_ridges_sort_as_their_vertex_lists() {
-        let ridges = [[0, 1, 2, 3, 4], [0, 1, 2, 3, 9], [0, 1, 2, 40, 41], [5, 6, 7, 8, 9], [7, 8, 9, 10, 16_777_215]];
-        for pair in ridges.windows(2) {
-            assert!(pack_ridge(pair[0]) < pack_ridge(pair[1]), "{pair:?}");
+    fn regular_polytopes_have_their_hand_computed_facets_and_inradius() {
+        let holds_every_point = |facets: &[Facet], pts: &[Wrench]| {
+            facets.iter().all(|f| pts.iter().all(|p| f.normal.dot(p) <= f.offset + 1e-6))
+        };
+        // The cross-polytope ±e_k: 2⁶ simplicial facets x·s = 1 (s a sign vector), each
+        // 1/√6 from the origin.
+        let cross: Vec<Wrench> =
+            (0..12).map(|k| Wrench::from_fn(|r, _| if r == k / 2 { [1.0, -1.0][k % 2] } else { 0.0 })).collect();
+        let facets = hull_facets(&cross).expect("full-dimensional");
+        assert_eq!(facets.len(), 64);
+        assert!(holds_every_point(&facets, &cross));
+        for f in &facets {
+            assert!((f.offset - 1.0 / 6f64.sqrt()).abs() < 1e-6, "offset {}", f.offset);
         }
-        for r in ridges {
-            assert_eq!(unpack_ridge(pack_ridge(r)), r);
-        }
+        // The cube's 64 vertices ±1: the joggle triangulates its 12 faces (5! simplices or
+        // more each) and bends slivers over its edges; its inradius stays 1.
+        let cube: Vec<Wrench> =
+            (0..64).map(|m: usize| Wrench::from_fn(|r, _| if m >> r & 1 == 1 { 1.0 } else { -1.0 })).collect();
+        let facets = hull_facets(&cube).expect("full-dimensional");
+        assert!(facets.len() >= 12 * 120, "{} facets", facets.len());
+        assert!(holds_every_point(&facets, &cube));
+        assert!((ball_radius(&cube) - 1.0).abs() < 1e-6);
     }
 
     fn contact(p: [f64; 3], n: [f64; 3]) -> Contact {
@@ -520,7 +631,7 @@ mod tests {
             }
             let interior = pts.iter().fold(Wrench::zeros(), |a, p| a + p) / n as f64;
             combos(0, 0, n, &mut idx, &mut |v| {
-                let Some(f) = HullFacet::new(*v, &pts, &interior) else { return };
+                let Some(f) = HullFacet::new(v.map(|i| i as u16), &pts, &interior) else { return };
                 if pts.iter().all(|p| f.normal.dot(p) <= f.offset + 1e-9) {
                     best = best.min(f.offset);
                 }

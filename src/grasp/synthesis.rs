@@ -208,22 +208,16 @@ impl Surface {
         Some((origin + dir * t, n, t))
     }
 
-    /// The last surface crossing of a ray within `max`, with its outward normal.
+    /// The last surface crossing of a ray within `max`, with its outward normal: the first
+    /// one met coming back from the ray's far end (one cast instead of one per crossing).
     fn last_crossing(
         &self,
         origin: &Point3<f64>,
         dir: &Vector3<f64>,
         max: f64,
     ) -> Option<(Point3<f64>, Vector3<f64>, f64)> {
-        let mut last = None;
-        let mut travelled = 0.0;
-        for _ in 0..32 {
-            let from = origin + dir * travelled;
-            let Some((p, n, t)) = self.cast(&from, dir, max - travelled) else { break };
-            travelled += t + 1e-4;
-            last = Some((p, n, travelled - 1e-4));
-        }
-        last
+        let (p, n, back) = self.cast(&(origin + dir * max), &-dir, max)?;
+        Some((p, n, max - back))
     }
 
     /// How far around `p` (normal `n`) the surface stays flat: the largest probe radius up to
