@@ -307,11 +307,19 @@ pub fn refiner_input(
 
 /// The largest coarse component where class `class` wins, grown by a cell (cells next to it may
 /// hold its soft edge; farther cells belong to others), and the class's mean probability over
-/// the component.
+/// the component. Where it wins no cell, the cells where the network saw some object
+/// ([`ClassMaps::objectness`] over ½) and took it for this class rather than another
+/// candidate: a class known to be in the frame that the network saw but could not name.
 pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
     let winners = maps.argmax();
     let coarse = Mask::from_fn(maps.width, maps.height, |x, y| winners[y * maps.width + x] == class);
-    let component = largest_component(&coarse)?;
+    let component = largest_component(&coarse).or_else(|| {
+        let unnamed = Mask::from_fn(maps.width, maps.height, |x, y| {
+            let p = maps.at(class, x, y);
+            maps.objectness(x, y) > 0.5 && p > 0.0 && (1..maps.classes).all(|c| maps.at(c, x, y) <= p)
+        });
+        largest_component(&unnamed)
+    })?;
     let (n, sum) = component
         .data
         .iter()
@@ -689,6 +697,33 @@ mod tests {
             all.data.iter().zip(&maps.data).all(|(a, b)| (a - b).abs() < 1e-6),
             "with every class present nothing changes"
         );
+    }
+
+    #[test]
+    fn a_present_class_the_network_sees_but_cannot_name_takes_the_object_cells() {
+        // Four cells, classes background, 1, 2 and 3; the frame holds 1 and 2. In the first
+        // the network sees an object (background 0.2) but takes it for class 3, so once
+        // conditioned background wins; class 1 wins nowhere and is the likelier candidate there.
+        let data = vec![
+            0.2, 0.9, 0.3, 0.95, // background
+            0.15, 0.1, 0.0, 0.05, // class 1
+            0.05, 0.0, 0.2, 0.0, // class 2
+            0.6, 0.0, 0.5, 0.0, // class 3
+        ];
+        let maps = ClassMaps { width: 4, height: 1, classes: 4, data, scale: 8.0, unconditioned_background: None };
+        let given = maps.given_present(&[1, 2]);
+        assert_eq!(given.argmax(), vec![0, 0, 0, 0], "no object class wins a cell");
+        let (one, score) = coarse_component(&given, 1).expect("seen, not named");
+        assert!(one.get(0, 0) && !one.get(2, 0) && !one.get(3, 0), "its cell, grown by one");
+        assert!((score - 0.375).abs() < 1e-6, "its conditioned probability there: {score}");
+        let (two, _) = coarse_component(&given, 2).expect("class 2 is the likelier one in the third cell");
+        assert!(two.get(2, 0) && !two.get(0, 0));
+        // Where the network sees no object, nothing is taken.
+        let empty = ClassMaps {
+            data: maps.data.iter().enumerate().map(|(i, &v)| if i < 4 { 0.9 } else { v / 9.0 }).collect(),
+            ..maps
+        };
+        assert!(coarse_component(&empty.given_present(&[1, 2]), 1).is_none());
     }
 
     /// A refiner that sees the object as its crop's red pixels, on its half-side grid.
