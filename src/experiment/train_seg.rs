@@ -149,6 +149,13 @@ pub struct ObjectSegScore {
     pub mean_iou: f64,
     /// Mean symmetric boundary distance, pixels, over the frames with a mask.
     pub mean_boundary_px: f64,
+    /// Its median over the same frames: the boundary where the right object is found, which a
+    /// few masks on another object ([`ObjectSegScore::off_object`]) do not move.
+    #[serde(default)]
+    pub median_boundary_px: f64,
+    /// Frames whose mask lies on something else: IoU under [`OFF_OBJECT_IOU`].
+    #[serde(default)]
+    pub off_object: usize,
     /// Of its visible pixels in all its frames, the share whose cell on the network's own
     /// grid (before the post-processing) is most probably background: the object not seen.
     #[serde(default)]
@@ -159,6 +166,9 @@ pub struct ObjectSegScore {
     #[serde(default)]
     pub pixels_as_other_object: f64,
 }
+
+/// A mask overlapping the true one less than this is on another thing, not a rough edge.
+pub const OFF_OBJECT_IOU: f64 = 0.1;
 
 /// Training frames rendered at once before they are reduced to samples.
 const FRAME_CHUNK: usize = 64;
@@ -473,8 +483,8 @@ pub fn evaluate_segmentation(
     let params = RefineParams::default();
     let refiner = model.refiner().filter(|_| use_refiner);
     let model_classes: Vec<Option<usize>> = objects.iter().map(|o| model.class_of(o).ok()).collect();
-    // Per object: frames, misses, IoU sum, boundary sum, frames with a boundary.
-    let mut sums = vec![(0usize, 0usize, 0f64, 0f64, 0usize); objects.len()];
+    // Per object: frames, misses, IoU sum, boundaries, masks off the object.
+    let mut sums = vec![(0usize, 0usize, 0f64, Vec::<f64>::new(), 0usize); objects.len()];
     // Per object: visible pixels, those whose cell is background, those whose cell is another object.
     let mut cells = vec![[0usize; 3]; objects.len()];
     for f in frames {
@@ -500,11 +510,10 @@ pub fn evaluate_segmentation(
             match found {
                 None => s.1 += 1,
                 Some(m) => {
-                    s.2 += m.mask.iou(&truth).unwrap_or(0.0);
-                    if let Some(b) = boundary_error_px(&m.mask, &truth) {
-                        s.3 += b;
-                        s.4 += 1;
-                    }
+                    let iou = m.mask.iou(&truth).unwrap_or(0.0);
+                    s.2 += iou;
+                    s.3.extend(boundary_error_px(&m.mask, &truth));
+                    s.4 += usize::from(iou < OFF_OBJECT_IOU);
                 }
             }
         }
@@ -513,14 +522,19 @@ pub fn evaluate_segmentation(
         .iter()
         .zip(sums)
         .zip(cells)
-        .map(|((name, (n, missed, iou, boundary, boundary_n)), [visible, as_background, as_other])| ObjectSegScore {
-            object: name.clone(),
-            frames: n,
-            missed,
-            mean_iou: iou / n.max(1) as f64,
-            mean_boundary_px: if boundary_n > 0 { boundary / boundary_n as f64 } else { f64::NAN },
-            pixels_as_background: as_background as f64 / visible.max(1) as f64,
-            pixels_as_other_object: as_other as f64 / visible.max(1) as f64,
+        .map(|((name, (n, missed, iou, boundaries, off_object)), [visible, as_background, as_other])| {
+            let boundary = (!boundaries.is_empty()).then(|| crate::metrics::Stats::new(&boundaries));
+            ObjectSegScore {
+                object: name.clone(),
+                frames: n,
+                missed,
+                mean_iou: iou / n.max(1) as f64,
+                mean_boundary_px: boundary.map_or(f64::NAN, |b| b.mean),
+                median_boundary_px: boundary.map_or(f64::NAN, |b| b.median),
+                off_object,
+                pixels_as_background: as_background as f64 / visible.max(1) as f64,
+                pixels_as_other_object: as_other as f64 / visible.max(1) as f64,
+            }
         })
         .collect()
 }
@@ -628,5 +642,72 @@ mod tests {
         let mut swapped = vec![[0; 3]; 2];
         tally_cell_classes(&maps, &frame, &[Some(2), Some(1)], &mut swapped);
         assert_eq!(swapped[0], [4, 1, 3]);
+    }
+
+    /// Class "a" wherever a pixel is red or blue: blue is a distractor it takes for "a".
+    struct ColourModel(Vec<String>);
+
+    impl ClassMapModel for ColourModel {
+        fn classes(&self) -> &[String] {
+            &self.0
+        }
+        fn path(&self) -> &std::path::Path {
+            std::path::Path::new("colour-model")
+        }
+        fn class_maps(&self, rgb: &[u8], width: usize, height: usize) -> Result<ClassMaps, ModelError> {
+            let (w, h) = (width / 8, height / 8);
+            let mut data = vec![0f32; 2 * w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    let coloured = (0..64)
+                        .filter(|k| {
+                            let i = 3 * ((y * 8 + k / 8) * width + x * 8 + k % 8);
+                            rgb[i] != rgb[i + 2]
+                        })
+                        .count() as f32
+                        / 64.0;
+                    data[w * h + y * w + x] = coloured;
+                    data[y * w + x] = 1.0 - coloured;
+                }
+            }
+            Ok(ClassMaps { width: w, height: h, classes: 2, data, scale: 8.0, unconditioned_background: None })
+        }
+    }
+
+    #[test]
+    fn a_mask_on_another_thing_counts_apart_and_leaves_the_median_boundary() {
+        // 64×48 frames: "a" a red 16×16 square; in the last a bigger blue distractor too.
+        let frame = |red: (usize, usize, usize), blue: Option<(usize, usize, usize)>| {
+            let inside = |(x0, y0, side): (usize, usize, usize), x: usize, y: usize| {
+                (x0..x0 + side).contains(&x) && (y0..y0 + side).contains(&y)
+            };
+            let (mut rgb, mut labels) = (Vec::new(), Vec::new());
+            for y in 0..48 {
+                for x in 0..64 {
+                    let (colour, label) = if inside(red, x, y) {
+                        ([220, 30, 30], 1)
+                    } else if blue.is_some_and(|b| inside(b, x, y)) {
+                        ([30, 30, 220], 0)
+                    } else {
+                        ([100, 100, 100], 0)
+                    };
+                    rgb.extend(colour);
+                    labels.push(label);
+                }
+            }
+            LabelledFrame { width: 64, height: 48, rgb, labels, placed: vec![1] }
+        };
+        let frames = vec![
+            frame((8, 8, 16), None),
+            frame((32, 16, 16), None),
+            frame((16, 24, 16), None),
+            frame((0, 0, 11), Some((32, 8, 32))),
+        ];
+        let model = ColourModel(vec!["a".into()]);
+        let [score] = evaluate_segmentation(&model, &["a".into()], &frames, false).try_into().unwrap();
+        assert_eq!((score.frames, score.missed, score.off_object), (4, 0, 1), "{score:?}");
+        assert!(score.median_boundary_px < 1.0, "{score:?}");
+        assert!(score.mean_boundary_px > 5.0, "the distractor's mask is far from the square: {score:?}");
+        assert!(score.mean_iou < 0.8 && score.mean_iou > 0.6, "{score:?}");
     }
 }

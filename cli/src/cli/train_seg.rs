@@ -180,12 +180,14 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
     let width = super::name_width(summary.validation.iter().map(|s| &s.object), 8);
     for s in &summary.validation {
         println!(
-            "  {:<width$}  IoU {:.3}  boundary {:.2} px  ({} frames, {} missed; on the grid {:.0} % of its pixels as background, {:.0} % as another object)",
+            "  {:<width$}  IoU {:.3}  boundary {:.2} px, median {:.2} px  ({} frames, {} missed, {} on something else; on the grid {:.0} % of its pixels as background, {:.0} % as another object)",
             s.object,
             s.mean_iou,
             s.mean_boundary_px,
+            s.median_boundary_px,
             s.frames,
             s.missed,
+            s.off_object,
             100.0 * s.pixels_as_background,
             100.0 * s.pixels_as_other_object
         );
@@ -194,8 +196,8 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         println!("without the crop refiner:");
         for s in without {
             println!(
-                "  {:<width$}  IoU {:.3}  boundary {:.2} px  ({} missed)",
-                s.object, s.mean_iou, s.mean_boundary_px, s.missed
+                "  {:<width$}  IoU {:.3}  boundary {:.2} px, median {:.2} px  ({} missed, {} on something else)",
+                s.object, s.mean_iou, s.mean_boundary_px, s.median_boundary_px, s.missed, s.off_object
             );
         }
     }
