@@ -350,7 +350,13 @@ pub struct HandModel {
     robot: Box<dyn RobotModel>,
     /// Collision geoms of the palm and its descendants, with the finger whose links carry them.
     geoms: Vec<HandGeomInfo>,
+    /// Shapes measured so far, by joint bits and fingers: the opening scan visits the same
+    /// configurations in every plan, and a shape depends on nothing else.
+    measured: std::collections::HashMap<([u64; 7], FingerSet), HandShape>,
 }
+
+/// Most shapes [`HandModel`] keeps (a few hundred configurations recur; this bounds the rest).
+const MAX_MEASURED_SHAPES: usize = 4096;
 
 impl std::fmt::Debug for HandModel {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -367,11 +373,25 @@ impl HandModel {
     /// Reads the hand's collision geoms from `robot`, whose scratch state it takes.
     pub fn new(robot: Box<dyn RobotModel>) -> Self {
         let geoms = robot.hand_geoms().to_vec();
-        HandModel { robot, geoms }
+        HandModel { robot, geoms, measured: std::collections::HashMap::new() }
     }
 
     /// The hand's shape at joint configuration `q` (actuator order) for a grasp with `fingers`.
     pub fn shape(&mut self, q: &[f64; 7], fingers: FingerSet) -> HandShape {
+        let key = (q.map(f64::to_bits), fingers);
+        if let Some(shape) = self.measured.get(&key) {
+            return shape.clone();
+        }
+        let shape = self.measure(q, fingers);
+        if self.measured.len() >= MAX_MEASURED_SHAPES {
+            self.measured.clear();
+        }
+        self.measured.insert(key, shape.clone());
+        shape
+    }
+
+    /// [`HandModel::shape`] from the robot model's kinematics.
+    fn measure(&mut self, q: &[f64; 7], fingers: FingerSet) -> HandShape {
         self.robot.set_hand_q(q);
         self.robot.kinematics();
         let robot = &self.robot;

@@ -8,7 +8,7 @@ use grasp_testbed::geometry::Pose;
 use grasp_testbed::grasp::strategy::FixedGrasps;
 use grasp_testbed::grasp::{
     FailureReason, FingerChoice, FingerSet, GraspConfig, GraspExecutor, GraspOutcome, MotionPlanner, OrientationMode,
-    PlannerKind, annotations_for, execute_grasp,
+    PlannerKind, Preshape, annotations_for, execute_grasp,
 };
 use grasp_testbed::models::ObjectModel;
 use grasp_testbed::models::procedural::lathe;
@@ -82,6 +82,26 @@ fn oracle_grasp_of_each_paper_object_succeeds() {
             assert!(o.phase_s.hold >= config.hold_s - 0.01 && o.phase_s.lift > 0.0);
         }
     }
+}
+
+#[test]
+fn a_remembered_hand_shape_is_the_one_measured_afresh() {
+    let (sim, _) = placed("box", paper_scenario().seed, 1);
+    let joints =
+        |fingers: FingerSet, opening: f64| Preshape { proximal_rad: -opening, ..Preshape::straight(fingers) }.joints();
+    let mut warm = MotionPlanner::new(&sim);
+    let first = warm.hand().shape(&joints(FingerSet::Three, 0.3), FingerSet::Three);
+    // Another configuration moves the hand model's scratch state in between.
+    let wide = warm.hand().shape(&joints(FingerSet::Two, 1.1), FingerSet::Two);
+    let again = warm.hand().shape(&joints(FingerSet::Three, 0.3), FingerSet::Three);
+    let fresh = MotionPlanner::new(&sim).hand().shape(&joints(FingerSet::Three, 0.3), FingerSet::Three);
+    assert_eq!(again, first);
+    assert_eq!(again, fresh);
+    assert!(wide.half_opening_m > again.half_opening_m + 0.02, "{} vs {}", wide.half_opening_m, again.half_opening_m);
+    // The same joints for other fingers are another shape.
+    let two = warm.hand().shape(&joints(FingerSet::Three, 0.3), FingerSet::Two);
+    assert_eq!(two.fingers, FingerSet::Two);
+    assert_ne!(two.half_opening_m, again.half_opening_m);
 }
 
 #[test]
