@@ -66,7 +66,30 @@ pub struct EstimatorConfig {
     /// within [`UPRIGHT_TIE_IOU`] of the best, the one nearest upright wins. It settles what
     /// silhouettes cannot (a plate and its upside-down twin), never overrides what they show.
     pub up_prior: Option<nalgebra::Vector3<f64>>,
+    /// The plane the object rests on (a table), or `None`. Refined only: the chosen pose is
+    /// also turned onto the nearest of the model's stable rests ([`EstimatorModel::rests`])
+    /// within [`MAX_SETTLE_TILT_RAD`], lowered onto the plane and refined in the three
+    /// freedoms a rest leaves; that pose is kept when its silhouettes agree within
+    /// `settle_tie_iou` of the free fit's. Silhouettes fix the height above the table and the
+    /// roll of a flat object worst, and a rest fixes both.
+    pub support: Option<SupportPlane>,
+    /// Silhouette agreement (mean IoU) a settled pose may give up against the free fit.
+    pub settle_tie_iou: f64,
 }
+
+/// A plane an object rests on, world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SupportPlane {
+    /// Its upward normal.
+    pub up: nalgebra::Vector3<f64>,
+    /// Its offset along `up`: the plane's points `x` have `x · up = height`.
+    pub height: f64,
+}
+
+/// Largest turn that settles a free fit onto a stable rest, radians: beyond it the fit says
+/// the object does not lie on the plane as any rest would (it leans on something, or the
+/// fit is wrong and a rest would not mend it).
+pub const MAX_SETTLE_TILT_RAD: f64 = 0.35;
 
 /// Silhouette agreement (IoU) within which refined hypotheses count as equally good for the
 /// upright prior.
@@ -83,6 +106,8 @@ impl Default for EstimatorConfig {
             polish_iterations: 4,
             min_confidence: 0.8,
             up_prior: None,
+            support: None,
+            settle_tie_iou: 0.1,
         }
     }
 }
@@ -226,6 +251,8 @@ pub struct Estimate {
     pub view: (usize, f64, f64, f64),
     /// Why the result deserves less trust, if it does.
     pub low_confidence: Vec<String>,
+    /// Whether the pose was settled on [`EstimatorConfig::support`].
+    pub settled: bool,
     /// Wall times.
     pub timings: Timings,
 }
@@ -268,6 +295,42 @@ impl Estimator {
             .into_iter()
             .filter(|c| iou(c) >= best_iou - UPRIGHT_TIE_IOU)
             .max_by(|a, b| uprightness(a).total_cmp(&uprightness(b)).then_with(|| by_cost(b, a)))
+    }
+
+    /// `free` turned onto the nearest stable rest on [`EstimatorConfig::support`], lowered onto
+    /// the plane and refined on it, when that is within [`MAX_SETTLE_TILT_RAD`] and its
+    /// silhouettes agree within `settle_tie_iou` of `free`'s (both of `detail`).
+    fn settle(
+        &self,
+        detail: Detail,
+        cams: &[&Camera],
+        obs: &[observe::Observation],
+        free: &Candidate,
+    ) -> Option<Candidate> {
+        use nalgebra::{Unit, UnitQuaternion};
+        let plane = self.config.support?;
+        let up = Unit::try_new(plane.up, 1e-12)?;
+        let rotation = free.world_from_model.rotation;
+        let (rest, tilt) = self
+            .model
+            .rests
+            .iter()
+            .map(|r| (r, (rotation * r.down.into_inner()).angle(&-up.into_inner())))
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        if tilt > MAX_SETTLE_TILT_RAD {
+            return None;
+        }
+        let turn = UnitQuaternion::rotation_between(&(rotation * rest.down.into_inner()), &-up.into_inner())
+            .unwrap_or_else(UnitQuaternion::identity);
+        let settled = turn * rotation;
+        // About the model centre, then down (or up) until the rest's face is on the plane.
+        let centre = free.world_from_model * self.model.center;
+        let mut t = centre.coords - settled * self.model.center.coords;
+        t += up.into_inner() * (plane.height - (t.dot(&up) - rest.support));
+        let start =
+            Candidate { world_from_model: Pose::from_parts(t.into(), settled), cost: f64::INFINITY, ..free.clone() };
+        let on_plane = refine::refine_on(self, detail, cams, obs, &start, Some(&up));
+        (on_plane.cost <= free.cost + self.config.settle_tie_iou).then_some(on_plane)
     }
 
     /// Builds the templates (or loads them from `cache_dir`) for `camera1`'s intrinsics.
@@ -342,6 +405,7 @@ impl Estimator {
         let cams: Vec<&Camera> = views.iter().map(|v| v.camera).collect();
         let t_obs = start.elapsed().as_secs_f64();
         let mut t_polish = 0.0;
+        let mut settled = false;
         let (best, t_match) = match self.config.method {
             Method::Paper => {
                 let c = paper::candidates(self, &cams, &obs);
@@ -358,12 +422,18 @@ impl Estimator {
                         .collect()
                 };
                 let chosen = self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?;
-                // Polished on the exact mesh where the search used a coarser one; the start
-                // is unscored, since its cost was the coarse mesh's.
+                let (chosen, on_plane) = match self.settle(Detail::Search, &cams, &obs, &chosen) {
+                    Some(s) => (s, self.config.support.and_then(|p| nalgebra::Unit::try_new(p.up, 1e-12))),
+                    None => (chosen, None),
+                };
+                settled = on_plane.is_some();
+                // Polished on the exact mesh where the search used a coarser one (on the
+                // plane, if settled there); the start is unscored, since its cost was the
+                // coarse mesh's.
                 let best = if self.model.has_search_mesh() {
                     let polish = Instant::now();
                     let unscored = Candidate { cost: f64::INFINITY, ..chosen };
-                    let polished = refine::refine(self, Detail::Exact, &cams, &obs, &unscored);
+                    let polished = refine::refine_on(self, Detail::Exact, &cams, &obs, &unscored, on_plane.as_ref());
                     t_polish = polish.elapsed().as_secs_f64();
                     polished
                 } else {
@@ -387,6 +457,7 @@ impl Estimator {
             cost: best.cost,
             view: (best.template, t.view.theta1, t.view.theta2, best.theta3),
             low_confidence,
+            settled,
             timings: Timings {
                 observe_s: t_obs,
                 match_s: t_match,

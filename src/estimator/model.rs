@@ -4,6 +4,7 @@ use std::cell::RefCell;
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
+use crate::geometry::rest::{Rest, stable_rests};
 use crate::geometry::{Camera, Pose, TriMesh};
 use crate::models::{ObjectModel, Symmetries};
 use crate::render::RenderMesh;
@@ -66,6 +67,10 @@ pub struct EstimatorModel {
     pub symmetries: Symmetries,
     /// Principal axes of the point cloud (columns), for flip hypotheses.
     pub principal_axes: Matrix3<f64>,
+    /// Centre of mass of the solid, uniform density ([`TriMesh::solid_mass_properties`]).
+    pub center_of_mass: Point3<f64>,
+    /// The faces it can rest on, for [`super::EstimatorConfig::support`].
+    pub rests: Vec<Rest>,
     /// Content hash of the surface (template cache key).
     pub hash: u64,
 }
@@ -81,9 +86,16 @@ pub fn fnv1a(bytes: impl IntoIterator<Item = u8>, seed: u64) -> u64 {
 }
 
 impl EstimatorModel {
-    /// From a built object model.
+    /// From a built object model. Its rests are those of the body the physics holds: the
+    /// collision parts about the modelled centre of mass.
     pub fn from_object(object: &ObjectModel) -> Self {
-        Self::from_mesh(&object.name, &object.mesh, object.points.clone(), object.symmetries.clone())
+        let mut model = Self::from_mesh(&object.name, &object.mesh, object.points.clone(), object.symmetries.clone());
+        let parts: Vec<Point3<f64>> = object.collision.iter().flat_map(|p| p.vertices.iter().copied()).collect();
+        if !parts.is_empty() {
+            model.center_of_mass = object.center_of_mass;
+            model.rests = stable_rests(&parts, &object.center_of_mass);
+        }
+        model
     }
 
     /// From a mesh and a point cloud on its surface.
@@ -107,6 +119,8 @@ impl EstimatorModel {
         // simplified, unless that would open a closed surface (which loses the fast
         // contour-edge silhouettes).
         let diameter = mesh.diameter();
+        let center_of_mass = mesh.solid_mass_properties().center;
+        let rests = stable_rests(&mesh.vertices, &center_of_mass);
         let dense = mesh.triangles.len() > SILHOUETTE_TRIANGLES;
         let closed = mesh.is_closed();
         let simplified = |fraction: f64, faces: usize| {
@@ -132,6 +146,8 @@ impl EstimatorModel {
             center,
             symmetries,
             principal_axes: eig.eigenvectors,
+            center_of_mass,
+            rests,
             hash: fnv1a(bytes, 0),
         }
     }

@@ -504,6 +504,34 @@ fn linearise(
 /// those renders also measure its silhouette cost; the pose with the lowest one is returned.
 /// Costs are those of the model's silhouette mesh of that `detail`, as `start`'s must be.
 pub fn refine(est: &Estimator, detail: Detail, cams: &[&Camera], obs: &[Observation], start: &Candidate) -> Candidate {
+    refine_on(est, detail, cams, obs, start, None)
+}
+
+/// [`refine`], on a plane with upward normal `up` when one is given: only the turn about
+/// `up` (through the model centre) and shifts along the plane are free, which keep a pose
+/// resting on the plane at rest on it.
+pub fn refine_on(
+    est: &Estimator,
+    detail: Detail,
+    cams: &[&Camera],
+    obs: &[Observation],
+    start: &Candidate,
+    up: Option<&nalgebra::Unit<Vector3<f64>>>,
+) -> Candidate {
+    // The free directions of ξ = (ω, v), as columns.
+    let basis: nalgebra::DMatrix<f64> = match up {
+        None => nalgebra::DMatrix::identity(6, 6),
+        Some(up) => {
+            let helper = if up.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let e1 = up.cross(&helper).normalize();
+            let e2 = up.cross(&e1);
+            let mut b = nalgebra::DMatrix::zeros(6, 3);
+            b.fixed_view_mut::<3, 1>(0, 0).copy_from(up);
+            b.fixed_view_mut::<3, 1>(3, 1).copy_from(&e1);
+            b.fixed_view_mut::<3, 1>(3, 2).copy_from(&e2);
+            b
+        }
+    };
     let mut best = start.clone();
     let mut pose = start.world_from_model;
     let Some(mut lin) = linearise(est, detail, cams, obs, &pose) else { return best };
@@ -517,11 +545,13 @@ pub fn refine(est: &Estimator, detail: Detail, cams: &[&Camera], obs: &[Observat
         Detail::Exact => est.config.polish_iterations,
     };
     for _ in 0..iterations {
-        let mut damped = lin.h;
-        for i in 0..6 {
-            damped[(i, i)] += lambda * (lin.h[(i, i)] + 1e-9);
+        let h = basis.transpose() * lin.h * &basis;
+        let mut damped = h.clone();
+        for i in 0..h.nrows() {
+            damped[(i, i)] += lambda * (h[(i, i)] + 1e-9);
         }
-        let Some(mut step) = damped.cholesky().map(|c| c.solve(&(-lin.g))) else { break };
+        let Some(reduced) = damped.cholesky().map(|c| c.solve(&(-(basis.transpose() * lin.g)))) else { break };
+        let mut step = Vector6::from_iterator((&basis * reduced).iter().copied());
         // Trust region: a step never turns more than 0.3 rad or moves more than a fifth of
         // the object's size; far-off steps on few residuals would leave the basin.
         let (rot, trans) = (step.fixed_rows::<3>(0).norm(), step.fixed_rows::<3>(3).norm());

@@ -287,6 +287,8 @@ pub struct Perception {
     /// Let the estimator prefer the upright pose among silhouette-equivalent ones (only
     /// when `placement.rest` is `upright`, where that is what the scenario promises).
     pub upright_prior: bool,
+    /// Whether the refined estimator settles its pose on the table (`perception.rest_prior`).
+    pub rest_prior: RestPrior,
     /// Where the grasp's belief comes from when the run does not say (`--perception`).
     pub mode: super::trial::PerceptionMode,
     /// The error `perturbed` perception injects.
@@ -296,6 +298,40 @@ pub struct Perception {
     /// Its model (`perception.segmenter_model`, relative to the scenario file), for `learned`
     /// and `onnx`.
     pub segmenter_model: Option<std::path::PathBuf>,
+}
+
+/// Whether the refined estimator settles a trial's pose on the table, where the object lies
+/// at rest ([`crate::estimator::EstimatorConfig::support`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RestPrior {
+    /// On for masks a segmenter predicted or noise disturbed, off for exact ground truth.
+    Auto,
+    /// Always.
+    On,
+    /// Never.
+    Off,
+}
+
+crate::names::named_enum!(RestPrior, "rest prior", {
+    RestPrior::Auto => "auto",
+    RestPrior::On => "on",
+    RestPrior::Off => "off",
+});
+
+impl Perception {
+    /// Whether the estimator settles its pose on the table. `auto`: the renderer's exact masks
+    /// fix a pose better than a rest does (a scanned face's hull is only nearly flat, and the
+    /// engine's soft contacts tilt a body on it by tenths of a degree), while a predicted
+    /// mask's boundary bias of about a pixel costs the free fit millimetres of height and
+    /// degrees of roll (README, "The rest prior").
+    pub fn settles_on_table(&self) -> bool {
+        match self.rest_prior {
+            RestPrior::On => true,
+            RestPrior::Off => false,
+            RestPrior::Auto => self.segmenter != SegmenterKind::GroundTruth || self.noise != Default::default(),
+        }
+    }
 }
 
 /// The segmenter of estimated perception.
@@ -326,6 +362,7 @@ struct RawPerception {
     noise_scale: f64,
     calibration: RawCalibration,
     upright_prior: bool,
+    rest_prior: String,
     mode: String,
     error: RawPoseError,
     segmenter: String,
@@ -362,6 +399,7 @@ impl Default for RawPerception {
             noise_scale: 1.0,
             calibration: RawCalibration::default(),
             upright_prior: true,
+            rest_prior: "auto".into(),
             mode: "estimated".into(),
             error: RawPoseError::default(),
             segmenter: "ground_truth".into(),
@@ -1245,6 +1283,7 @@ fn perception_of(
             principal_px: cal.principal_px,
         },
         upright_prior: pc.upright_prior && rest == RestMode::Upright,
+        rest_prior: RestPrior::from_name(&pc.rest_prior).map_err(|e| err("perception.rest_prior", e.to_string()))?,
         segmenter,
         segmenter_model,
     })
@@ -1348,5 +1387,26 @@ mod tests {
         assert_eq!(find_key_line(t, "placement.x"), Some(3));
         assert_eq!(find_key_line(t, "mesh_object[1].path"), Some(7));
         assert_eq!(find_key_line(t, "name"), Some(1));
+    }
+
+    #[test]
+    fn the_rest_prior_is_on_for_predicted_or_noisy_masks_and_named_in_errors() {
+        let path = Path::new("s.toml");
+        let with = |perception: &str| {
+            Scenario::parse(
+                &format!(
+                    "name = \"s\"\nseed = 1\ntrials_per_object = 1\nobjects = [\"box\"]\n[perception]\n{perception}"
+                ),
+                path,
+            )
+        };
+        let settles = |perception: &str| with(perception).unwrap().perception.settles_on_table();
+        assert!(!settles(""), "exact masks: off");
+        assert!(settles("noise = \"realistic\"\n"));
+        assert!(settles("segmenter = \"learned\"\nsegmenter_model = \"m\"\n"));
+        assert!(settles("rest_prior = \"on\"\n"));
+        assert!(!settles("noise = \"realistic\"\nrest_prior = \"off\"\n"));
+        let e = with("rest_prior = \"maybe\"\n").unwrap_err().to_string();
+        assert!(e.contains("perception.rest_prior") && e.contains("s.toml") && e.contains("auto"), "{e}");
     }
 }

@@ -136,13 +136,20 @@ pub fn build_estimator(
 ) -> Result<crate::estimator::Estimator, SetupError> {
     use crate::estimator::{Estimator, EstimatorConfig, EstimatorModel, TemplateParams};
     use crate::sim::Physics;
+    let sim = crate::sim::Sim::new(scene.clone());
+    // Both engines hold a resting object its contact margin above the table (sim::description).
+    let support = scenario.perception.settles_on_table().then(|| crate::estimator::SupportPlane {
+        up: nalgebra::Vector3::z(),
+        height: sim.table_top_z() + scene.object_margin(0),
+    });
     let config = EstimatorConfig {
         method: scenario.perception.method,
         templates: TemplateParams { views: scenario.perception.views, ..Default::default() },
         up_prior: scenario.perception.upright_prior.then(nalgebra::Vector3::z),
+        support,
         ..Default::default()
     };
-    let cam1 = crate::sim::Sim::new(scene.clone()).camera(0);
+    let cam1 = sim.camera(0);
     let object = &scene.spec.objects[0].0;
     Estimator::new(EstimatorModel::from_object(object), &cam1, config, cache_dir)
         .map_err(|cause| SetupError::Estimator { object: object.name.clone(), cause })

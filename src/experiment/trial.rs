@@ -92,6 +92,10 @@ pub struct TrialRecord {
     pub adds_over_diameter: Option<f64>,
     /// Estimator confidence (silhouette agreement), when estimated.
     pub confidence: Option<f64>,
+    /// Whether the estimate was settled on the table (`perception.rest_prior`); absent when
+    /// the prior was off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settled_on_table: Option<bool>,
     /// The grasp chosen.
     pub grasp: Option<ChosenGrasp>,
     /// Lifted and held.
@@ -337,6 +341,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         injected_error: None,
         adds_over_diameter: None,
         confidence: None,
+        settled_on_table: None,
         grasp: None,
         success: false,
         reason: None,
@@ -435,7 +440,9 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                 (None, Some(est)) => {
                     let views: Vec<CameraView> =
                         cams.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
-                    est.estimate(&views).map_err(|e| e.to_string())
+                    let e = est.estimate(&views).map_err(|e| e.to_string());
+                    record.settled_on_table = est.config.support.and(e.as_ref().ok()).map(|e| e.settled);
+                    e
                 }
             };
             timings.estimate = t.elapsed().as_secs_f64();

@@ -276,6 +276,21 @@ impl TriMesh {
         MassProperties { volume, center: Point3::from(center), inertia: about_origin - shift }
     }
 
+    /// [`TriMesh::mass_properties`] of the solid the mesh bounds: an open scan can yield a
+    /// tiny or negative volume (under 5 % of its bounding box), and then its convex hull's are
+    /// taken instead.
+    pub fn solid_mass_properties(&self) -> MassProperties {
+        let props = self.mass_properties();
+        let (lo, hi) = self.bounds();
+        let extent = hi - lo;
+        if props.volume > 0.05 * extent.x * extent.y * extent.z {
+            return props;
+        }
+        let pts: Vec<parry3d::math::Vector> = self.vertices.iter().map(to_parry).collect();
+        let (v, t) = parry3d::transformation::convex_hull(&pts);
+        TriMesh::new(v.iter().map(from_parry).collect(), t).mass_properties()
+    }
+
     /// `n` points sampled uniformly over the surface, reproducibly from `seed`.
     pub fn sample_surface(&self, n: usize, seed: u64) -> Vec<Point3<f64>> {
         let mut cumulative = Vec::with_capacity(self.triangles.len());

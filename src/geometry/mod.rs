@@ -7,6 +7,7 @@
 pub mod camera;
 pub mod mesh;
 pub mod pose;
+pub mod rest;
 pub mod shapes;
 
 pub use camera::Camera;

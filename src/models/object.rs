@@ -213,15 +213,8 @@ impl ObjectModel {
                 extent.x, extent.y, extent.z
             )));
         }
-        let props = mesh.mass_properties();
-        // Open scans can yield a tiny or negative volume; fall back to the hull's.
-        let (volume, center, inertia) = if props.volume > 0.05 * extent.x * extent.y * extent.z {
-            (props.volume, props.center, props.inertia)
-        } else {
-            let hull = hull_mesh(&mesh);
-            let hp = hull.mass_properties();
-            (hp.volume, hp.center, hp.inertia)
-        };
+        let props = mesh.solid_mass_properties();
+        let (volume, center, inertia) = (props.volume, props.center, props.inertia);
         let density = spec.mass.map_or(spec.density, |m| m / volume);
         let mass = density * volume;
         if !(mass.is_finite() && mass > 0.0) {

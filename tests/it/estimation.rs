@@ -464,3 +464,82 @@ fn upright_prior_settles_the_plates_upside_down_twin() {
         );
     }
 }
+
+/// The spoon at rest on the table, camera 1's mask missing its lower boundary row (where a
+/// learned segmenter loses the shadowed side): the free fit pays for the bias in height and
+/// roll, and settling on the table's plane takes both back.
+#[test]
+fn a_rest_on_the_table_mends_the_height_and_roll_a_biased_mask_costs() {
+    use grasp_testbed::estimator::SupportPlane;
+    let object = ObjectModel::build(&grasp_testbed::models::object::ObjectSpec::paper(PaperObject::Spoon)).unwrap();
+    let m = EstimatorModel::from_object(&object);
+    assert!(!m.rests.is_empty());
+    let rig: Vec<Camera> = paper_rig().iter().map(|c| c.camera()).collect();
+    let plane = SupportPlane { up: Vector3::z(), height: 0.0 };
+    let estimator = |support| {
+        let config = EstimatorConfig { support, up_prior: Some(Vector3::z()), ..Default::default() };
+        Estimator::new(m.clone(), &rig[0], config, None).unwrap()
+    };
+    let (free, resting) = (estimator(None), estimator(Some(plane)));
+    // Which way the model lies on its widest rest, and how tilted that is from the true pose.
+    let rest = &m.rests[0];
+    let tilt_of = |pose: &Pose| (pose.rotation * rest.down.into_inner()).angle(&-Vector3::z());
+    let height_of = |pose: &Pose| m.points.iter().map(|p| (pose * p).z).fold(f64::INFINITY, f64::min);
+    let (mut free_sum, mut rest_sum) = (0.0, 0.0);
+    for k in 0..4 {
+        let onto = UnitQuaternion::rotation_between(&rest.down.into_inner(), &-Vector3::z()).unwrap();
+        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.9 * k as f64 + 0.3) * onto;
+        let placed =
+            Pose::from_parts(Translation3::new(-0.05 + 0.04 * k as f64, 0.08 - 0.05 * k as f64, 0.0), rotation);
+        let truth =
+            Pose::from_parts(Translation3::new(0.0, 0.0, -height_of(&placed)), UnitQuaternion::identity()) * placed;
+        let mut masks: Vec<Mask> = rig.iter().map(|c| render_mask(c, &m, &(c.camera_from_world * truth))).collect();
+        let full = masks[0].clone();
+        masks[0] =
+            Mask::from_fn(full.width, full.height, |x, y| full.get(x, y) && y + 1 < full.height && full.get(x, y + 1));
+        let views: Vec<CameraView> = rig.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
+        let (a, b) = (free.estimate(&views).unwrap(), resting.estimate(&views).unwrap());
+        assert!(!a.settled && b.settled, "pose {k}");
+        let error = |e: &grasp_testbed::estimator::Estimate| {
+            let dz = (height_of(&e.world_from_model) - height_of(&truth)).abs();
+            (dz, tilt_of(&e.world_from_model))
+        };
+        let ((fz, ft), (rz, rt)) = (error(&a), error(&b));
+        println!(
+            "pose {k}: free {:.2} mm {:.2}°, settled {:.2} mm {:.2}°",
+            fz * 1e3,
+            ft.to_degrees(),
+            rz * 1e3,
+            rt.to_degrees()
+        );
+        // On the plane by construction, and on the true rest.
+        assert!(rz < 1e-6 && rt < 1e-6, "pose {k}: {rz} m, {rt} rad");
+        free_sum += fz / 1e-3 + ft.to_degrees();
+        rest_sum += rz / 1e-3 + rt.to_degrees();
+    }
+    assert!(free_sum > 1.0, "the biased masks should cost the free fit something: {free_sum}");
+    assert!(rest_sum < 0.01, "{rest_sum}");
+}
+
+/// A spoon held tilted in the air lies on no rest: the estimate stays the silhouettes'.
+#[test]
+fn a_pose_no_rest_explains_is_not_settled() {
+    use grasp_testbed::estimator::SupportPlane;
+    let object = ObjectModel::build(&grasp_testbed::models::object::ObjectSpec::paper(PaperObject::Spoon)).unwrap();
+    let m = EstimatorModel::from_object(&object);
+    let rig: Vec<Camera> = paper_rig().iter().map(|c| c.camera()).collect();
+    let config =
+        EstimatorConfig { support: Some(SupportPlane { up: Vector3::z(), height: 0.0 }), ..Default::default() };
+    let resting = Estimator::new(m.clone(), &rig[0], config, None).unwrap();
+    let free = Estimator::new(m.clone(), &rig[0], EstimatorConfig::default(), None).unwrap();
+    let truth = Pose::from_parts(
+        Translation3::new(0.02, -0.03, 0.12),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.8)
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4),
+    );
+    let masks: Vec<Mask> = rig.iter().map(|c| render_mask(c, &m, &(c.camera_from_world * truth))).collect();
+    let views: Vec<CameraView> = rig.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
+    let (a, b) = (free.estimate(&views).unwrap(), resting.estimate(&views).unwrap());
+    assert!(!b.settled);
+    assert_eq!(a.world_from_model, b.world_from_model);
+}

@@ -143,14 +143,7 @@ pub fn describe(scene: &Scene) -> Result<SceneDescription, urdf::UrdfError> {
         flange: site(idx.flange_site),
         fixed,
         object_friction: scene.spec.objects.iter().map(|(o, _)| o.material.table_friction()).collect(),
-        object_margin: idx
-            .object_body
-            .iter()
-            .map(|&b| {
-                let colliding = |g: &usize| gbody[*g] as usize == b && (contype[*g] != 0 || conaff[*g] != 0);
-                (0..m.ffi().ngeom as usize).find(colliding).map_or(0.0, |g| m.geom_margin()[g])
-            })
-            .collect(),
+        object_margin: (0..idx.object_body.len()).map(|k| scene.object_margin(k)).collect(),
         pad_solref: idx.pad_geom.first().map_or([0.02, 1.0], |&g| m.geom_solref()[g]),
         pad_solimp: idx.pad_geom.first().map_or([0.9, 0.95, 0.001, 0.5, 2.0], |&g| m.geom_solimp()[g]),
         gravity: Vector3::from(m.opt().gravity),

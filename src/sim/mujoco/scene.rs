@@ -207,6 +207,17 @@ impl Scene {
         self.spec.objects.iter().map(|(o, _)| o)
     }
 
+    /// Contact margin of object `k`'s collision geoms, metres (0 for an object without any):
+    /// a contact already pushes within it, so an object at rest floats that far above what it
+    /// rests on.
+    pub fn object_margin(&self, k: usize) -> f64 {
+        let m = &self.model;
+        let (gbody, contype, conaff) = (m.geom_bodyid(), m.geom_contype(), m.geom_conaffinity());
+        let Some(&body) = self.index.object_body.get(k) else { return 0.0 };
+        let colliding = |g: &usize| gbody[*g] as usize == body && (contype[*g] != 0 || conaff[*g] != 0);
+        (0..m.ffi().ngeom as usize).find(colliding).map_or(0.0, |g| m.geom_margin()[g])
+    }
+
     /// The camera specs, in scene order.
     pub fn cameras(&self) -> &[CameraSpec] {
         &self.spec.cameras
