@@ -292,6 +292,9 @@ class Estimate:
     def view(self) -> Tuple[int, float, float, float]:
         """(template, θ1, θ2, θ3)."""
     @property
+    def settled(self) -> bool:
+        """Whether the pose was settled on the `support` plane."""
+    @property
     def low_confidence(self) -> List[str]:
         """Reasons to trust the result less."""
     @property
@@ -313,6 +316,7 @@ class Estimator:
         views: Optional[int] = None,
         cache: Union[None, bool, _PathLike] = None,
         up: Optional[Tuple[float, float, float]] = None,
+        support: Optional[Tuple[Tuple[float, float, float], float]] = None,
     ) -> Estimator: ...
     def estimate(self, masks: Union[npt.ArrayLike, Sequence[npt.ArrayLike]], cameras: Union[Camera, Sequence[Camera]]) -> Estimate:
         """As `estimate()`, with this estimator."""
@@ -334,9 +338,12 @@ def estimate(
     views: Optional[int] = None,
     cache: Union[None, bool, _PathLike] = None,
     up: Optional[Tuple[float, float, float]] = None,
+    support: Optional[Tuple[Tuple[float, float, float], float]] = None,
 ) -> Estimate:
     """6D pose from binary masks in one or two cameras (camera 1 first); `up`: the world
-    direction the model's +z is known to point, to settle silhouette-equivalent flips."""
+    direction the model's +z is known to point, to settle silhouette-equivalent flips;
+    `support`: ((nx, ny, nz), height), a plane the object rests on, to settle the pose on the
+    model's nearest stable rest there."""
 
 def run(
     scenario: Scenario,

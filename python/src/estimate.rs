@@ -10,7 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 
 use grasp_testbed::estimator::{
-    CameraView, Estimate, Estimator, EstimatorConfig, EstimatorModel, Method, TemplateParams,
+    CameraView, Estimate, Estimator, EstimatorConfig, EstimatorModel, Method, SupportPlane, TemplateParams,
 };
 use grasp_testbed::geometry::{Camera, TriMesh};
 use grasp_testbed::metrics::NearestNeighbours;
@@ -23,7 +23,10 @@ use crate::errors::{EstimateError, SetupError, err, msg};
 use crate::scenario::PyScenario;
 use crate::sim::PyCamera;
 
-type EstimatorKey = (Method, usize, [u64; 9], u32, u32, Option<PathBuf>, Option<[u64; 3]>);
+type EstimatorKey = (Method, usize, [u64; 9], u32, u32, Option<PathBuf>, Option<[u64; 3]>, Option<[u64; 4]>);
+
+/// A support plane from Python: (upward normal, height along it).
+type PySupport = ([f64; 3], f64);
 
 /// An object model for the estimator and the metrics: surface mesh, point cloud, diameter,
 /// symmetries. Build it with `Model.paper(name)`, `Model.from_scenario(scenario, name)`,
@@ -61,11 +64,21 @@ impl PyModel {
         views: usize,
         cache: Option<PathBuf>,
         up: Option<[f64; 3]>,
+        support: Option<PySupport>,
     ) -> PyResult<Arc<Estimator>> {
         let k: Vec<u64> = camera1.k.iter().map(|v| v.to_bits()).collect();
         let up_bits = up.map(|u| u.map(f64::to_bits));
-        let key: EstimatorKey =
-            (method, views, k.try_into().expect("3x3"), camera1.width, camera1.height, cache.clone(), up_bits);
+        let support_bits = support.map(|(n, h)| [n[0], n[1], n[2], h].map(f64::to_bits));
+        let key: EstimatorKey = (
+            method,
+            views,
+            k.try_into().expect("3x3"),
+            camera1.width,
+            camera1.height,
+            cache.clone(),
+            up_bits,
+            support_bits,
+        );
         if let Some((_, e)) = self.estimators.lock().expect("estimator cache").iter().find(|(k, _)| *k == key) {
             return Ok(e.clone());
         }
@@ -73,6 +86,7 @@ impl PyModel {
             method,
             templates: TemplateParams { views, ..Default::default() },
             up_prior: up.map(nalgebra::Vector3::from),
+            support: support.map(|(n, height)| SupportPlane { up: nalgebra::Vector3::from(n), height }),
             ..Default::default()
         };
         let est = Arc::new(
@@ -265,6 +279,12 @@ impl PyEstimate {
         self.inner.view
     }
 
+    /// Whether the pose was settled on the `support` plane (on the model's nearest stable rest).
+    #[getter]
+    fn settled(&self) -> bool {
+        self.inner.settled
+    }
+
     /// Reasons to trust the result less (empty when none).
     #[getter]
     fn low_confidence(&self) -> Vec<String> {
@@ -361,7 +381,7 @@ fn run_estimate(est: &Estimator, masks: &[Mask], cameras: &[Camera]) -> PyResult
     est.estimate(&views).map_err(|e| err::<EstimateError>(&e))
 }
 
-/// estimate(masks, cameras, model, method="refined", views=200, cache=None) -> Estimate
+/// estimate(masks, cameras, model, method="refined", views=200, cache=None, up=None, support=None) -> Estimate
 ///
 /// Estimates the object's 6D pose from its binary silhouette in one or two calibrated cameras.
 /// `masks`: an (H, W) bool array, or a list of one per camera (camera 1 first), e.g. from your
@@ -371,10 +391,15 @@ fn run_estimate(est: &Estimator, masks: &[Mask], cameras: &[Camera]) -> PyResult
 /// first call and kept by the Model; `cache` is the template cache folder (None: the default,
 /// False: none). `up`: the world direction the model's +z is known to point (an object standing
 /// as modelled on a table, e.g. (0, 0, 1)); with it, the refined method prefers the upright pose
-/// among poses whose silhouettes agree equally well (a plate and its upside-down twin). The GIL
-/// is released while estimating. Raises EstimateError on unusable input.
+/// among poses whose silhouettes agree equally well (a plate and its upside-down twin).
+/// `support`: ((nx, ny, nz), height), a plane the object is known to rest on (its upward
+/// normal and its offset along it, metres; the testbed's table: ((0, 0, 1), 0.0005), its top
+/// plus the objects' contact margin); with it, the refined method turns its pose onto the
+/// model's nearest stable rest on the plane and refines it there, which mends the height and
+/// the roll that a biased mask costs (`Estimate.settled` says whether it did). The GIL is
+/// released while estimating. Raises EstimateError on unusable input.
 #[pyfunction]
-#[pyo3(signature = (masks, cameras, model, method = "refined", views = None, cache = None, up = None))]
+#[pyo3(signature = (masks, cameras, model, method = "refined", views = None, cache = None, up = None, support = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn estimate(
     py: Python<'_>,
@@ -385,6 +410,7 @@ pub fn estimate(
     views: Option<usize>,
     cache: Option<&Bound<'_, PyAny>>,
     up: Option<[f64; 3]>,
+    support: Option<PySupport>,
 ) -> PyResult<PyEstimate> {
     let method = parse_method(method)?;
     let views = views.unwrap_or(TemplateParams::default().views);
@@ -393,7 +419,7 @@ pub fn estimate(
     let cameras = cameras_from_py(cameras)?;
     let cam1 = cameras.first().ok_or_else(|| msg::<EstimateError>("no camera given"))?;
     py.detach(|| {
-        let est = model.estimator(cam1, method, views, cache, up)?;
+        let est = model.estimator(cam1, method, views, cache, up, support)?;
         let inner = run_estimate(&est, &masks, &cameras)?;
         Ok(PyEstimate { inner, templates_cached: est.templates_cached })
     })
@@ -401,7 +427,7 @@ pub fn estimate(
 
 /// An estimator bound to one model, camera-1 intrinsics and method (its templates built once).
 ///
-/// `Estimator(model, camera, method="refined", views=200, cache=None, up=None)`; then
+/// `Estimator(model, camera, method="refined", views=200, cache=None, up=None, support=None)`; then
 /// `est.estimate(masks, cameras)`. `estimate()` does the same with an estimator kept by the Model.
 #[pyclass(name = "Estimator", module = "grasp_testbed", frozen)]
 pub struct PyEstimator {
@@ -411,7 +437,8 @@ pub struct PyEstimator {
 #[pymethods]
 impl PyEstimator {
     #[new]
-    #[pyo3(signature = (model, camera, method = "refined", views = None, cache = None, up = None))]
+    #[pyo3(signature = (model, camera, method = "refined", views = None, cache = None, up = None, support = None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         model: &PyModel,
@@ -420,12 +447,13 @@ impl PyEstimator {
         views: Option<usize>,
         cache: Option<&Bound<'_, PyAny>>,
         up: Option<[f64; 3]>,
+        support: Option<PySupport>,
     ) -> PyResult<Self> {
         let method = parse_method(method)?;
         let views = views.unwrap_or(TemplateParams::default().views);
         let cache = cache_dir(cache)?;
         let cam = camera.inner.clone();
-        let inner = py.detach(|| model.estimator(&cam, method, views, cache, up))?;
+        let inner = py.detach(|| model.estimator(&cam, method, views, cache, up, support))?;
         Ok(PyEstimator { inner })
     }
 

@@ -85,3 +85,24 @@ def test_up_prior_settles_the_plates_flip():
         est = gt.estimate(masks, sim.cameras, sim.model, up=(0.0, 0.0, 1.0))
         assert est.pose[2, 2] > 0.9, f"seed {seed}: model z points {est.pose[:3, 2]}"
         assert gt.mssd(sim.model, est.pose, sim.object_pose()) < 0.10 * sim.model.diameter
+
+
+def test_a_support_plane_mends_what_a_biased_mask_costs():
+    # The spoon at rest, camera 1's mask missing its lower boundary row (where a learned
+    # segmenter loses the shadowed side): the free fit sits too high; on the table's plane
+    # (its top plus the objects' 0.5 mm contact margin) the pose is settled and lower.
+    from conftest import PAPER
+
+    sc = gt.Scenario.load(PAPER, {"objects": ["spoon"], "trials_per_object": 1})
+    sim = gt.Sim(sc, seed=3, object="spoon")
+    sim.reset()
+    masks = [sim.object_mask(c) for c in range(len(sim.cameras))]
+    m = masks[0]
+    masks[0] = m & np.vstack([m[1:], np.zeros((1, m.shape[1]), bool)])
+    truth = sim.object_pose()
+    free = gt.estimate(masks, sim.cameras, sim.model)
+    settled = gt.estimate(masks, sim.cameras, sim.model, support=((0.0, 0.0, 1.0), 0.0005))
+    assert not free.settled and settled.settled
+    dz = lambda e: abs(e.pose[2, 3] - truth[2, 3])
+    assert dz(settled) < 0.5 * dz(free), (dz(settled), dz(free))
+    assert gt.adds(sim.model, settled.pose, truth) < gt.adds(sim.model, free.pose, truth)
