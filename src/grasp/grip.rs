@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::GraspConfig;
 use super::fingers::{joint_contact_forces, posture_command};
-use super::hand::{DISTAL, FingerSet, MAX_JOINT_SPEED, PROXIMAL, Preshape};
+use super::hand::{CYLINDRICAL_FINGER_OFFSET_M, DISTAL, FingerSet, MAX_JOINT_SPEED, PROXIMAL, Preshape};
 use crate::sim::spec::{STANDARD_GRAVITY, pad_torsional_friction};
 use crate::sim::tactile::{PAD_COUNT, Tactile};
 
@@ -48,10 +48,11 @@ pub struct SlipEvent {
 }
 
 /// The per-finger grip force target for a believed mass and finger set, newton;
-/// `weight_lever_m` is the believed weight's lever about a two-finger pinch's axis (0
-/// otherwise). Capped so that no finger is asked for more than `max_grip_force_n`.
+/// `weight_lever_m` is the believed weight's lever about the grasp's closing line (a pinch's
+/// or a cylindrical grasp's; a tripod has none). Capped so that no finger is asked for more
+/// than `max_grip_force_n`.
 pub fn grip_target_n(config: &GraspConfig, believed_mass_kg: f64, fingers: FingerSet, weight_lever_m: f64) -> f64 {
-    grip_need_n(config, believed_mass_kg, fingers.grip_units(), weight_lever_m)
+    grip_need_n(config, believed_mass_kg, fingers, weight_lever_m)
         .min(largest_target_n(config, fingers))
         .max(config.min_grip_force_n)
 }
@@ -63,16 +64,26 @@ pub fn largest_target_n(config: &GraspConfig, fingers: FingerSet) -> f64 {
 }
 
 /// The per-finger normal force the weight needs, newton, before the floor and the cap of
-/// [`grip_target_n`].
-pub fn grip_need_n(config: &GraspConfig, believed_mass_kg: f64, grip_units: usize, weight_lever_m: f64) -> f64 {
-    let n = grip_units.max(1) as f64;
+/// [`grip_target_n`]. The weight's moment about the closing line (`weight_lever_m` times the
+/// weight) is held by a pinch's pads in torsion, and by a cylindrical grasp's two fingers as
+/// a couple of their friction forces: the thumb between them takes none of it, so with
+/// f₁ − f₂ = M / offset, f₁ + f₂ + f_thumb = W and every friction within μN (the thumb's
+/// within 2μN), N ≥ (W + M / offset) / 4μ and N ≥ M / (2μ · offset).
+pub fn grip_need_n(config: &GraspConfig, believed_mass_kg: f64, fingers: FingerSet, weight_lever_m: f64) -> f64 {
+    let n = fingers.grip_units().max(1) as f64;
     let mu = config.grip_friction.max(1e-6);
-    let share = config.grip_safety_factor * believed_mass_kg * STANDARD_GRAVITY / n;
+    let weight = config.grip_safety_factor * believed_mass_kg * STANDARD_GRAVITY;
+    let share = weight / n;
     let lever = weight_lever_m.max(0.0);
-    if lever == 0.0 {
-        return share / mu;
+    match fingers {
+        _ if lever == 0.0 => share / mu,
+        FingerSet::Two => share * (1.0 / (mu * mu) + (lever / pad_torsional_friction(mu)).powi(2)).sqrt(),
+        FingerSet::Cylindrical => {
+            let couple = weight * lever / CYLINDRICAL_FINGER_OFFSET_M;
+            ((weight + couple) / n).max(couple / 2.0) / mu
+        }
+        FingerSet::Three => share / mu,
     }
-    share * (1.0 / (mu * mu) + (lever / pad_torsional_friction(mu)).powi(2)).sqrt()
 }
 
 /// The grip controller's state through one trial.
@@ -268,11 +279,35 @@ mod tests {
         // (f/μN)² + (τ/μ_t·N)² = 1/s² exactly.
         let c = GraspConfig::default();
         let (m, d) = (0.05, 0.03);
-        let n = grip_need_n(&c, m, 2, d);
+        let n = grip_need_n(&c, m, FingerSet::Two, d);
         let (f, mu_t) = (m * STANDARD_GRAVITY / 2.0, pad_torsional_friction(c.grip_friction));
         let used = (f / (c.grip_friction * n)).powi(2) + (f * d / (mu_t * n)).powi(2);
         assert!((used - 1.0 / c.grip_safety_factor.powi(2)).abs() < 1e-12, "{used}");
-        assert!(n > 8.0 * grip_need_n(&c, m, 2, 0.0), "a 3 cm lever dominates: {n} N");
+        assert!(n > 8.0 * grip_need_n(&c, m, FingerSet::Two, 0.0), "a 3 cm lever dominates: {n} N");
+    }
+
+    #[test]
+    fn a_cylindrical_grasp_off_the_centre_of_mass_holds_the_moment_with_its_fingers_friction() {
+        // 0.4 kg held off the thumb's line. At the need the weight and its moment are carried
+        // by frictions within their cones (fingers μN, thumb 2μN), one of them at its limit.
+        let c = GraspConfig::default();
+        let (m, mu, o) = (0.4, c.grip_friction, CYLINDRICAL_FINGER_OFFSET_M);
+        let weight = c.grip_safety_factor * m * STANDARD_GRAVITY;
+        for lever in [0.01, 0.02, 0.05, 0.08] {
+            let n = grip_need_n(&c, m, FingerSet::Cylindrical, lever);
+            let couple = weight * lever / o;
+            // f₁ − f₂ = couple; the thumb takes what the fingers leave, within its cone.
+            let f1 = (mu * n).min((weight + couple) / 2.0);
+            let f2 = f1 - couple;
+            let thumb = weight - f1 - f2;
+            let eps = 1e-9;
+            assert!(f2 >= -mu * n - eps && thumb <= 2.0 * mu * n + eps, "lever {lever}: {f1} {f2} {thumb} at {n} N");
+            let tight = (f2 + mu * n).abs() < eps || (thumb - 2.0 * mu * n).abs() < eps;
+            assert!(tight, "lever {lever}: {n} N is more than the least that holds");
+        }
+        let centred = grip_need_n(&c, m, FingerSet::Cylindrical, 0.0);
+        assert!((centred - weight / (4.0 * mu)).abs() < 1e-12);
+        assert!(grip_need_n(&c, m, FingerSet::Cylindrical, 0.05) > 2.0 * centred, "a 5 cm lever more than doubles it");
     }
 
     #[test]

@@ -23,6 +23,9 @@ pub const MAX_JOINT_SPEED: f64 = 1.5;
 /// Thumb proximal angle when the thumb is parked for a two-finger pinch (flexed away from the
 /// fingers, nearly horizontal, far above the pinch).
 pub const THUMB_PARKED: f64 = -1.45;
+/// Offset of fingers 1 and 2 from the thumb's plane in a cylindrical grasp, metres: their
+/// bases sit at y = ±0.033 m (models/schunk_sdh/README.md, derivation step 2).
+pub const CYLINDRICAL_FINGER_OFFSET_M: f64 = 0.033;
 
 /// Which fingers grasp.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -473,8 +473,8 @@ impl MotionPlanner {
             candidates: 0,
             rejected: BTreeMap::new(),
             weight_lever_m: match fingers {
-                FingerSet::Two => ann.weight_lever_m.unwrap_or(0.0),
-                FingerSet::Three | FingerSet::Cylindrical => 0.0,
+                FingerSet::Two | FingerSet::Cylindrical => ann.weight_lever_m.unwrap_or(0.0),
+                FingerSet::Three => 0.0,
             },
         })
     }

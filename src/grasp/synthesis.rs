@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use super::annotation::{ApproachPath, GraspAnnotation};
 use super::config::GraspConfig;
 use super::grip::{grip_need_n, largest_target_n};
-use super::hand::FingerSet;
+use super::hand::{CYLINDRICAL_FINGER_OFFSET_M, FingerSet};
 use super::planner::rank_candidates;
 use super::quality::{Contact, ContactModel, perpendicular, wrench_space_quality};
 use super::strategy::{GraspPlanner, GraspRequest, RankedGrasps};
@@ -56,9 +56,6 @@ const SPLAY_RAD: f64 = 0.4;
 const SPLAYED_CLEARANCE_M: f64 = 0.008;
 /// Narrowest object a pinch takes, metres.
 const MIN_PINCH_WIDTH_M: f64 = 0.003;
-/// Offset of fingers 1 and 2 from the thumb's plane in a cylindrical grasp, metres: their
-/// bases sit at y = ±0.033 m (models/schunk_sdh/README.md, derivation step 2).
-const CYLINDRICAL_FINGER_OFFSET_M: f64 = 0.033;
 /// Largest radius from the palm axis a tripod's pads reach, metres.
 const MAX_TRIPOD_RADIUS_M: f64 = 0.11;
 /// Planning uses this fraction of the pads' friction for the antipodal test: a candidate on
@@ -399,13 +396,14 @@ impl SynthesizedGrasps {
                 if eps <= 0.0 {
                     return None;
                 }
-                let units = r.mode.fingers().grip_units();
-                // A pinch holds the weight's moment about its line with the pads' torsion.
+                // The weight's moment about the closing line: a pinch holds it with the pads'
+                // torsion, a cylindrical grasp with its fingers' friction (a tripod's axis
+                // passes through the centre of mass).
                 let lever = match r.mode {
-                    GraspMode::Pinch => down.cross(&r.closing).dot(&(com - r.centre)).abs(),
-                    GraspMode::Tripod | GraspMode::Cylindrical => 0.0,
+                    GraspMode::Pinch | GraspMode::Cylindrical => down.cross(&r.closing).dot(&(com - r.centre)).abs(),
+                    GraspMode::Tripod => 0.0,
                 };
-                let need = grip_need_n(config, model.mass, units, lever);
+                let need = grip_need_n(config, model.mass, r.mode.fingers(), lever);
                 r.weight_lever_m = lever;
                 let load_fraction = (largest_target_n(config, r.mode.fingers()) / need.max(1e-9)).min(1.0);
                 let quality = GraspQuality {
@@ -474,7 +472,7 @@ impl SynthesizedGrasps {
                             })
                             .fold(0.0, f64::max),
                     ),
-                    weight_lever_m: (r.mode == GraspMode::Pinch).then_some(r.weight_lever_m),
+                    weight_lever_m: (r.mode != GraspMode::Tripod).then_some(r.weight_lever_m),
                 };
                 SynthesizedGrasp {
                     annotation,
