@@ -67,6 +67,7 @@ fn schema() -> Vec<(&'static str, Vec<Value>, Vec<Value>)> {
         ("perception.noise", vec![s("perfect"), s("realistic")], vec![s("foggy")]),
         ("perception.noise_scale", vec![f(1.0)], vec![f(-1.0), f(50.0)]),
         ("perception.upright_prior", vec![Value::Boolean(true)], vec![s("yes")]),
+        ("perception.rest_prior", vec![s("auto"), s("on"), s("off")], vec![s("maybe"), Value::Boolean(true)]),
         ("perception.calibration.rotation_deg", vec![f(0.5)], vec![f(-0.5), f(90.0)]),
         ("perception.calibration.focal_rel", vec![f(0.01)], vec![f(1.0)]),
         ("perception.colour", vec![], vec![s("red")]),
