@@ -545,13 +545,19 @@ impl TrialObserver for TrialLogger {
         let sent = self.send_series();
         self.warnings.check("time series", sent);
         let text = format!(
-            "# Trial {} — {}: {}\n\n- reason: {}\n- detail: {}\n- ADD-S / diameter: {}\n- height gained: {:.3} m\n- pads in contact: {}\n- friction {:.2}, mass scale {:.2}\n",
+            "# Trial {} — {}: {}\n\n- reason: {}\n- detail: {}\n- ADD-S / diameter: {}\n- estimate: {}\n- height gained: {:.3} m\n- pads in contact: {}\n- friction {:.2}, mass scale {:.2}\n",
             record.trial,
             record.object,
             if record.success { "success" } else { "failure" },
             record.reason.as_deref().unwrap_or("-"),
             record.detail.as_deref().unwrap_or("-"),
             record.adds_over_diameter.map_or("-".into(), |a| format!("{:.2} %", a * 100.0)),
+            match (record.confidence, record.settled_on_table) {
+                (None, _) => "-".to_string(),
+                (Some(c), None) => format!("silhouette agreement {c:.3}"),
+                (Some(c), Some(true)) => format!("silhouette agreement {c:.3}, settled on the table"),
+                (Some(c), Some(false)) => format!("silhouette agreement {c:.3}, left as the silhouettes give it"),
+            },
             record.height_gain_m,
             record.pads_in_contact,
             record.friction,
