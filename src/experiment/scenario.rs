@@ -305,7 +305,8 @@ pub struct Perception {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RestPrior {
-    /// On for masks a segmenter predicted or noise disturbed, off for exact ground truth.
+    /// On for masks a segmenter predicted or noise disturbed, or cameras whose calibration
+    /// is disturbed; off for exact masks from exact cameras.
     Auto,
     /// Always.
     On,
@@ -321,15 +322,20 @@ crate::names::named_enum!(RestPrior, "rest prior", {
 
 impl Perception {
     /// Whether the estimator settles its pose on the table. `auto`: the renderer's exact masks
-    /// fix a pose better than a rest does (a scanned face's hull is only nearly flat, and the
-    /// engine's soft contacts tilt a body on it by tenths of a degree), while a predicted
-    /// mask's boundary bias of about a pixel costs the free fit millimetres of height and
-    /// degrees of roll (README, "The rest prior").
+    /// in exact cameras fix a pose better than a rest does (a scanned face's hull is only
+    /// nearly flat, and the engine's soft contacts tilt a body on it by tenths of a degree),
+    /// while a predicted mask's boundary bias of about a pixel, or a camera a little off its
+    /// calibration, costs the free fit millimetres of height and degrees of roll (README,
+    /// "The rest prior").
     pub fn settles_on_table(&self) -> bool {
         match self.rest_prior {
             RestPrior::On => true,
             RestPrior::Off => false,
-            RestPrior::Auto => self.segmenter != SegmenterKind::GroundTruth || self.noise != Default::default(),
+            RestPrior::Auto => {
+                self.segmenter != SegmenterKind::GroundTruth
+                    || self.noise != Default::default()
+                    || !self.calibration.is_zero()
+            }
         }
     }
 }
@@ -1404,6 +1410,7 @@ mod tests {
         assert!(!settles(""), "exact masks: off");
         assert!(settles("noise = \"realistic\"\n"));
         assert!(settles("segmenter = \"learned\"\nsegmenter_model = \"m\"\n"));
+        assert!(settles("[perception.calibration]\nrotation_deg = 0.5\n"));
         assert!(settles("rest_prior = \"on\"\n"));
         assert!(!settles("noise = \"realistic\"\nrest_prior = \"off\"\n"));
         let e = with("rest_prior = \"maybe\"\n").unwrap_err().to_string();
