@@ -89,17 +89,25 @@ impl EstimatorModel {
     /// From a built object model. Its rests are those of the body the physics holds: the
     /// collision parts about the modelled centre of mass.
     pub fn from_object(object: &ObjectModel) -> Self {
-        let mut model = Self::from_mesh(&object.name, &object.mesh, object.points.clone(), object.symmetries.clone());
         let parts: Vec<Point3<f64>> = object.collision.iter().flat_map(|p| p.vertices.iter().copied()).collect();
-        if !parts.is_empty() {
-            model.center_of_mass = object.center_of_mass;
-            model.rests = stable_rests(&parts, &object.center_of_mass);
-        }
-        model
+        let body = (!parts.is_empty()).then_some((parts.as_slice(), object.center_of_mass));
+        Self::build(&object.name, &object.mesh, object.points.clone(), object.symmetries.clone(), body)
     }
 
-    /// From a mesh and a point cloud on its surface.
+    /// From a mesh and a point cloud on its surface; it rests as the solid the mesh bounds.
     pub fn from_mesh(name: &str, mesh: &TriMesh, points: Vec<Point3<f64>>, symmetries: Symmetries) -> Self {
+        Self::build(name, mesh, points, symmetries, None)
+    }
+
+    /// `body`: the points of the body that rests and its centre of mass, where that is not
+    /// the solid `mesh` bounds.
+    fn build(
+        name: &str,
+        mesh: &TriMesh,
+        points: Vec<Point3<f64>>,
+        symmetries: Symmetries,
+        body: Option<(&[Point3<f64>], Point3<f64>)>,
+    ) -> Self {
         let (lo, hi) = mesh.bounds();
         let center = Point3::from((lo.coords + hi.coords) * 0.5);
         let n = points.len().max(1) as f64;
@@ -119,8 +127,9 @@ impl EstimatorModel {
         // simplified, unless that would open a closed surface (which loses the fast
         // contour-edge silhouettes).
         let diameter = mesh.diameter();
-        let center_of_mass = mesh.solid_mass_properties().center;
-        let rests = stable_rests(&mesh.vertices, &center_of_mass);
+        let (rest_points, center_of_mass) =
+            body.unwrap_or_else(|| (mesh.vertices.as_slice(), mesh.solid_mass_properties().center));
+        let rests = stable_rests(rest_points, &center_of_mass);
         let dense = mesh.triangles.len() > SILHOUETTE_TRIANGLES;
         let closed = mesh.is_closed();
         let simplified = |fraction: f64, faces: usize| {

@@ -522,9 +522,7 @@ pub fn refine_on(
     let basis: nalgebra::DMatrix<f64> = match up {
         None => nalgebra::DMatrix::identity(6, 6),
         Some(up) => {
-            let helper = if up.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-            let e1 = up.cross(&helper).normalize();
-            let e2 = up.cross(&e1);
+            let (e1, e2) = crate::geometry::rest::plane_basis(up);
             let mut b = nalgebra::DMatrix::zeros(6, 3);
             b.fixed_view_mut::<3, 1>(0, 0).copy_from(up);
             b.fixed_view_mut::<3, 1>(3, 1).copy_from(&e1);

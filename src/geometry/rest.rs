@@ -83,8 +83,8 @@ pub fn stable_rests(points: &[Point3<f64>], center_of_mass: &Point3<f64>) -> Vec
     rests
 }
 
-/// Two unit vectors spanning the plane orthogonal to `n`.
-fn plane_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+/// Two unit vectors u, v spanning the plane orthogonal to the unit `n`, (u, v, n) right-handed.
+pub fn plane_basis(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     let u = n.cross(&helper).normalize();
     (u, n.cross(&u))
