@@ -299,14 +299,15 @@ impl Estimator {
 
     /// `free` turned onto the nearest stable rest on [`EstimatorConfig::support`], lowered onto
     /// the plane and refined on it, when that is within [`MAX_SETTLE_TILT_RAD`] and its
-    /// silhouettes agree within `settle_tie_iou` of `free`'s (both of `detail`).
+    /// silhouettes agree within `settle_tie_iou` of `free`'s (both of `detail`); with the
+    /// plane's unit normal.
     fn settle(
         &self,
         detail: Detail,
         cams: &[&Camera],
         obs: &[observe::Observation],
         free: &Candidate,
-    ) -> Option<Candidate> {
+    ) -> Option<(Candidate, nalgebra::Unit<nalgebra::Vector3<f64>>)> {
         use nalgebra::{Unit, UnitQuaternion};
         let plane = self.config.support?;
         let up = Unit::try_new(plane.up, 1e-12)?;
@@ -330,7 +331,7 @@ impl Estimator {
         let start =
             Candidate { world_from_model: Pose::from_parts(t.into(), settled), cost: f64::INFINITY, ..free.clone() };
         let on_plane = refine::refine_on(self, detail, cams, obs, &start, Some(&up));
-        (on_plane.cost <= free.cost + self.config.settle_tie_iou).then_some(on_plane)
+        (on_plane.cost <= free.cost + self.config.settle_tie_iou).then_some((on_plane, up))
     }
 
     /// Builds the templates (or loads them from `cache_dir`) for `camera1`'s intrinsics.
@@ -423,7 +424,7 @@ impl Estimator {
                 };
                 let chosen = self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?;
                 let (chosen, on_plane) = match self.settle(Detail::Search, &cams, &obs, &chosen) {
-                    Some(s) => (s, self.config.support.and_then(|p| nalgebra::Unit::try_new(p.up, 1e-12))),
+                    Some((settled, up)) => (settled, Some(up)),
                     None => (chosen, None),
                 };
                 settled = on_plane.is_some();

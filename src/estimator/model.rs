@@ -67,9 +67,9 @@ pub struct EstimatorModel {
     pub symmetries: Symmetries,
     /// Principal axes of the point cloud (columns), for flip hypotheses.
     pub principal_axes: Matrix3<f64>,
-    /// Centre of mass of the solid, uniform density ([`TriMesh::solid_mass_properties`]).
-    pub center_of_mass: Point3<f64>,
-    /// The faces it can rest on, for [`super::EstimatorConfig::support`].
+    /// The faces it can rest on, about the centre of mass of the body that rests (uniform
+    /// density, [`TriMesh::solid_mass_properties`], unless the object model says), for
+    /// [`super::EstimatorConfig::support`].
     pub rests: Vec<Rest>,
     /// Content hash of the surface (template cache key).
     pub hash: u64,
@@ -155,7 +155,6 @@ impl EstimatorModel {
             center,
             symmetries,
             principal_axes: eig.eigenvectors,
-            center_of_mass,
             rests,
             hash: fnv1a(bytes, 0),
         }

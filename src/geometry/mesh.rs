@@ -286,9 +286,14 @@ impl TriMesh {
         if props.volume > 0.05 * extent.x * extent.y * extent.z {
             return props;
         }
-        let pts: Vec<parry3d::math::Vector> = self.vertices.iter().map(to_parry).collect();
+        TriMesh::convex_hull_of(&self.vertices).mass_properties()
+    }
+
+    /// The convex hull of a point set as a closed mesh (parry3d).
+    pub fn convex_hull_of(points: &[Point3<f64>]) -> TriMesh {
+        let pts: Vec<parry3d::math::Vector> = points.iter().map(to_parry).collect();
         let (v, t) = parry3d::transformation::convex_hull(&pts);
-        TriMesh::new(v.iter().map(from_parry).collect(), t).mass_properties()
+        TriMesh::new(v.iter().map(from_parry).collect(), t)
     }
 
     /// `n` points sampled uniformly over the surface, reproducibly from `seed`.

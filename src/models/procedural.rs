@@ -162,12 +162,9 @@ pub fn center_on_bounds(m: &mut TriMesh) -> Vector3<f64> {
     c
 }
 
-/// Convex hull of a point set as a closed mesh (parry3d).
+/// Convex hull of a point set as a closed mesh ([`TriMesh::convex_hull_of`]).
 pub fn hull_of(points: &[Point3<f64>]) -> TriMesh {
-    use crate::geometry::mesh::{from_parry, to_parry};
-    let pts: Vec<_> = points.iter().map(to_parry).collect();
-    let (v, t) = parry3d::transformation::convex_hull(&pts);
-    TriMesh::new(v.iter().map(from_parry).collect(), t)
+    TriMesh::convex_hull_of(points)
 }
 
 /// Sector `k` of `sectors` of a convex profile polygon (r, z) revolved about z, as its hull.
