@@ -1,5 +1,6 @@
 //! Domain-randomised training frames for the learned segmenter: the scenario's own scene
-//! (table, robot, cameras), one to three of its objects at rest on the table, and everything
+//! (table, robot, cameras), one to three of its objects at rest on the table (or, in a chosen
+//! share of the training frames, free in the air and turned at random), and everything
 //! a real camera varies drawn at random, so the network learns shapes rather than the
 //! testbed's shading (Tobin et al., "Domain randomization", IROS 2017).
 //!
@@ -20,7 +21,7 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
 use super::Scenario;
-use super::placement::separated_table_poses;
+use super::placement::{free_pose, separated_table_poses};
 use crate::geometry::{Camera, Pose, shapes};
 use crate::render::raster::{DrawItem, Lighting, Outputs, RenderMesh};
 use crate::render::seg;
@@ -89,6 +90,28 @@ pub struct FrameGenerator<'a> {
     scene: Arc<Scene>,
     renderer: crate::sim::SceneRenderer,
     seed: u64,
+    free_fraction: f64,
+}
+
+/// Border, pixels, that a free object keeps from the frame's edges ([`free_pose`]).
+const FREE_MARGIN_PX: f64 = 4.0;
+
+/// Whether training frame `index` shows its objects free in the air: `fraction` of the frames,
+/// spread evenly (frame i is free when ⌊(i + 1)·f⌋ > ⌊i·f⌋), so the first n frames hold
+/// ⌊n·f⌋ free ones whatever n is.
+pub fn is_free_frame(index: u64, fraction: f64) -> bool {
+    ((index + 1) as f64 * fraction).floor() > (index as f64 * fraction).floor()
+}
+
+/// Why a frame was left out.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The objects could not be settled on the table.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// No pose in the air kept the object inside the frame camera's view.
+    #[error("object '{0}': no free pose inside the camera's view")]
+    NoFreePose(String),
 }
 
 fn frame_seed(seed: u64, split: Split, index: u64) -> u64 {
@@ -107,7 +130,16 @@ impl<'a> FrameGenerator<'a> {
     /// A generator for `scene` (built with every object of `scenario`), seeded.
     pub fn new(scenario: &'a Scenario, scene: Arc<Scene>, seed: u64) -> Self {
         let renderer = scene.renderer();
-        FrameGenerator { scenario, scene, renderer, seed }
+        FrameGenerator { scenario, scene, renderer, seed, free_fraction: 0.0 }
+    }
+
+    /// Puts `fraction` (0–1) of the training frames' objects free in the air, turned at random
+    /// and inside the frame camera's view ([`free_pose`], as `eval --synthetic` shows them),
+    /// instead of at rest on the table. Validation frames always rest on the table, so models
+    /// trained with different fractions are measured on the same frames.
+    pub fn with_free_fraction(mut self, fraction: f64) -> Self {
+        self.free_fraction = fraction.clamp(0.0, 1.0);
+        self
     }
 
     /// The scene's object names, in class order.
@@ -150,7 +182,7 @@ impl<'a> FrameGenerator<'a> {
     }
 
     /// Frame `index` of `split`.
-    pub fn frame(&self, sim: &mut Sim, split: Split, index: u64) -> Result<LabelledFrame, SimError> {
+    pub fn frame(&self, sim: &mut Sim, split: Split, index: u64) -> Result<LabelledFrame, FrameError> {
         let mut rng = ChaCha8Rng::seed_from_u64(frame_seed(self.seed, split, index));
         let placement = &self.scenario.placement;
         sim.reset();
@@ -169,16 +201,30 @@ impl<'a> FrameGenerator<'a> {
         }
         chosen.truncate(shown);
         let models: Vec<_> = chosen.iter().map(|&o| &self.scene.spec.objects[o].0).collect();
-        let poses = separated_table_poses(&models, placement, &mut rng);
-        for (&o, pose) in chosen.iter().zip(&poses) {
-            sim.set_object_pose(o, pose);
-        }
-        sim.forward();
-        sim.settle(placement.settle_s.max(0.5), 2e-3)?;
-        // The table top: the lowest point of a resting object.
-        let table_z = chosen.iter().map(|&o| sim.object_min_z(o)).fold(f64::INFINITY, f64::min);
+        let n_cameras = self.scene.cameras().len();
+        let (camera_index, table_z) = if split == Split::Training && is_free_frame(index, self.free_fraction) {
+            let camera_index = rng.random_range(0..n_cameras);
+            let view = [sim.camera(camera_index)];
+            for (&o, model) in chosen.iter().zip(&models) {
+                let pose = free_pose(model, &view, FREE_MARGIN_PX, &mut rng)
+                    .ok_or_else(|| FrameError::NoFreePose(model.name.clone()))?;
+                sim.set_object_pose(o, &pose);
+            }
+            sim.forward();
+            (camera_index, sim.table_top_z())
+        } else {
+            let poses = separated_table_poses(&models, placement, &mut rng);
+            for (&o, pose) in chosen.iter().zip(&poses) {
+                sim.set_object_pose(o, pose);
+            }
+            sim.forward();
+            sim.settle(placement.settle_s.max(0.5), 2e-3)?;
+            // The table top: the lowest point of a resting object.
+            let table_z = chosen.iter().map(|&o| sim.object_min_z(o)).fold(f64::INFINITY, f64::min);
+            (rng.random_range(0..n_cameras), table_z)
+        };
 
-        let camera = jittered_camera(&sim.camera(rng.random_range(0..self.scene.cameras().len())), &mut rng);
+        let camera = jittered_camera(&sim.camera(camera_index), &mut rng);
         let lighting = random_lighting(&mut rng);
         let table_colour = random_colour(&mut rng, 0.05, 0.95);
         let floor_colour = random_colour(&mut rng, 0.05, 0.95);
@@ -478,6 +524,19 @@ fn jpeg_round_trip(rgb: &[u8], w: usize, h: usize, quality: u8) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn free_frames_are_the_asked_share_spread_evenly() {
+        for (fraction, n) in [(0.2, 1500u64), (0.25, 1200), (1.0, 7), (0.0, 50)] {
+            let free: Vec<u64> = (0..n).filter(|&i| is_free_frame(i, fraction)).collect();
+            assert_eq!(free.len() as f64, (n as f64 * fraction).floor(), "{fraction} of {n}");
+            // No stretch of resting frames longer than 1/f.
+            if fraction > 0.0 {
+                let gaps = free.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(1);
+                assert!(gaps as f64 <= (1.0 / fraction).ceil(), "{fraction}: gap {gaps}");
+            }
+        }
+    }
 
     #[test]
     fn the_robot_is_drawn_in_its_own_colours_grey_and_painted() {

@@ -102,12 +102,16 @@ pub struct TrainSegOptions {
     pub refiner_side: usize,
     /// Refiner training crops per visible object and frame.
     pub refiner_crops: usize,
+    /// Share of the training frames whose objects float free in the air, turned at random
+    /// ([`FrameGenerator::with_free_fraction`]); the validation frames always rest.
+    pub free_fraction: f64,
 }
 
 impl Default for TrainSegOptions {
     fn default() -> Self {
         TrainSegOptions {
-            images: 1200,
+            // 1200 resting frames and 300 free ones (README, "Objects free in the air").
+            images: 1500,
             validation_images: 100,
             epochs: 40,
             batch: 8,
@@ -120,6 +124,7 @@ impl Default for TrainSegOptions {
             refiner_epochs: 20,
             refiner_side: 96,
             refiner_crops: 2,
+            free_fraction: 0.2,
         }
     }
 }
@@ -249,7 +254,14 @@ pub fn train_segmenter(
     }
     let camera = scene.cameras().first().ok_or_else(|| TrainSegError::Input("the scenario has no camera".into()))?;
     let frame_size = [camera.width as usize, camera.height as usize];
-    let generator = FrameGenerator::new(scenario, scene.clone(), options.seed);
+    if !(0.0..=1.0).contains(&options.free_fraction) {
+        return Err(TrainSegError::Input(format!(
+            "the share of free frames must be within 0–1, not {}",
+            options.free_fraction
+        )));
+    }
+    let generator =
+        FrameGenerator::new(scenario, scene.clone(), options.seed).with_free_fraction(options.free_fraction);
     let classes = generator.classes();
     let config = TrainConfig {
         classes: classes.clone(),
@@ -339,6 +351,7 @@ pub fn train_segmenter(
             "scenario": scenario.path.display().to_string(),
             "images": options.images,
             "validation_images": options.validation_images,
+            "free_fraction": options.free_fraction,
             "skipped_frames": skipped.len(),
             "seed": options.seed,
             "epochs": trainer.history.len(),
@@ -468,6 +481,15 @@ fn check_resumed_frame_counts(out: &Path, options: &TrainSegOptions) -> Result<(
             _ => {}
         }
     }
+    // A card from before the key trained on resting frames only.
+    let had = card.training.get("free_fraction").and_then(|v| v.as_f64()).unwrap_or(0.0);
+    if had != options.free_fraction {
+        return Err(TrainSegError::Input(format!(
+            "{}: the run being resumed trained with training.free_fraction = {had}, this one asks for {}; pass the same, or train into a new folder",
+            path.display(),
+            options.free_fraction
+        )));
+    }
     Ok(())
 }
 
@@ -592,7 +614,7 @@ mod tests {
     #[test]
     fn a_resume_with_other_frame_counts_is_refused_naming_the_card_and_the_key() {
         let dir = tempfile::tempdir().unwrap();
-        let options = TrainSegOptions::default();
+        let options = TrainSegOptions { free_fraction: 0.0, ..TrainSegOptions::default() };
         assert!(check_resumed_frame_counts(dir.path(), &options).is_ok(), "nothing to resume yet");
         let card = crate::segmentation::learned::ModelCard {
             format: crate::segmentation::learned::FORMAT,
@@ -608,9 +630,13 @@ mod tests {
         assert!(check_resumed_frame_counts(dir.path(), &same).is_ok());
         let err = check_resumed_frame_counts(dir.path(), &options).unwrap_err().to_string();
         assert!(err.contains("model.json") && err.contains("validation_images = 7"), "{err}");
-        let fewer = TrainSegOptions { images: 8, ..same };
+        let fewer = TrainSegOptions { images: 8, ..same.clone() };
         let err = check_resumed_frame_counts(dir.path(), &fewer).unwrap_err().to_string();
         assert!(err.contains("training.images") && err.contains("asks for 8"), "{err}");
+        // A card without the key trained on resting frames only.
+        let floating = TrainSegOptions { free_fraction: 0.2, ..same };
+        let err = check_resumed_frame_counts(dir.path(), &floating).unwrap_err().to_string();
+        assert!(err.contains("training.free_fraction = 0") && err.contains("asks for 0.2"), "{err}");
     }
 
     #[test]

@@ -155,6 +155,37 @@ fn a_tiny_crop_refiner_trains_beats_a_constant_predictor_and_loads_beside_its_ne
 }
 
 /// The tiny frame network the training tests train: 4 base channels, 1024 × 736 frames.
+#[test]
+fn free_frames_float_their_objects_in_view_and_leave_the_validation_frames_alone() {
+    use grasp_testbed::sim::Physics;
+    let scenario = common::paper_scenario();
+    let scene = all_paper_objects_scene(&scenario);
+    let resting = FrameGenerator::new(&scenario, scene.clone(), 9);
+    let free = FrameGenerator::new(&scenario, scene.clone(), 9).with_free_fraction(1.0);
+    let mut sim = grasp_testbed::sim::mujoco::Sim::new(scene);
+    let table = sim.table_top_z();
+    let lowest = |sim: &grasp_testbed::sim::mujoco::Sim, placed: &[u8]| {
+        placed.iter().map(|&c| sim.object_min_z(c as usize - 1)).fold(f64::INFINITY, f64::min)
+    };
+    for index in 0..3 {
+        let f = free.frame(&mut sim, Split::Training, index).unwrap();
+        let gap = lowest(&sim, &f.placed) - table;
+        // free_pose keeps every hull vertex 5 mm above the table's plane.
+        assert!(gap > 0.004, "frame {index}: lowest point {gap} m above the table");
+        for &c in &f.placed {
+            assert!(f.labels.contains(&c), "frame {index}: class {c} placed but not seen");
+        }
+        let r = resting.frame(&mut sim, Split::Training, index).unwrap();
+        let gap = lowest(&sim, &r.placed) - table;
+        assert!(gap.abs() < 0.003, "frame {index}: a resting object {gap} m off the table");
+        let (a, b) = (
+            resting.frame(&mut sim, Split::Validation, index).unwrap(),
+            free.frame(&mut sim, Split::Validation, index).unwrap(),
+        );
+        assert!(a.rgb == b.rgb && a.labels == b.labels, "validation frame {index} depends on the free share");
+    }
+}
+
 fn tiny_frame_config(classes: Vec<String>, epochs: usize) -> TrainConfig {
     TrainConfig {
         classes,

@@ -83,6 +83,11 @@ pub struct TrainSegArgs {
     /// Crop refiner training crops per visible object and frame.
     #[arg(long, default_value_t = TrainSegOptions::default().refiner_crops, value_parser = super::count_in(1, 16))]
     pub refiner_crops: usize,
+    /// Share of the training frames (0–1) whose objects float free in the air, turned at
+    /// random inside the camera's view, as `eval --synthetic` shows them; the rest lie on the
+    /// table. Validation frames always lie on the table.
+    #[arg(long, default_value_t = TrainSegOptions::default().free_fraction, value_parser = super::number_in(0.0, 1.0))]
+    pub free_fraction: f64,
 }
 
 struct Bars {
@@ -143,6 +148,7 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         refiner_epochs: args.refiner_epochs,
         refiner_side: args.refiner_side,
         refiner_crops: args.refiner_crops,
+        free_fraction: args.free_fraction,
     };
     let style = |t: &str| ProgressStyle::with_template(t).expect("a valid template");
     let bars = Bars {
