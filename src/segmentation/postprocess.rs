@@ -305,6 +305,9 @@ pub fn refiner_input(
     (colour, hints)
 }
 
+/// The least objectness at which [`coarse_component`] takes a class's faint cells.
+pub const FAINT_OBJECTNESS: f32 = 0.2;
+
 /// The largest coarse component where class `class` wins, grown by a cell (cells next to it may
 /// hold its soft edge; farther cells belong to others), and the class's mean probability over
 /// the component. Where it wins no cell, the cells where the network saw some object
@@ -313,13 +316,30 @@ pub fn refiner_input(
 pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
     let winners = maps.argmax();
     let coarse = Mask::from_fn(maps.width, maps.height, |x, y| winners[y * maps.width + x] == class);
-    let component = largest_component(&coarse).or_else(|| {
-        let unnamed = Mask::from_fn(maps.width, maps.height, |x, y| {
-            let p = maps.at(class, x, y);
-            maps.objectness(x, y) > 0.5 && p > 0.0 && (1..maps.classes).all(|c| maps.at(c, x, y) <= p)
-        });
-        largest_component(&unnamed)
-    })?;
+    let likeliest = |x: usize, y: usize| {
+        let p = maps.at(class, x, y);
+        p > 0.0 && (1..maps.classes).all(|c| maps.at(c, x, y) <= p)
+    };
+    let component = largest_component(&coarse)
+        .or_else(|| {
+            let unnamed = Mask::from_fn(maps.width, maps.height, |x, y| maps.objectness(x, y) > 0.5 && likeliest(x, y));
+            largest_component(&unnamed)
+        })
+        .or_else(|| {
+            // Seen faintly: the cells within half of the best objectness the class is the
+            // likeliest in, when that best is at least FAINT_OBJECTNESS.
+            let best = (0..maps.height)
+                .flat_map(|y| (0..maps.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| likeliest(x, y))
+                .map(|(x, y)| maps.objectness(x, y))
+                .fold(0.0f32, f32::max);
+            if best < FAINT_OBJECTNESS {
+                return None;
+            }
+            let faint =
+                Mask::from_fn(maps.width, maps.height, |x, y| likeliest(x, y) && maps.objectness(x, y) >= 0.5 * best);
+            largest_component(&faint)
+        })?;
     let (n, sum) = component
         .data
         .iter()
@@ -724,6 +744,29 @@ mod tests {
             ..maps
         };
         assert!(coarse_component(&empty.given_present(&[1, 2]), 1).is_none());
+    }
+
+    #[test]
+    fn a_present_class_seen_only_faintly_takes_its_likeliest_cells() {
+        // Background 0.65 in the first two cells (objectness 0.35 and 0.3), 0.9 and 0.95
+        // beyond: class 1 wins nowhere and no cell is over ½ object, but it is in the frame.
+        let faint = ClassMaps {
+            width: 4,
+            height: 1,
+            classes: 3,
+            data: vec![0.65, 0.7, 0.9, 0.95, 0.3, 0.2, 0.1, 0.05, 0.05, 0.1, 0.0, 0.0],
+            scale: 8.0,
+            unconditioned_background: None,
+        };
+        let given = faint.given_present(&[1]);
+        assert_eq!(given.argmax(), vec![0, 0, 0, 0]);
+        let (mask, _) = coarse_component(&given, 1).expect("its faint cells");
+        // Cells 0 and 1 (objectness ≥ ½ of the best 0.35), grown by one; not the far cell.
+        assert!(mask.get(0, 0) && mask.get(1, 0) && mask.get(2, 0) && !mask.get(3, 0));
+        // Fainter than FAINT_OBJECTNESS everywhere: nothing.
+        let fainter =
+            ClassMaps { data: vec![0.85, 0.9, 0.9, 0.95, 0.1, 0.05, 0.1, 0.05, 0.05, 0.05, 0.0, 0.0], ..faint };
+        assert!(coarse_component(&fainter.given_present(&[1]), 1).is_none());
     }
 
     /// A refiner that sees the object as its crop's red pixels, on its half-side grid.
