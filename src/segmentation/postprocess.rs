@@ -313,6 +313,9 @@ pub const FAINT_OBJECTNESS: f32 = 0.2;
 /// the component. Where it wins no cell, the cells where the network saw some object
 /// ([`ClassMaps::objectness`] over ½) and took it for this class rather than another
 /// candidate: a class known to be in the frame that the network saw but could not name.
+/// Where there are none either, the cells it is the likeliest candidate in whose objectness is
+/// at least half the best of them, when that best reaches [`FAINT_OBJECTNESS`]: an object the
+/// network saw only faintly.
 pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
     let winners = maps.argmax();
     let coarse = Mask::from_fn(maps.width, maps.height, |x, y| winners[y * maps.width + x] == class);
