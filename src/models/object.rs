@@ -282,5 +282,5 @@ impl ObjectModel {
 
 /// The convex hull of a mesh as a closed mesh.
 pub fn hull_mesh(mesh: &TriMesh) -> TriMesh {
-    super::procedural::hull_of(&mesh.vertices)
+    TriMesh::convex_hull_of(&mesh.vertices)
 }

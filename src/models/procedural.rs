@@ -162,11 +162,6 @@ pub fn center_on_bounds(m: &mut TriMesh) -> Vector3<f64> {
     c
 }
 
-/// Convex hull of a point set as a closed mesh ([`TriMesh::convex_hull_of`]).
-pub fn hull_of(points: &[Point3<f64>]) -> TriMesh {
-    TriMesh::convex_hull_of(points)
-}
-
 /// Sector `k` of `sectors` of a convex profile polygon (r, z) revolved about z, as its hull.
 fn revolved_sector(profile: &[(f64, f64)], k: usize, sectors: usize) -> TriMesh {
     let steps = (48 / sectors).max(3);
@@ -177,7 +172,7 @@ fn revolved_sector(profile: &[(f64, f64)], k: usize, sectors: usize) -> TriMesh 
             pts.push(Point3::new(r * a.cos(), r * a.sin(), z));
         }
     }
-    hull_of(&pts)
+    TriMesh::convex_hull_of(&pts)
 }
 
 /// Sectors of the rim: small enough that each hull bulges < 1 mm past the true surface.
@@ -228,7 +223,7 @@ fn cup_parts() -> Vec<TriMesh> {
                 pts.push(c + CUP_HANDLE_RADIUS * Vector3::new(a.cos(), 0.0, a.sin()));
             }
         }
-        parts.push(hull_of(&pts));
+        parts.push(TriMesh::convex_hull_of(&pts));
     }
     parts
 }

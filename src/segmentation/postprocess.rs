@@ -329,8 +329,6 @@ pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
             largest_component(&unnamed)
         })
         .or_else(|| {
-            // Seen faintly: the cells within half of the best objectness the class is the
-            // likeliest in, when that best is at least FAINT_OBJECTNESS.
             let best = (0..maps.height)
                 .flat_map(|y| (0..maps.width).map(move |x| (x, y)))
                 .filter(|&(x, y)| likeliest(x, y))
