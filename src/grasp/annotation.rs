@@ -79,6 +79,13 @@ pub struct GraspAnnotation {
     /// other than the pads).
     #[serde(default)]
     pub weight_lever_m: Option<f64>,
+    /// A pinch of a part that overhangs the table's edge, from the side: how far the pads
+    /// bear on it along the approach, metres. Its weight's lever (`weight_lever_m`) tips it
+    /// about the pads, which hold the moment by how their pressure shifts along that length
+    /// ([`super::grip::edge_pinch_need_n`]). Such a grasp is planned from the side and is not
+    /// held to `max_tilt_rad`.
+    #[serde(default)]
+    pub edge_patch_m: Option<f64>,
 }
 
 impl GraspAnnotation {
@@ -101,6 +108,7 @@ impl GraspAnnotation {
             max_raise_m: None,
             min_half_opening_m: None,
             weight_lever_m: None,
+            edge_patch_m: None,
         }
     }
 
@@ -124,6 +132,7 @@ impl GraspAnnotation {
             max_raise_m: None,
             min_half_opening_m: None,
             weight_lever_m: None,
+            edge_patch_m: None,
         }
     }
 
@@ -319,6 +328,7 @@ pub fn default_annotations(model: &ObjectModel) -> Vec<GraspAnnotation> {
                     max_raise_m: None,
                     min_half_opening_m: None,
                     weight_lever_m: None,
+                    edge_patch_m: None,
                 });
             }
         }

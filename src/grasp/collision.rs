@@ -2,8 +2,8 @@
 //!
 //! The hand's collision geoms are parry3d primitives; the object is its convex collision
 //! parts (the same decomposition the physics engine collides) at the believed pose; the table
-//! is a slab under its top. A hand pose collides when any geom comes within a margin of an
-//! obstacle.
+//! is a slab under its top, as wide as the top (a finger may pass below the top beyond its
+//! edge). A hand pose collides when any geom comes within a margin of an obstacle.
 
 use std::sync::Arc;
 
@@ -18,7 +18,7 @@ use super::hand::HandShape;
 use crate::geometry::Pose;
 use crate::geometry::mesh::to_parry;
 use crate::models::ObjectModel;
-use crate::sim::physics::Primitive;
+use crate::sim::physics::{Primitive, TableTop};
 
 /// What a hand pose runs into.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,10 +47,9 @@ impl std::fmt::Debug for Obstacles {
     }
 }
 
-/// Half thickness of the table slab, metres (only its top matters).
+/// Half thickness of the table slab, metres (the testbed's top is 40 mm thick; what lies
+/// under it is out of the hand's way).
 const TABLE_HALF_THICKNESS_M: f64 = 0.05;
-/// Half width of the table slab, metres: wider than the arm's reach.
-const TABLE_HALF_WIDTH_M: f64 = 2.0;
 
 /// Added to a geom's bounding sphere before the sphere test, metres: parry measures in f32,
 /// and the test must never rule out a pair GJK would find within the margin.
@@ -68,15 +67,16 @@ pub fn to_parry_pose(p: &Pose) -> PPose {
 
 impl Obstacles {
     /// The object's collision parts at `world_from_model` (its surface's hull if it has none)
-    /// and the table whose top is at `table_top_z`.
-    pub fn new(model: &ObjectModel, world_from_model: &Pose, table_top_z: f64) -> Self {
-        Self::with_parts(Arc::new(Self::parts(model)), world_from_model, table_top_z)
+    /// and the table under `table`.
+    pub fn new(model: &ObjectModel, world_from_model: &Pose, table: &TableTop) -> Self {
+        Self::with_parts(Arc::new(Self::parts(model)), world_from_model, table)
     }
 
     /// As [`Self::new`], with the object's parts from [`Self::parts`] (hulls are costly: a
     /// planner keeps them per model).
-    pub fn with_parts(parts: Arc<Vec<ConvexPolyhedron>>, world_from_model: &Pose, table_top_z: f64) -> Self {
-        let half = TABLE_HALF_WIDTH_M as f32;
+    pub fn with_parts(parts: Arc<Vec<ConvexPolyhedron>>, world_from_model: &Pose, table: &TableTop) -> Self {
+        let [hx, hy] = table.half_extent.map(|h| h as f32);
+        let (c, table_top_z) = (table.centre, table.z());
         let part_spheres = parts
             .iter()
             .map(|part| {
@@ -97,8 +97,8 @@ impl Obstacles {
             part_spheres,
             world_from_model: to_parry_pose(world_from_model),
             table_top_z,
-            table: Cuboid::new(PVector::new(half, half, TABLE_HALF_THICKNESS_M as f32)),
-            world_from_table: to_parry_pose(&Pose::translation(0.0, 0.0, table_top_z - TABLE_HALF_THICKNESS_M)),
+            table: Cuboid::new(PVector::new(hx, hy, TABLE_HALF_THICKNESS_M as f32)),
+            world_from_table: to_parry_pose(&Pose::translation(c.x, c.y, table_top_z - TABLE_HALF_THICKNESS_M)),
         }
     }
 
@@ -216,6 +216,45 @@ fn point_box(p: &Point3<f64>, half: f64) -> Aabb {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A hand of one 1 cm cube at the palm's origin.
+    fn cube_hand() -> HandShape {
+        let geom = super::super::hand::HandGeom {
+            geom: 0,
+            palm_from_geom: Pose::identity(),
+            shape: Primitive::Box(Vector3::repeat(0.005)),
+            finger: None,
+        };
+        HandShape {
+            q: [0.0; 7],
+            geoms: vec![geom],
+            pad_faces: [(Point3::origin(), Vector3::x()); 6],
+            palm_from_tcp: Pose::identity(),
+            tip_z: 0.005,
+            pinch_centre: Point3::origin(),
+            half_opening_m: 0.0,
+            fingers: super::super::hand::FingerSet::Two,
+            pad_width_axis: [Vector3::y(); 3],
+            distal_pad_half_length: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_table_is_as_wide_as_its_top() {
+        // A 0.9 × 0.8 m top at z = 0 and the paper's box far from the edges: a cube 2 cm under
+        // the top hits the table over it, and not 2 cm beyond its edge; above the top, nothing.
+        let table = TableTop { centre: Point3::origin(), half_extent: [0.45, 0.40] };
+        let spec = crate::models::object::ObjectSpec::paper(crate::models::PaperObject::Box);
+        let object = crate::models::ObjectModel::build(&spec).unwrap();
+        let obstacles = Obstacles::new(&object, &Pose::translation(-0.3, 0.0, 0.1), &table);
+        let hand = cube_hand();
+        let at = |x: f64, y: f64, z: f64| obstacles.hit(&hand, &Pose::translation(x, y, z), 0.001, 0.001);
+        assert_eq!(at(0.40, 0.0, -0.02), Some(Obstacle::Table));
+        assert_eq!(at(0.475, 0.0, -0.02), None, "beyond the +x edge");
+        assert_eq!(at(0.0, -0.425, -0.02), None, "beyond the -y edge");
+        assert_eq!(at(0.40, 0.0, 0.02), None, "above the top");
+        assert_eq!(at(-0.3, 0.0, 0.1), Some(Obstacle::Object));
+    }
 
     #[test]
     fn the_point_index_finds_every_point_within_the_radius() {

@@ -118,6 +118,10 @@ pub struct GraspConfig {
     pub max_tilt_rad: f64,
     /// Most candidate grasps tried with IK before giving up.
     pub max_ik_candidates: usize,
+    /// When no grasp of the object where it lies is reachable, slide it to an edge of the
+    /// table and pinch the part that overhangs ([`super::slide`]), where it has a floor and a
+    /// wall for the fingers to push.
+    pub slide_to_edge: bool,
     /// Keep a per-step trace in the outcome.
     pub record: bool,
 }
@@ -155,6 +159,7 @@ impl Default for GraspConfig {
             symmetry_steps: 24,
             max_tilt_rad: 1.05,
             max_ik_candidates: 8,
+            slide_to_edge: true,
             record: false,
         }
     }

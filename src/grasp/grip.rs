@@ -52,9 +52,13 @@ pub struct SlipEvent {
 /// or a cylindrical grasp's; a tripod has none). Capped so that no finger is asked for more
 /// than `max_grip_force_n`.
 pub fn grip_target_n(config: &GraspConfig, believed_mass_kg: f64, fingers: FingerSet, weight_lever_m: f64) -> f64 {
-    grip_need_n(config, believed_mass_kg, fingers, weight_lever_m)
-        .min(largest_target_n(config, fingers))
-        .max(config.min_grip_force_n)
+    capped_target_n(config, fingers, grip_need_n(config, believed_mass_kg, fingers, weight_lever_m))
+}
+
+/// A per-finger force need turned into a target: no finger asked for more than
+/// `max_grip_force_n`, none for less than `min_grip_force_n`.
+pub fn capped_target_n(config: &GraspConfig, fingers: FingerSet, need_n: f64) -> f64 {
+    need_n.min(largest_target_n(config, fingers)).max(config.min_grip_force_n)
 }
 
 /// The highest per-finger target of a finger set, newton: the hand's largest finger force
@@ -84,6 +88,20 @@ pub fn grip_need_n(config: &GraspConfig, believed_mass_kg: f64, fingers: FingerS
         }
         FingerSet::Three => share / mu,
     }
+}
+
+/// The per-finger normal force a two-finger pinch of an edge needs, newton, before the floor
+/// and cap of [`grip_target_n`]: the friction that carries the weight (as a pinch without a
+/// lever) and the moment of the weight at `weight_lever_m` about the pads, which bear on the
+/// object over `patch_m` along the approach. Each pad's pressure may shift off its centre by a
+/// sixth of that length before the patch begins to lift at one end (the middle-third rule of a
+/// rigid footing on an elastic bed), so the two pads, pressing from either side, hold a moment
+/// of N · patch / 3: N ≥ 3 M / patch.
+pub fn edge_pinch_need_n(config: &GraspConfig, believed_mass_kg: f64, weight_lever_m: f64, patch_m: f64) -> f64 {
+    let weight = config.grip_safety_factor * believed_mass_kg * STANDARD_GRAVITY;
+    let shear = weight / (2.0 * config.grip_friction.max(1e-6));
+    let moment = 3.0 * weight * weight_lever_m.max(0.0) / patch_m.max(1e-3);
+    shear.max(moment)
 }
 
 /// The grip controller's state through one trial.
@@ -308,6 +326,20 @@ mod tests {
         let centred = grip_need_n(&c, m, FingerSet::Cylindrical, 0.0);
         assert!((centred - weight / (4.0 * mu)).abs() < 1e-12);
         assert!(grip_need_n(&c, m, FingerSet::Cylindrical, 0.05) > 2.0 * centred, "a 5 cm lever more than doubles it");
+    }
+
+    #[test]
+    fn an_edge_pinch_holds_the_tipping_moment_within_the_pads_middle_thirds() {
+        // 0.3 kg pinched 8 cm from its centre of mass, the pads bearing 6 cm: by hand,
+        // M = 2 · 0.3 · 9.81 · 0.08 = 0.471 N·m and N = 3 M / 0.06 = 23.5 N; centred, only the
+        // friction: 2 · 0.3 · g / (2 · 0.8) = 3.68 N.
+        let c = GraspConfig::default();
+        let n = edge_pinch_need_n(&c, 0.3, 0.08, 0.06);
+        let moment = c.grip_safety_factor * 0.3 * STANDARD_GRAVITY * 0.08;
+        assert!((n - 3.0 * moment / 0.06).abs() < 1e-9 && (n - 23.544).abs() < 1e-3, "{n}");
+        let centred = edge_pinch_need_n(&c, 0.3, 0.0, 0.06);
+        assert!((centred - c.grip_safety_factor * 0.3 * STANDARD_GRAVITY / (2.0 * c.grip_friction)).abs() < 1e-12);
+        assert!(edge_pinch_need_n(&c, 0.3, 0.08, 0.03) > 1.99 * n, "half the bearing, twice the force");
     }
 
     #[test]

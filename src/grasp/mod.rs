@@ -46,6 +46,7 @@ pub mod planner;
 pub mod protocol;
 pub mod quality;
 pub mod servo;
+pub mod slide;
 pub mod strategy;
 pub mod synthesis;
 pub mod trajectory;

@@ -33,7 +33,7 @@ use super::trajectory::{JointLimits, JointTrajectory, point_to_point};
 use crate::geometry::Pose;
 use crate::models::ObjectModel;
 use crate::models::object::ModelKey;
-use crate::sim::physics::Physics;
+use crate::sim::physics::{Physics, TableTop};
 use crate::sim::spec::ARM_HOME;
 
 /// Why no grasp could be planned.
@@ -104,6 +104,9 @@ pub struct GraspPlan {
     /// Lever of the believed weight about a two-finger grasp's planned contact line, metres
     /// (the annotation's; 0 for three fingers, which hold a moment by their forces).
     pub weight_lever_m: f64,
+    /// For a pinch at the table's edge, the pads' bearing length (the annotation's
+    /// `edge_patch_m`): the weight's lever then tips the object about the pads.
+    pub edge_patch_m: Option<f64>,
 }
 
 /// What every candidate of one request is planned against.
@@ -111,7 +114,7 @@ struct Setting<'a> {
     annotations: &'a [GraspAnnotation],
     /// The believed object's points in the world.
     object: PointIndex,
-    table_top: f64,
+    table: TableTop,
     q_start: [f64; 7],
     dt: f64,
     config: &'a GraspConfig,
@@ -265,6 +268,20 @@ impl MotionPlanner {
         ranked: &RankedGrasps,
         config: &GraspConfig,
     ) -> Result<GraspPlan, PlanError> {
+        self.plan_ranked_from(world, object, world_from_model, ranked, config, None)
+    }
+
+    /// As [`Self::plan_ranked`], the reach starting at arm configuration `q_start` (the arm's
+    /// own in `world` if `None`): a grasp planned to follow another motion.
+    pub fn plan_ranked_from(
+        &mut self,
+        world: &dyn Physics,
+        object: usize,
+        world_from_model: &Pose,
+        ranked: &RankedGrasps,
+        config: &GraspConfig,
+        q_start: Option<[f64; 7]>,
+    ) -> Result<GraspPlan, PlanError> {
         let annotations = &ranked.annotations[..];
         let objects = &world.spec().objects;
         if object >= objects.len() {
@@ -307,11 +324,11 @@ impl MotionPlanner {
         let setting = Setting {
             annotations,
             object: PointIndex::new(model.points.iter().map(|p| world_from_model * p).collect()),
-            table_top: world.table_top_z(),
-            q_start: world.arm_q(),
+            table: world.table_top(),
+            q_start: q_start.unwrap_or_else(|| world.arm_q()),
             dt: world.timestep(),
             config,
-            obstacles: Obstacles::with_parts(self.parts_of(model), world_from_model, world.table_top_z()),
+            obstacles: Obstacles::with_parts(self.parts_of(model), world_from_model, &world.table_top()),
         };
         let mut first_reason: Option<String> = None;
         let mut ik_tries = 0;
@@ -348,7 +365,7 @@ impl MotionPlanner {
         setting: &Setting<'_>,
         ik_tries: &mut usize,
     ) -> Result<GraspPlan, Rejection> {
-        let Setting { annotations, ref object, table_top, ref q_start, dt, config, ref obstacles } = *setting;
+        let Setting { annotations, ref object, ref table, ref q_start, dt, config, ref obstacles } = *setting;
         let ann = &annotations[cand.annotation];
         let fingers = cand.fingers;
         // 1. The opening: the narrowest at which every link of the grasping fingers keeps the
@@ -395,12 +412,25 @@ impl MotionPlanner {
         };
         preshape.distal_only = ann.distal_only;
         let opening = shape.half_opening_at(shape.tip_z - ann.tip_depth_m);
-        // 2. Palm pose with the open hand; raised until the hand clears the table.
+        // 2. Palm pose with the open hand; raised until the hand clears the table (the geoms
+        //    over it: beyond its edge a finger may pass below the top).
         let g = grasp_in_palm(&shape);
         let mut world_from_palm = cand.world_from_grasp * Translation3::from(-g.coords);
         let down_in_palm = world_from_palm.rotation.inverse() * -Vector3::z();
-        let lowest = (world_from_palm * shape.support(&down_in_palm)).z;
-        let raised_m = (table_top + config.table_clearance_m - lowest).max(0.0);
+        let extent = |g: &HandGeom, d: Vector3<f64>| {
+            (world_from_palm * g.support(&(world_from_palm.rotation.inverse() * d))).coords.dot(&d)
+        };
+        let lowest = shape
+            .geoms
+            .iter()
+            .filter(|g| {
+                let [x0, x1] = [-extent(g, -Vector3::x()), extent(g, Vector3::x())];
+                let [y0, y1] = [-extent(g, -Vector3::y()), extent(g, Vector3::y())];
+                table.overlaps([x0, x1], [y0, y1])
+            })
+            .map(|g| (world_from_palm * g.support(&down_in_palm)).z)
+            .fold(f64::INFINITY, f64::min);
+        let raised_m = (table.z() + config.table_clearance_m - lowest).max(0.0);
         if let Some(allowed_m) = ann.max_raise_m.filter(|&a| raised_m > a) {
             return Err(Rejection::Table { raise_m: raised_m, allowed_m });
         }
@@ -476,6 +506,7 @@ impl MotionPlanner {
                 FingerSet::Two | FingerSet::Cylindrical => ann.weight_lever_m.unwrap_or(0.0),
                 FingerSet::Three => 0.0,
             },
+            edge_patch_m: ann.edge_patch_m,
         })
     }
 }
@@ -537,7 +568,7 @@ pub fn rank_candidates(
                     }
                 };
                 let approach = world_from_grasp.rotation * Vector3::z();
-                if approach.angle(&down) > config.max_tilt_rad {
+                if approach.angle(&down) > config.max_tilt_rad && ann.edge_patch_m.is_none() {
                     continue;
                 }
                 let Some(retreat) = Unit::try_new(retreat, 1e-9) else { continue };

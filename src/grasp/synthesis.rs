@@ -62,7 +62,7 @@ const MAX_TRIPOD_RADIUS_M: f64 = 0.11;
 /// the cone's edge would slip at the first pose error.
 const PLANNING_FRICTION_FRACTION: f64 = 0.5;
 /// Edges of the linearised friction cone.
-const CONE_EDGES: usize = 6;
+pub(crate) const CONE_EDGES: usize = 6;
 /// Candidates scored by ε at most (the best-spread subset of those generated).
 const MAX_SCORED: usize = 48;
 /// Candidates passed on to the motion planner.
@@ -473,6 +473,7 @@ impl SynthesizedGrasps {
                             .fold(0.0, f64::max),
                     ),
                     weight_lever_m: (r.mode != GraspMode::Tripod).then_some(r.weight_lever_m),
+                    edge_patch_m: None,
                 };
                 SynthesizedGrasp {
                     annotation,

@@ -29,11 +29,12 @@ use serde::Serialize;
 use super::cartesian::cartesian_line;
 use super::config::GraspConfig;
 use super::fingers::posture_command;
-use super::grip::{GripRegulator, SlipEvent, grip_target_n};
+use super::grip::{GripRegulator, SlipEvent, capped_target_n, edge_pinch_need_n, grip_target_n};
 use super::hand::{FingerSet, Preshape};
 use super::planner::{GraspPlan, MotionPlanner, PlanError};
 use super::protocol::Stage;
 use super::servo::ServoFeedforward;
+use super::slide::{SlidePlan, SlideRecord, plan_slide};
 use super::strategy::{ConfiguredPlanner, GraspPlanner, GraspRequest, RankedGrasps};
 use super::synthesis::{GraspMode, GraspQuality};
 use super::trajectory::JointTrajectory;
@@ -70,6 +71,8 @@ pub enum FailureReason {
 pub struct Phase(pub &'static str);
 
 impl Phase {
+    /// A slide of the object to the table's edge before the grasp ([`super::slide`]).
+    pub const SLIDE: Phase = Phase("slide");
     /// Joint motion to the pre-grasp, hand opening.
     pub const REACH: Phase = Phase("reach");
     /// Straight line to the grasp.
@@ -160,6 +163,9 @@ pub struct ChosenGrasp {
     /// Candidates the motion planner rejected before this one, by filter.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub rejected: BTreeMap<String, usize>,
+    /// The slide to the table's edge that came before it, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slide: Option<SlideRecord>,
 }
 
 /// Simulated duration of each phase, seconds (0 for phases not reached).
@@ -302,6 +308,10 @@ pub struct GraspOutcome {
     /// one, metres.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub contact_error_m: Vec<f64>,
+    /// How far a slide before the grasp moved the object, world frame, metres (against the
+    /// slide's planned displacement in `grasp.slide`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slid_m: Option<[f64; 3]>,
     /// Wall-clock time.
     pub timings_s: WallTimings,
     /// Per-step trace, when [`GraspConfig::record`] is set.
@@ -332,6 +342,7 @@ impl GraspOutcome {
             hold_drift: None,
             achieved_contacts: Vec::new(),
             contact_error_m: Vec::new(),
+            slid_m: None,
             timings_s: WallTimings::default(),
             trace: None,
         }
@@ -375,6 +386,12 @@ const PRESHAPE_WAIT_S: f64 = 1.5;
 const PRESHAPE_TOLERANCE: f64 = 0.02;
 /// A closing joint this close to its upper limit counts as fully closed, radians.
 const CLOSED_TOLERANCE: f64 = 0.02;
+/// Longest the slide's end is held for the hand to catch up with it, seconds.
+const SLIDE_SETTLE_S: f64 = 2.0;
+/// The slide has ended when the hand is this close to where it was planned to, metres.
+const SLIDE_END_TOLERANCE_M: f64 = 0.001;
+/// Integral gain on the joint error at the slide's end, per second.
+const SLIDE_INTEGRAL_GAIN_PER_S: f64 = 4.0;
 /// The object lagging the hand by this much during lift or hold counts as slipping, metres.
 const SLIP_LAG_M: f64 = 0.02;
 
@@ -454,6 +471,21 @@ impl GraspExecutor {
                 self.motion.plan_ranked(&*world, object, believed, &ranked, config)
             }
         };
+        // Nothing reachable where it lies: slide it to the table's edge and pinch the overhang.
+        let mut slide: Option<SlidePlan> = None;
+        let plan = match plan {
+            Err(PlanError::Unreachable { candidates, reason }) if config.slide_to_edge => {
+                match plan_slide(&mut self.motion, &*world, object, believed, config) {
+                    Ok((s, p, r)) => {
+                        slide = Some(s);
+                        ranked = RankedGrasps { planner: Some("slide".into()), ..r };
+                        Ok(p)
+                    }
+                    Err(e) => Err(PlanError::Unreachable { candidates, reason: format!("{reason}; {e}") }),
+                }
+            }
+            other => other,
+        };
         let planner_name = ranked.planner.clone().unwrap_or_else(|| self.planner.name_for(config));
         let planning = t0.elapsed().as_secs_f64();
         let mut outcome = match plan {
@@ -463,9 +495,18 @@ impl GraspExecutor {
             }
             Ok(plan) => {
                 let t1 = Instant::now();
+                let record = slide.as_ref().map(|s| s.record.clone());
+                let slid = slide.is_some();
+                if let Some(s) = slide {
+                    self.phases.insert(0, Box::new(Slide { plan: s }));
+                }
                 let mut run = PhaseRun::new(world, object, config, observer, &plan, &mut self.servo, &mut self.motion);
                 let mut o = run.execute(&mut self.phases);
-                let grasp = chosen(&plan, &ranked, planner_name);
+                if slid {
+                    self.phases.remove(0);
+                }
+                let mut grasp = chosen(&plan, &ranked, planner_name);
+                grasp.slide = record;
                 o.contact_error_m = grasp
                     .planned_contacts
                     .iter()
@@ -507,6 +548,7 @@ fn chosen(plan: &GraspPlan, ranked: &RankedGrasps, planner: String) -> ChosenGra
         raised_m: plan.raised_m,
         preshape: plan.preshape,
         candidates: plan.candidates,
+        slide: None,
     }
 }
 
@@ -575,6 +617,8 @@ pub struct PhaseRun<'a> {
     achieved_contacts: Vec<[f64; 3]>,
     /// The object in the TCP frame when the grip was declared.
     tcp_from_object_at_grip: Option<Pose>,
+    /// How far a slide before the grasp moved the object, world frame.
+    slid: Option<Vector3<f64>>,
 }
 
 impl<'a> PhaseRun<'a> {
@@ -591,7 +635,13 @@ impl<'a> PhaseRun<'a> {
         let rest_z = world.object_pose(object).translation.z;
         // The believed mass: the model's, not the simulated (scaled) one.
         let believed_mass = world.spec().objects.get(object).map_or(0.0, |(m, _)| m.mass);
-        let target = grip_target_n(config, believed_mass, plan.preshape.fingers, plan.weight_lever_m);
+        let fingers = plan.preshape.fingers;
+        let target = match plan.edge_patch_m {
+            Some(patch) => {
+                capped_target_n(config, fingers, edge_pinch_need_n(config, believed_mass, plan.weight_lever_m, patch))
+            }
+            None => grip_target_n(config, believed_mass, fingers, plan.weight_lever_m),
+        };
         let grip = GripRegulator::new(config, plan.preshape, target);
         let tactile = world.tactile();
         PhaseRun {
@@ -617,6 +667,7 @@ impl<'a> PhaseRun<'a> {
             grasp_pressure: None,
             achieved_contacts: Vec::new(),
             tcp_from_object_at_grip: None,
+            slid: None,
         }
     }
 
@@ -905,6 +956,7 @@ impl<'a> PhaseRun<'a> {
             hold_drift,
             achieved_contacts: self.achieved_contacts.clone(),
             contact_error_m: Vec::new(),
+            slid_m: self.slid.map(|v| [v.x, v.y, v.z]),
             timings_s: WallTimings::default(),
             trace: self.trace.take(),
         }
@@ -922,34 +974,85 @@ impl TrialPhase for Reach {
 
     fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
         let plan = r.plan;
-        let dt = r.world.timestep();
         let pre = plan.preshape.joints();
         r.servo.set_hand_q(&pre);
         r.follow(&plan.reach, true, &mut |r| posture_command(&r.hand_q(), &pre))?;
         let hold_pre = r.servo.command(&plan.reach, plan.reach.len()).unwrap_or(plan.q_pregrasp);
         r.arm_hold = hold_pre;
-        let mut waited = 0.0;
-        while (0..7).any(|i| (r.hand_q()[i] - pre[i]).abs() > PRESHAPE_TOLERANCE) {
-            if waited > PRESHAPE_WAIT_S {
-                return Err(Stop {
-                    reason: FailureReason::Timeout,
-                    detail: {
-                        let q = r.hand_q();
-                        let off: Vec<String> = (0..7)
-                            .filter(|&i| (q[i] - pre[i]).abs() > PRESHAPE_TOLERANCE)
-                            .map(|i| {
-                                format!("{} at {:.2} for {:.2} rad", crate::sim::spec::HAND_ACTUATORS[i], q[i], pre[i])
-                            })
-                            .collect();
-                        format!("the hand did not reach its preshape within {PRESHAPE_WAIT_S} s ({})", off.join(", "))
-                    },
-                });
-            }
-            let cmd = posture_command(&r.hand_q(), &pre);
-            r.step(&hold_pre, &cmd)?;
-            r.collision_check()?;
-            waited += dt;
+        wait_for_preshape(r, &hold_pre, &pre)
+    }
+}
+
+/// Waits, the arm held at `hold`, until the hand reaches `pre` (a timeout after
+/// [`PRESHAPE_WAIT_S`]).
+fn wait_for_preshape(r: &mut PhaseRun<'_>, hold: &[f64; 7], pre: &[f64; 7]) -> Result<(), Stop> {
+    let dt = r.world.timestep();
+    let mut waited = 0.0;
+    while (0..7).any(|i| (r.hand_q()[i] - pre[i]).abs() > PRESHAPE_TOLERANCE) {
+        if waited > PRESHAPE_WAIT_S {
+            let q = r.hand_q();
+            let off: Vec<String> = (0..7)
+                .filter(|&i| (q[i] - pre[i]).abs() > PRESHAPE_TOLERANCE)
+                .map(|i| format!("{} at {:.2} for {:.2} rad", crate::sim::spec::HAND_ACTUATORS[i], q[i], pre[i]))
+                .collect();
+            return Err(Stop {
+                reason: FailureReason::Timeout,
+                detail: format!("the hand did not reach its preshape within {PRESHAPE_WAIT_S} s ({})", off.join(", ")),
+            });
         }
+        let cmd = posture_command(&r.hand_q(), pre);
+        r.step(hold, &cmd)?;
+        r.collision_check()?;
+        waited += dt;
+    }
+    Ok(())
+}
+
+/// The slide to the table's edge ([`super::slide`]): down behind the object, the push, and
+/// up; the grasp's own phases follow.
+pub struct Slide {
+    /// The planned slide.
+    pub plan: SlidePlan,
+}
+
+impl TrialPhase for Slide {
+    fn phase(&self) -> Phase {
+        Phase::SLIDE
+    }
+
+    fn run(&mut self, r: &mut PhaseRun<'_>) -> Result<(), Stop> {
+        let s = &self.plan;
+        let start = r.world.object_pose(r.object).translation.vector;
+        r.servo.set_hand_q(&s.hand);
+        let keep_hand = |r: &mut PhaseRun<'_>| posture_command(&r.hand_q(), &s.hand);
+        r.follow(&s.reach, true, &mut |r| keep_hand(r))?;
+        let above = r.servo.command(&s.reach, s.reach.len()).unwrap_or_else(|| r.world.arm_q());
+        wait_for_preshape(r, &above, &s.hand)?;
+        // From here the fingers touch the object on purpose: no collision checks.
+        r.follow(&s.descend, false, &mut |r| keep_hand(r))?;
+        r.follow(&s.push, false, &mut |r| keep_hand(r))?;
+        // The servos yield to the object's friction (their stiffness times the lag is what it
+        // takes to slide it), so the hand stops short; integrating the joint error carries it,
+        // and the object, to where the slide was planned to end, which the regrasp counts on.
+        let goal = *s.push.last_position().unwrap_or(&r.world.arm_q());
+        let end = r.motion.ik().forward_kinematics(&goal).translation.vector;
+        let mut target = r.servo.command(&s.push, s.push.len()).unwrap_or(goal);
+        let dt = r.world.timestep();
+        for _ in 0..(SLIDE_SETTLE_S / dt).round() as usize {
+            let q = r.world.arm_q();
+            let at = r.motion.ik().forward_kinematics(&q).translation.vector;
+            if (end - at).norm() < SLIDE_END_TOLERANCE_M {
+                break;
+            }
+            for i in 0..7 {
+                target[i] += SLIDE_INTEGRAL_GAIN_PER_S * (goal[i] - q[i]) * dt;
+            }
+            let cmd = keep_hand(r);
+            r.step(&target, &cmd)?;
+        }
+        r.follow(&s.rise, false, &mut |r| keep_hand(r))?;
+        r.arm_hold = r.servo.command(&s.rise, s.rise.len()).unwrap_or_else(|| r.world.arm_q());
+        r.slid = Some(r.world.object_pose(r.object).translation.vector - start);
         Ok(())
     }
 }

@@ -25,7 +25,7 @@ pub mod spec;
 pub mod tactile;
 
 pub use mujoco::{Scene, SceneIndex, Sim, compose, scene, urdf};
-pub use physics::{Physics, RobotModel, SimError};
+pub use physics::{Physics, RobotModel, SimError, TableTop};
 pub use render::{RenderError, SceneRenderer};
 pub use spec::{CameraSpec, SceneSpec};
 pub use tactile::Tactile;

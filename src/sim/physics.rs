@@ -66,6 +66,47 @@ pub struct RobotContact {
     pub force_n: f64,
 }
 
+/// The table's top face, world frame: an axis-aligned rectangle (plain data).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TableTop {
+    /// Centre of the top face, metres.
+    pub centre: Point3<f64>,
+    /// Half its extent along world x and y, metres.
+    pub half_extent: [f64; 2],
+}
+
+impl TableTop {
+    /// A top at height `z` wider than any reach (for callers that know only the height).
+    pub fn unbounded(z: f64) -> Self {
+        TableTop { centre: Point3::new(0.0, 0.0, z), half_extent: [1e3, 1e3] }
+    }
+
+    /// Height of the top, metres.
+    pub fn z(&self) -> f64 {
+        self.centre.z
+    }
+
+    /// Whether `(x, y)` lies over the top, grown by `margin` metres on every side.
+    pub fn covers(&self, x: f64, y: f64, margin: f64) -> bool {
+        (x - self.centre.x).abs() <= self.half_extent[0] + margin
+            && (y - self.centre.y).abs() <= self.half_extent[1] + margin
+    }
+
+    /// Whether the rectangle `x` × `y` (each `[min, max]`, metres) overlaps the top.
+    pub fn overlaps(&self, x: [f64; 2], y: [f64; 2]) -> bool {
+        let (c, [hx, hy]) = (self.centre, self.half_extent);
+        x[0] <= c.x + hx && x[1] >= c.x - hx && y[0] <= c.y + hy && y[1] >= c.y - hy
+    }
+
+    /// The four edges as (outward unit normal, distance of the edge from the origin along it),
+    /// in the order +x, −x, +y, −y.
+    pub fn edges(&self) -> [(Vector3<f64>, f64); 4] {
+        let c = self.centre;
+        let [hx, hy] = self.half_extent;
+        [(Vector3::x(), c.x + hx), (-Vector3::x(), -(c.x - hx)), (Vector3::y(), c.y + hy), (-Vector3::y(), -(c.y - hy))]
+    }
+}
+
 /// Joint limits of the 7-DoF arm.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmLimits {
@@ -241,6 +282,8 @@ pub trait Physics: Send {
     fn set_object_force(&mut self, i: usize, force: &Vector3<f64>);
     /// Height of the table top, world z, metres.
     fn table_top_z(&self) -> f64;
+    /// The table's top face (its height and extent).
+    fn table_top(&self) -> TableTop;
 
     /// The taxel grids.
     fn tactile(&self) -> Tactile;
@@ -313,4 +356,25 @@ pub trait Physics: Send {
 /// cameras (they look towards +x+y and down), far enough apart not to touch.
 pub fn parking_pose(i: usize) -> Pose {
     Pose::translation(-3.0 - 0.5 * i as f64, -3.0, -0.5)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_table_top_knows_what_lies_over_it_and_where_its_edges_are() {
+        let t = TableTop { centre: Point3::new(0.1, -0.2, 0.7), half_extent: [0.45, 0.40] };
+        assert_eq!(t.z(), 0.7);
+        assert!(t.covers(0.54, 0.19, 0.0) && !t.covers(0.56, 0.19, 0.0) && t.covers(0.56, 0.19, 0.011));
+        assert!(t.overlaps([0.5, 0.7], [-0.3, -0.1]) && !t.overlaps([0.56, 0.7], [-0.3, -0.1]));
+        let edges = t.edges();
+        // Each edge's offset along its outward normal: +x at 0.55, −x at −0.35, +y at 0.2, −y at −0.6.
+        for ((n, d), (n0, d0)) in
+            edges.iter().zip([(Vector3::x(), 0.55), (-Vector3::x(), 0.35), (Vector3::y(), 0.2), (-Vector3::y(), 0.6)])
+        {
+            assert_eq!(*n, n0);
+            assert!((d - d0).abs() < 1e-12, "{d} vs {d0}");
+        }
+    }
 }

@@ -216,14 +216,9 @@ fn an_object_too_large_for_the_hand_fails_with_the_filter_that_removed_it() {
 fn a_plate_like_disc_from_a_user_mesh_is_grasped() {
     // A 23 cm dish from an STL (no annotations): a 17 cm foot, a rim 2 cm high, 4 mm thick;
     // wider than parallel fingers span, so the pinch across it splays the distal links. (A
-    // 26 cm disc is out of reach: the span needs a splay whose pads would press the rim down
-    // harder than friction lifts it; see the README.)
+    // 26 cm one is too wide even so: the next test slides it to the table's edge.)
     let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("disc.stl");
-    let profile =
-        [(0.0, 0.0), (0.085, 0.0), (0.115, 0.018), (0.115, 0.022), (0.111, 0.022), (0.083, 0.004), (0.0, 0.004)];
-    grasp_testbed::geometry::shapes::lathe(&profile, 64).write_stl(&path).unwrap();
-    let model = ObjectModel::build(&mesh_object("disc", &path, 1.0, 1100.0)).unwrap();
+    let model = dish(dir.path(), 1.0);
     assert!((model.diameter - 0.23).abs() < 0.005, "{}", model.diameter);
     let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
     let o = synthesized_trial(&scene, 5);
@@ -232,6 +227,89 @@ fn a_plate_like_disc_from_a_user_mesh_is_grasped() {
     let g = o.grasp.as_ref().unwrap();
     assert_eq!(g.mode, Some(GraspMode::Pinch));
     assert!(g.preshape.distal_splay_rad > 0.0 && g.preshape.distal_only, "{:?}", g.preshape);
+}
+
+/// A dish from an STL, 23 cm across times `scale`: a foot of 17 cm, a rim 2 cm high, 4 mm thick.
+fn dish(dir: &std::path::Path, scale: f64) -> ObjectModel {
+    let path = dir.join("dish.stl");
+    let profile: Vec<(f64, f64)> =
+        [(0.0, 0.0), (0.085, 0.0), (0.115, 0.018), (0.115, 0.022), (0.111, 0.022), (0.083, 0.004), (0.0, 0.004)]
+            .iter()
+            .map(|&(r, z)| (r * scale, z * scale))
+            .collect();
+    grasp_testbed::geometry::shapes::lathe(&profile, 64).write_stl(&path).unwrap();
+    ObjectModel::build(&mesh_object("dish", &path, 1.0, 1100.0)).unwrap()
+}
+
+/// The dish scaled to 26 cm (a 19 cm foot, a rim 2.5 cm high).
+fn dish_26_cm(dir: &std::path::Path) -> ObjectModel {
+    dish(dir, 0.26 / 0.23)
+}
+
+#[test]
+fn a_plate_like_disc_of_26_cm_is_slid_to_the_tables_edge_and_pinched_there() {
+    // No grasp reaches around it where it lies, so the fingers push it by its lip to the
+    // robot's edge of the table and pinch what overhangs, one pad under it. (The README gives
+    // the rate over seeds: 4 of 10.)
+    let dir = tempfile::tempdir().unwrap();
+    let model = dish_26_cm(dir.path());
+    assert!((model.diameter - 0.26).abs() < 0.005, "{}", model.diameter);
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let (mut sim, oracle) = placed_in(&scene, 4, 0);
+    let start = sim.object_pose(0).translation.vector;
+    let mut exec = GraspExecutor::new(&sim);
+    let o = exec.execute(&mut sim, 0, &oracle, &synthesis());
+    println!("26 cm dish: {}", summary(&o));
+    assert!(o.success, "{}", summary(&o));
+    let g = o.grasp.as_ref().unwrap();
+    assert_eq!(g.planner, "slide");
+    assert_eq!(g.mode, Some(GraspMode::Pinch));
+    let slide = g.slide.as_ref().expect("the record has the slide");
+    let table = sim.table_top();
+    // Slid to an edge, as far as planned to within 2 cm, its centre of mass still on the table.
+    let planned = Vector3::from(slide.planned_m);
+    let slid = Vector3::from(o.slid_m.expect("the record has the slide's displacement"));
+    assert!((planned - slid).norm() < 0.02, "planned {planned:?}, slid {slid:?}");
+    let end = start + slid;
+    assert!(table.covers(end.x, end.y, 0.0), "{end:?}");
+    // The grasp comes from the side, level with the table, and closes vertically.
+    let [w, x, y, z] = g.world_from_grasp.quaternion_wxyz;
+    let approach = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)) * Vector3::z();
+    assert!(approach.z.abs() < 0.05, "{approach:?}");
+    assert!(o.phase_s.extra.get("slide").is_some_and(|&t| t > 0.0), "{:?}", o.phase_s);
+}
+
+/// Not a check: the 26 cm dish's slide over placements, for the README
+/// (`cargo test --release --test it slide_over_placements -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn slide_over_placements() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![dish_26_cm(dir.path())]));
+    let mut succeeded = 0;
+    for seed in 1..=10 {
+        let o = synthesized_trial(&scene, seed);
+        succeeded += o.success as usize;
+        let slide = o.grasp.as_ref().and_then(|g| g.slide.as_ref());
+        println!("placement {seed}: {} slide {slide:?} slid {:?}", summary(&o), o.slid_m);
+    }
+    println!("26 cm dish: {succeeded} of 10 placements grasped");
+}
+
+#[test]
+fn a_flat_object_without_a_side_to_push_fails_with_the_reason() {
+    // A 30 cm, 3 mm sheet: too wide to grasp, and its edge, lower than the fingers may come
+    // to the table, cannot be pushed.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sheet.stl");
+    grasp_testbed::geometry::shapes::cuboid([0.3, 0.3, 0.002]).write_stl(&path).unwrap();
+    let model = ObjectModel::build(&mesh_object("sheet", &path, 1.0, 1000.0)).unwrap();
+    let scene = Arc::new(scene_with(&paper_scenario(), vec![model]));
+    let o = synthesized_trial(&scene, 1);
+    println!("sheet: {}", summary(&o));
+    assert_eq!(o.reason, Some(FailureReason::Unreachable));
+    let detail = o.detail.unwrap_or_default();
+    assert!(detail.contains("no slide") && detail.contains("steep enough to push"), "{detail}");
 }
 
 #[test]

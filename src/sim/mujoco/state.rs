@@ -13,7 +13,7 @@ use super::{tactile, visuals};
 use crate::geometry::pose::pose_from_mujoco;
 use crate::geometry::{Camera, Pose};
 use crate::render::Lighting;
-use crate::sim::physics::{Physics, RobotContact, RobotLink, RobotModel, SimError, Visual};
+use crate::sim::physics::{Physics, RobotContact, RobotLink, RobotModel, SimError, TableTop, Visual};
 use crate::sim::spec::{ARM_HOME, SceneSpec};
 use crate::sim::tactile::{PAD_COUNT, Tactile};
 
@@ -267,6 +267,12 @@ impl Physics for Sim {
     fn table_top_z(&self) -> f64 {
         let g = self.scene.index.table_geom;
         self.data.geom_xpos()[g][2] + self.scene.model.geom_size()[g][2]
+    }
+
+    fn table_top(&self) -> TableTop {
+        let g = self.scene.index.table_geom;
+        let (p, h) = (self.data.geom_xpos()[g], self.scene.model.geom_size()[g]);
+        TableTop { centre: Point3::new(p[0], p[1], p[2] + h[2]), half_extent: [h[0], h[1]] }
     }
 
     fn tactile(&self) -> Tactile {

@@ -19,7 +19,9 @@ use super::hull::WideFaceHull;
 use crate::geometry::{Camera, Pose};
 use crate::render::Lighting;
 use crate::sim::description::{LinkFrame, SceneDescription, Servo, VisualAnchor};
-use crate::sim::physics::{Obstacle, Physics, Primitive, RobotContact, RobotLink, RobotModel, SimError, Visual};
+use crate::sim::physics::{
+    Obstacle, Physics, Primitive, RobotContact, RobotLink, RobotModel, SimError, TableTop, Visual,
+};
 use crate::sim::spec::{ARM_HOME, ARM_JOINTS, ARM_PREFIX, HAND_JOINTS, HAND_PREFIX, SceneSpec};
 use crate::sim::tactile::{PAD_COUNT, PadContact, Tactile, fill_pad};
 
@@ -889,6 +891,15 @@ impl Physics for RapierWorld {
         match t.shape {
             Some(Primitive::Box(h)) => t.pose.translation.vector.z + h.z,
             _ => t.pose.translation.vector.z,
+        }
+    }
+
+    fn table_top(&self) -> TableTop {
+        let t = &self.desc.fixed[self.table];
+        let c = t.pose.translation.vector;
+        match t.shape {
+            Some(Primitive::Box(h)) => TableTop { centre: Point3::new(c.x, c.y, c.z + h.z), half_extent: [h.x, h.y] },
+            _ => TableTop::unbounded(c.z),
         }
     }
 
