@@ -112,27 +112,31 @@ pub enum SlideError {
     },
 }
 
-/// The object's surface at its believed pose, for vertical rays.
-struct Layers {
+/// The object's surface in its model frame, built once per plan.
+struct Surface {
     mesh: parry3d::shape::TriMesh,
+}
+
+impl Surface {
+    fn new(model: &ObjectModel) -> Option<Self> {
+        let m = &model.mesh;
+        let mesh = parry3d::shape::TriMesh::new(m.vertices.iter().map(to_parry).collect(), m.triangles.clone()).ok()?;
+        Some(Surface { mesh })
+    }
+
+    /// The surface at `world_from_model`, for rays in the world.
+    fn at<'a>(&'a self, world_from_model: &Pose) -> Layers<'a> {
+        Layers { mesh: &self.mesh, model_from_world: world_from_model.inverse() }
+    }
+}
+
+/// The object's surface at one pose, for rays in the world.
+struct Layers<'a> {
+    mesh: &'a parry3d::shape::TriMesh,
     model_from_world: Pose,
 }
 
-impl Layers {
-    fn new(model: &ObjectModel, world_from_model: &Pose) -> Option<Self> {
-        let m = &model.mesh;
-        let mesh = parry3d::shape::TriMesh::new(m.vertices.iter().map(to_parry).collect(), m.triangles.clone()).ok()?;
-        Some(Layers { mesh, model_from_world: world_from_model.inverse() })
-    }
-
-    /// The distance to the first surface crossing from `origin` (world) straight up.
-    fn up_from(&self, origin: &Point3<f64>) -> Option<f64> {
-        let o = self.model_from_world * origin;
-        let d = self.model_from_world.rotation * Vector3::z();
-        let ray = Ray::new(to_parry(&o), to_parry(&Point3::from(d)));
-        self.mesh.cast_local_ray(&ray, RAY_LENGTH_M as f32, false).map(|t| t as f64)
-    }
-
+impl Layers<'_> {
     /// The first surface crossing from `origin` along `dir` (world, unit) within `max`:
     /// distance and the outward normal (world).
     fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<(f64, Vector3<f64>)> {
@@ -147,8 +151,9 @@ impl Layers {
     /// The lowest surface on the vertical line through `(x, y)` and the next surface above it:
     /// the underside and top of a dish's floor, world heights.
     fn at(&self, x: f64, y: f64, below_z: f64) -> Option<(f64, f64)> {
-        let low = below_z + self.up_from(&Point3::new(x, y, below_z))?;
-        let top = low + LAYER_GAP_M + self.up_from(&Point3::new(x, y, low + LAYER_GAP_M))?;
+        let up_from = |z: f64| self.cast(&Point3::new(x, y, z), &Vector3::z(), RAY_LENGTH_M).map(|(t, _)| t);
+        let low = below_z + up_from(below_z)?;
+        let top = low + LAYER_GAP_M + up_from(low + LAYER_GAP_M)?;
         Some((low, top))
     }
 }
@@ -222,6 +227,7 @@ fn find_push_start(
 fn edge_pinch(
     model: &ObjectModel,
     world_from_model: &Pose,
+    surface: &Surface,
     edge: (Vector3<f64>, f64),
     pad_length_m: f64,
     tip_reach_m: f64,
@@ -229,7 +235,7 @@ fn edge_pinch(
 ) -> Option<SynthesizedGrasp> {
     let (n, d) = edge;
     let points: Vec<Point3<f64>> = model.points.iter().map(|p| world_from_model * p).collect();
-    let layers = Layers::new(model, world_from_model)?;
+    let layers = surface.at(world_from_model);
     let below = points.iter().map(|p| p.z).fold(f64::INFINITY, f64::min) - 1.0;
     let com = world_from_model * model.center_of_mass;
     // The pinch line: on the edge's normal through the centre of mass, the pads' tips just
@@ -368,8 +374,8 @@ pub fn plan_slide(
     let points: Vec<Point3<f64>> = model.points.iter().map(|p| believed * p).collect();
     let com = believed * model.center_of_mass;
     let obstacles = Obstacles::new(model, believed, &table);
-    let layers =
-        Layers::new(model, believed).ok_or(SlideError::NothingToPush("the model's mesh has no triangles".into()))?;
+    let surface = Surface::new(model).ok_or(SlideError::NothingToPush("the model's mesh has no triangles".into()))?;
+    let layers = surface.at(believed);
     let q_start = world.arm_q();
     let dt = world.timestep();
     let limits =
@@ -380,11 +386,8 @@ pub fn plan_slide(
     let (mut tried, mut pushable) = (0, 0);
     let top = points.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
     let reach = points.iter().map(|p| (p.xy() - com.xy()).norm()).fold(0.0, f64::max);
-    let tip_reach = {
-        let straight = motion.hand().shape(&Preshape::straight(FingerSet::Two).joints(), FingerSet::Two);
-        straight.tip_z - straight.pinch_centre.z
-    };
-    let pad_length = motion.hand().shape(&[0.0; 7], FingerSet::Two).distal_pad_half_length * 2.0;
+    let straight = motion.hand().shape(&Preshape::straight(FingerSet::Two).joints(), FingerSet::Two);
+    let (tip_reach, pad_length) = (straight.tip_z - straight.pinch_centre.z, 2.0 * straight.distal_pad_half_length);
     for (e, place) in places {
         let shift = Vector3::new(place.x - com.x, place.y - com.y, 0.0);
         let Some(u) = shift.try_normalize(1e-6) else { continue };
@@ -396,7 +399,7 @@ pub fn plan_slide(
         };
         // The regrasp first: most edges are out of the arm's reach from the side.
         let after = Translation3::from(shift) * believed;
-        let Some(grasp) = edge_pinch(model, &after, table.edges()[e], pad_length, tip_reach, config) else {
+        let Some(grasp) = edge_pinch(model, &after, &surface, table.edges()[e], pad_length, tip_reach, config) else {
             fail("the slide leaves too little of the object beyond the edge for the pads".into());
             continue;
         };
