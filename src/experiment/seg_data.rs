@@ -21,7 +21,7 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
 use super::Scenario;
-use super::placement::{free_pose, separated_table_poses};
+use super::placement::{free_pose, separated_table_poses, table_pose};
 use crate::geometry::{Camera, Pose, shapes};
 use crate::render::raster::{DrawItem, Lighting, Outputs, RenderMesh};
 use crate::render::seg;
@@ -82,6 +82,8 @@ pub enum Split {
     Training,
     /// Frames to measure on.
     Validation,
+    /// The scene as a trial shows it, to check a model against ([`FrameGenerator::scene_frames`]).
+    Scene,
 }
 
 /// Renders randomised frames of a scene holding every object of a scenario.
@@ -119,6 +121,7 @@ fn frame_seed(seed: u64, split: Split, index: u64) -> u64 {
     let tag = match split {
         Split::Training => 0x7A1Au64,
         Split::Validation => 0x5A11u64,
+        Split::Scene => 0x5CE4u64,
     };
     let mut z = seed ^ (tag << 48) ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -157,28 +160,95 @@ impl<'a> FrameGenerator<'a> {
         stop: Option<&AtomicBool>,
         on_frame: &(dyn Fn() + Sync),
     ) -> RenderedFrames {
-        let results: Vec<Option<Result<LabelledFrame, SkippedFrame>>> = indices
-            .into_par_iter()
-            .map_init(
-                || Sim::new(self.scene.clone()),
-                |sim, index| {
-                    if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-                        return None;
-                    }
-                    let f = self.frame(sim, split, index);
-                    on_frame();
-                    Some(f.map_err(|e| SkippedFrame { split, index, error: e.to_string() }))
-                },
-            )
-            .collect();
+        let results = self.in_parallel(indices, stop, |sim, index| {
+            let f = self.frame(sim, split, index);
+            on_frame();
+            f.map_err(|e| SkippedFrame { split, index, error: e.to_string() })
+        });
         let mut out = RenderedFrames::default();
-        for r in results.into_iter().flatten() {
+        for r in results {
             match r {
                 Ok(f) => out.frames.push(f),
                 Err(s) => out.skipped.push(s),
             }
         }
         out
+    }
+
+    /// Object `object` alone at rest on the table as a trial places it, in the scenario's own
+    /// colours and lights with nothing randomised, one frame per camera (camera order). Its
+    /// pose is drawn from stream `index` of [`Split::Scene`], which no training or validation
+    /// frame draws from.
+    pub fn scene_frames(&self, sim: &mut Sim, object: usize, index: u64) -> Result<Vec<LabelledFrame>, FrameError> {
+        let stream = index * self.scene.spec.objects.len() as u64 + object as u64;
+        let mut rng = ChaCha8Rng::seed_from_u64(frame_seed(self.seed, Split::Scene, stream));
+        sim.reset();
+        sim.park_objects_except(Some(object));
+        let model = &self.scene.spec.objects[object].0;
+        sim.set_object_pose(object, &table_pose(model, &self.scenario.placement, &mut rng));
+        sim.forward();
+        sim.settle(self.scenario.placement.settle_s, 2e-3)?;
+        let class = (object + 1).min(255) as u8;
+        Ok((0..self.scene.cameras().len())
+            .map(|c| {
+                let frame = self.renderer.render_with(sim, &sim.camera(c), Outputs { rgb: true });
+                let labels =
+                    frame.seg.iter().map(|&id| if seg::object_index(id) == Some(object) { class } else { 0 }).collect();
+                LabelledFrame {
+                    width: frame.width,
+                    height: frame.height,
+                    rgb: frame.rgb.expect("RGB was asked for"),
+                    labels,
+                    placed: vec![class],
+                }
+            })
+            .collect())
+    }
+
+    /// [`FrameGenerator::scene_frames`] of every object, `per_object` each, in parallel: per
+    /// camera, the frames in (index, object) order, and the placements the simulation could
+    /// not settle.
+    pub fn scene_check_frames(
+        &self,
+        per_object: usize,
+        stop: Option<&AtomicBool>,
+    ) -> (Vec<Vec<LabelledFrame>>, Vec<SkippedFrame>) {
+        let n_objects = self.scene.spec.objects.len() as u64;
+        let results = self.in_parallel(0..per_object as u64 * n_objects, stop, |sim, stream| {
+            let (index, object) = (stream / n_objects, (stream % n_objects) as usize);
+            self.scene_frames(sim, object, index).map_err(|e| SkippedFrame {
+                split: Split::Scene,
+                index: stream,
+                error: e.to_string(),
+            })
+        });
+        let mut per_camera = vec![Vec::new(); self.scene.cameras().len()];
+        let mut skipped = Vec::new();
+        for r in results {
+            match r {
+                Ok(frames) => frames.into_iter().zip(&mut per_camera).for_each(|(f, cam)| cam.push(f)),
+                Err(s) => skipped.push(s),
+            }
+        }
+        (per_camera, skipped)
+    }
+
+    /// `make` of each of `indices` in parallel, one simulation per worker, in index order;
+    /// those not begun when `stop` was set are left out.
+    fn in_parallel<T: Send>(
+        &self,
+        indices: std::ops::Range<u64>,
+        stop: Option<&AtomicBool>,
+        make: impl Fn(&mut Sim, u64) -> T + Sync + Send,
+    ) -> Vec<T> {
+        let results: Vec<Option<T>> = indices
+            .into_par_iter()
+            .map_init(
+                || Sim::new(self.scene.clone()),
+                |sim, index| (!stop.is_some_and(|s| s.load(Ordering::Relaxed))).then(|| make(sim, index)),
+            )
+            .collect();
+        results.into_iter().flatten().collect()
     }
 
     /// Frame `index` of `split`.

@@ -105,6 +105,9 @@ pub struct TrainSegOptions {
     /// Share of the training frames whose objects float free in the air, turned at random
     /// ([`FrameGenerator::with_free_fraction`]); the validation frames always rest.
     pub free_fraction: f64,
+    /// Placements per object of the scene check ([`scene_check`]): each object alone at rest,
+    /// as a trial shows it, in every camera; 0 checks nothing.
+    pub scene_frames: usize,
 }
 
 impl Default for TrainSegOptions {
@@ -125,6 +128,7 @@ impl Default for TrainSegOptions {
             refiner_side: 96,
             refiner_crops: 2,
             free_fraction: 0.2,
+            scene_frames: 10,
         }
     }
 }
@@ -170,6 +174,61 @@ pub struct ObjectSegScore {
     /// of recognising.
     #[serde(default)]
     pub pixels_as_other_object: f64,
+}
+
+/// One camera's scores in the scene check ([`scene_check`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraSegScores {
+    /// The camera, from 1.
+    pub camera: usize,
+    /// Per object.
+    pub scores: Vec<ObjectSegScore>,
+}
+
+/// Scores `model` on the scene as a trial shows it: each object of `generator`'s scene alone
+/// at rest, `per_object` placements each, in the scenario's own look, per camera, after the
+/// trial's post-processing with the refiner. Randomised validation frames say how a model
+/// generalises; this says what its trials will see: a camera where it misses an object fails
+/// that object's trials as `perception_failed`, and a mask on something else misleads the
+/// estimate.
+pub fn scene_check(
+    model: &dyn ClassMapModel,
+    generator: &FrameGenerator<'_>,
+    per_object: usize,
+    stop: Option<&AtomicBool>,
+) -> (Vec<CameraSegScores>, Vec<SkippedFrame>) {
+    let classes = generator.classes();
+    let (per_camera, skipped) = generator.scene_check_frames(per_object, stop);
+    let scores = per_camera
+        .iter()
+        .enumerate()
+        .map(|(c, frames)| CameraSegScores {
+            camera: c + 1,
+            scores: evaluate_segmentation(model, &classes, frames, true),
+        })
+        .collect();
+    (scores, skipped)
+}
+
+/// A line for each object and camera of a scene check where some frame's mask missed the
+/// object or lay on something else: trials that fail before the grasp, or grasp from a pose
+/// the other cameras alone had to carry.
+pub fn scene_warnings(check: &[CameraSegScores]) -> Vec<String> {
+    check
+        .iter()
+        .flat_map(|cam| cam.scores.iter().map(move |s| (cam.camera, s)))
+        .filter(|(_, s)| s.missed + s.off_object > 0)
+        .map(|(camera, s)| {
+            format!(
+                "{} in camera {camera}: {} of {} frames without a mask on it ({} missed, {} on something else); its trials fail as perception_failed there or estimate from the wrong mask. Retrain with another --seed, or more --images or --epochs",
+                s.object,
+                s.missed + s.off_object,
+                s.frames,
+                s.missed,
+                s.off_object
+            )
+        })
+        .collect()
 }
 
 /// A mask overlapping the true one less than this is on another thing, not a rough edge.
@@ -220,6 +279,10 @@ pub struct TrainSegSummary {
     pub validation: Vec<ObjectSegScore>,
     /// The same without the crop refiner, when one was trained.
     pub validation_without_refiner: Option<Vec<ObjectSegScore>>,
+    /// The scene check ([`scene_check`]), per camera; empty when none was asked for.
+    pub scene_check: Vec<CameraSegScores>,
+    /// Seconds the scene check took, rendering and scoring.
+    pub scene_check_s: f64,
     /// Seconds spent rendering frames in this call.
     pub render_s: f64,
     /// Seconds spent training in this call.
@@ -405,13 +468,26 @@ pub fn train_segmenter(
     let model = LearnedModel::load(out)?;
     let scores = evaluate_segmentation(&model, &classes, &validation_frames, true);
     let without = model.refiner().is_some().then(|| evaluate_segmentation(&model, &classes, &validation_frames, false));
+    let t = std::time::Instant::now();
+    let (check, check_skipped) = match options.scene_frames {
+        0 => (Vec::new(), Vec::new()),
+        n => scene_check(&model, &generator, n, stop),
+    };
     let mut card_notes = notes(&trainer, Some(&scores));
     card_notes["validation_without_refiner"] = serde_json::json!(without);
+    card_notes["skipped_frames"] = serde_json::json!(skipped.len() + check_skipped.len());
+    if options.scene_frames > 0 {
+        card_notes["scene_frames"] = serde_json::json!(options.scene_frames);
+        card_notes["scene_check"] = serde_json::json!(check);
+    }
     trainer.save(out, card_notes)?;
+    skipped.extend(check_skipped);
     Ok(TrainSegSummary {
         epochs: trainer.history.len(),
         validation: scores,
         validation_without_refiner: without,
+        scene_check: check,
+        scene_check_s: t.elapsed().as_secs_f64(),
         render_s,
         train_s,
         skipped_frames: skipped,

@@ -154,7 +154,56 @@ fn a_tiny_crop_refiner_trains_beats_a_constant_predictor_and_loads_beside_its_ne
     assert!(err.contains("refiner/model.json") && err.contains("not a crop refiner"), "{err}");
 }
 
-/// The tiny frame network the training tests train: 4 base channels, 1024 × 736 frames.
+#[test]
+fn the_scene_check_shows_each_object_alone_as_a_trial_does_and_flags_what_a_model_misses() {
+    use grasp_testbed::experiment::train_seg::{scene_check, scene_warnings};
+    use grasp_testbed::render::raster::Outputs;
+    use grasp_testbed::sim::Physics;
+    let scenario = common::paper_scenario();
+    let scene = all_paper_objects_scene(&scenario);
+    let generator = FrameGenerator::new(&scenario, scene.clone(), 3);
+    let mut sim = grasp_testbed::sim::mujoco::Sim::new(scene.clone());
+    let spoon = 1;
+    let frames = generator.scene_frames(&mut sim, spoon, 0).unwrap();
+    assert_eq!(frames.len(), 2, "one frame per camera");
+    let gap = sim.object_min_z(spoon) - sim.table_top_z();
+    assert!(gap.abs() < 0.003, "the spoon rests on the table: lowest point {gap} m off it");
+    // The scenario's own look, nothing randomised: what a trial's renderer gives in this state.
+    let renderer = scene.renderer();
+    for (c, f) in frames.iter().enumerate() {
+        let plain = renderer.render_with(&sim, &sim.camera(c), Outputs { rgb: true });
+        assert!(f.rgb == plain.rgb.unwrap(), "camera {}: the trial's image", c + 1);
+        assert_eq!(f.placed, [2]);
+        assert!(f.labels.contains(&2) && f.labels.iter().all(|&l| l == 0 || l == 2), "the spoon alone");
+    }
+    assert_eq!(generator.scene_frames(&mut sim, spoon, 0).unwrap(), frames, "the same placement again");
+    assert_ne!(generator.scene_frames(&mut sim, spoon, 1).unwrap(), frames, "another placement");
+
+    // The shipped model finds the objects the trials find; an untrained network finds none,
+    // and each object and camera is named.
+    let shipped = LearnedModel::load(&common::repo().join("models/segmentation/paper")).unwrap();
+    let (check, skipped) = scene_check(&shipped, &generator, 1, None);
+    assert!(skipped.is_empty(), "{skipped:?}");
+    assert_eq!(check.iter().map(|c| c.camera).collect::<Vec<_>>(), [1, 2]);
+    for cam in &check {
+        assert_eq!(cam.scores.len(), 5);
+        for s in cam.scores.iter().filter(|s| s.object != "spoon") {
+            assert!(s.frames == 1 && s.mean_iou > 0.9, "camera {}: {s:?}", cam.camera);
+        }
+    }
+    assert!(scene_warnings(&check).iter().all(|w| w.starts_with("spoon")), "{:?}", scene_warnings(&check));
+    let dir = tempfile::tempdir().unwrap();
+    Trainer::new(tiny_frame_config(generator.classes(), 1)).unwrap().save(dir.path(), serde_json::json!({})).unwrap();
+    let untrained = LearnedModel::load(dir.path()).unwrap();
+    let (check, _) = scene_check(&untrained, &generator, 1, None);
+    let warnings = scene_warnings(&check);
+    assert_eq!(warnings.len(), 10, "five objects, two cameras: {warnings:?}");
+    assert!(
+        warnings.iter().any(|w| w.starts_with("box in camera 2: 1 of 1 frames without a mask on it (")),
+        "{warnings:?}"
+    );
+}
+
 #[test]
 fn free_frames_float_their_objects_in_view_and_leave_the_validation_frames_alone() {
     use grasp_testbed::sim::Physics;
@@ -186,6 +235,7 @@ fn free_frames_float_their_objects_in_view_and_leave_the_validation_frames_alone
     }
 }
 
+/// The tiny frame network the training tests train: 4 base channels, 1024 × 736 frames.
 fn tiny_frame_config(classes: Vec<String>, epochs: usize) -> TrainConfig {
     TrainConfig {
         classes,

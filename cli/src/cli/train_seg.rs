@@ -9,7 +9,9 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use grasp_testbed::experiment::seg_data::Split;
-use grasp_testbed::experiment::train_seg::{TrainProgress, TrainSegOptions, bop_model_objects, train_segmenter};
+use grasp_testbed::experiment::train_seg::{
+    TrainProgress, TrainSegOptions, bop_model_objects, scene_warnings, train_segmenter,
+};
 use grasp_testbed::experiment::{Scenario, setup};
 use grasp_testbed::segmentation::learned::train::EpochStats;
 
@@ -88,6 +90,11 @@ pub struct TrainSegArgs {
     /// table. Validation frames always lie on the table.
     #[arg(long, default_value_t = TrainSegOptions::default().free_fraction, value_parser = super::number_in(0.0, 1.0))]
     pub free_fraction: f64,
+    /// Placements per object of the scene check after training: each object alone at rest in
+    /// the scenario's own look, as its trials show it, scored per camera, with a warning for
+    /// each object a camera misses; 0 checks nothing.
+    #[arg(long, default_value_t = TrainSegOptions::default().scene_frames, value_parser = super::count_in(0, 1000))]
+    pub scene_frames: usize,
 }
 
 struct Bars {
@@ -149,6 +156,7 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         refiner_side: args.refiner_side,
         refiner_crops: args.refiner_crops,
         free_fraction: args.free_fraction,
+        scene_frames: args.scene_frames,
     };
     let style = |t: &str| ProgressStyle::with_template(t).expect("a valid template");
     let bars = Bars {
@@ -205,6 +213,30 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
                 "  {:<width$}  IoU {:.3}  boundary {:.2} px, median {:.2} px  ({} missed, {} on something else)",
                 s.object, s.mean_iou, s.mean_boundary_px, s.median_boundary_px, s.missed, s.off_object
             );
+        }
+    }
+    if !summary.scene_check.is_empty() {
+        println!(
+            "scene check ({} placements per object, alone at rest in the scenario's own look; {:.0} s):",
+            args.scene_frames, summary.scene_check_s
+        );
+        for cam in &summary.scene_check {
+            for s in &cam.scores {
+                println!(
+                    "  {:<width$}  camera {}  IoU {:.3}  boundary {:.2} px, median {:.2} px  ({} frames, {} missed, {} on something else)",
+                    s.object,
+                    cam.camera,
+                    s.mean_iou,
+                    s.mean_boundary_px,
+                    s.median_boundary_px,
+                    s.frames,
+                    s.missed,
+                    s.off_object
+                );
+            }
+        }
+        for warning in scene_warnings(&summary.scene_check) {
+            eprintln!("warning: {warning}");
         }
     }
     if summary.interrupted {
