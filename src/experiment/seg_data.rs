@@ -82,7 +82,10 @@ pub enum Split {
     Training,
     /// Frames to measure on.
     Validation,
-    /// The scene as a trial shows it, to check a model against ([`FrameGenerator::scene_frames`]).
+    /// Placements of the scene check, the scene as a trial shows it
+    /// ([`FrameGenerator::scene_frames`]); a skipped one's index is its stream, placement ×
+    /// objects + object. [`FrameGenerator::frame`] of this split is a randomised resting frame,
+    /// as of the validation split.
     Scene,
 }
 
@@ -176,8 +179,9 @@ impl<'a> FrameGenerator<'a> {
     }
 
     /// Object `object` alone at rest on the table as a trial places it, in the scenario's own
-    /// colours and lights with nothing randomised, one frame per camera (camera order). Its
-    /// pose is drawn from stream `index` of [`Split::Scene`], which no training or validation
+    /// colours and lights with nothing randomised, one frame per camera a trial estimates from
+    /// (the first `perception.cameras`, in order). Placement `index`'s pose is drawn from
+    /// stream `index` × objects + `object` of [`Split::Scene`], which no training or validation
     /// frame draws from.
     pub fn scene_frames(&self, sim: &mut Sim, object: usize, index: u64) -> Result<Vec<LabelledFrame>, FrameError> {
         let stream = index * self.scene.spec.objects.len() as u64 + object as u64;
@@ -189,7 +193,8 @@ impl<'a> FrameGenerator<'a> {
         sim.forward();
         sim.settle(self.scenario.placement.settle_s, 2e-3)?;
         let class = (object + 1).min(255) as u8;
-        Ok((0..self.scene.cameras().len())
+        let cameras = self.scenario.perception.cameras.min(self.scene.cameras().len());
+        Ok((0..cameras)
             .map(|c| {
                 let frame = self.renderer.render_with(sim, &sim.camera(c), Outputs { rgb: true });
                 let labels =
@@ -222,7 +227,8 @@ impl<'a> FrameGenerator<'a> {
                 error: e.to_string(),
             })
         });
-        let mut per_camera = vec![Vec::new(); self.scene.cameras().len()];
+        let cameras = self.scenario.perception.cameras.min(self.scene.cameras().len());
+        let mut per_camera = vec![Vec::new(); cameras];
         let mut skipped = Vec::new();
         for r in results {
             match r {
@@ -233,8 +239,8 @@ impl<'a> FrameGenerator<'a> {
         (per_camera, skipped)
     }
 
-    /// `make` of each of `indices` in parallel, one simulation per worker, in index order;
-    /// those not begun when `stop` was set are left out.
+    /// `make` of each of `indices` in parallel, in index order, each given a simulation that
+    /// rayon's jobs build once and reuse; those not begun when `stop` was set are left out.
     fn in_parallel<T: Send>(
         &self,
         indices: std::ops::Range<u64>,

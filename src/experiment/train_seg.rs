@@ -106,8 +106,8 @@ pub struct TrainSegOptions {
     /// ([`FrameGenerator::with_free_fraction`]); the validation frames always rest.
     pub free_fraction: f64,
     /// Placements per object of the scene check ([`scene_check`]): each object alone at rest,
-    /// as a trial shows it, in every camera; 0 checks nothing.
-    pub scene_frames: usize,
+    /// as a trial shows it, in every camera a trial uses; 0 checks nothing.
+    pub scene_placements: usize,
 }
 
 impl Default for TrainSegOptions {
@@ -128,7 +128,7 @@ impl Default for TrainSegOptions {
             refiner_side: 96,
             refiner_crops: 2,
             free_fraction: 0.2,
-            scene_frames: 10,
+            scene_placements: 10,
         }
     }
 }
@@ -211,22 +211,26 @@ pub fn scene_check(
 }
 
 /// A line for each object and camera of a scene check where some frame's mask missed the
-/// object or lay on something else: trials that fail before the grasp, or grasp from a pose
-/// the other cameras alone had to carry.
+/// object or lay on something else (trials that fail before the grasp, or grasp from a pose
+/// the other cameras alone had to carry), or where no frame showed the object to check.
 pub fn scene_warnings(check: &[CameraSegScores]) -> Vec<String> {
     check
         .iter()
         .flat_map(|cam| cam.scores.iter().map(move |s| (cam.camera, s)))
-        .filter(|(_, s)| s.missed + s.off_object > 0)
-        .map(|(camera, s)| {
-            format!(
+        .filter(|(_, s)| s.frames == 0 || s.missed + s.off_object > 0)
+        .map(|(camera, s)| match s.frames {
+            0 => format!(
+                "{} in camera {camera}: not checked, no placement showed it with {MIN_VISIBLE_PX} pixels or more (skipped placements are counted in the card's skipped_frames)",
+                s.object
+            ),
+            _ => format!(
                 "{} in camera {camera}: {} of {} frames without a mask on it ({} missed, {} on something else); its trials fail as perception_failed there or estimate from the wrong mask. Retrain with another --seed, or more --images or --epochs",
                 s.object,
                 s.missed + s.off_object,
                 s.frames,
                 s.missed,
                 s.off_object
-            )
+            ),
         })
         .collect()
 }
@@ -279,7 +283,8 @@ pub struct TrainSegSummary {
     pub validation: Vec<ObjectSegScore>,
     /// The same without the crop refiner, when one was trained.
     pub validation_without_refiner: Option<Vec<ObjectSegScore>>,
-    /// The scene check ([`scene_check`]), per camera; empty when none was asked for.
+    /// The scene check ([`scene_check`]), per camera; empty when none was asked for or the run
+    /// was stopped before it.
     pub scene_check: Vec<CameraSegScores>,
     /// Seconds the scene check took, rendering and scoring.
     pub scene_check_s: f64,
@@ -468,16 +473,20 @@ pub fn train_segmenter(
     let model = LearnedModel::load(out)?;
     let scores = evaluate_segmentation(&model, &classes, &validation_frames, true);
     let without = model.refiner().is_some().then(|| evaluate_segmentation(&model, &classes, &validation_frames, false));
+    // The frames to train on are done with; the check's frames take their place.
+    drop((training, refiner_training));
     let t = std::time::Instant::now();
-    let (check, check_skipped) = match options.scene_frames {
-        0 => (Vec::new(), Vec::new()),
-        n => scene_check(&model, &generator, n, stop),
+    let checked = options.scene_placements > 0 && !stopped();
+    let (check, check_skipped) = match checked {
+        true => scene_check(&model, &generator, options.scene_placements, stop),
+        false => (Vec::new(), Vec::new()),
     };
+    let scene_check_s = t.elapsed().as_secs_f64();
     let mut card_notes = notes(&trainer, Some(&scores));
     card_notes["validation_without_refiner"] = serde_json::json!(without);
     card_notes["skipped_frames"] = serde_json::json!(skipped.len() + check_skipped.len());
-    if options.scene_frames > 0 {
-        card_notes["scene_frames"] = serde_json::json!(options.scene_frames);
+    if checked {
+        card_notes["scene_placements"] = serde_json::json!(options.scene_placements);
         card_notes["scene_check"] = serde_json::json!(check);
     }
     trainer.save(out, card_notes)?;
@@ -487,7 +496,7 @@ pub fn train_segmenter(
         validation: scores,
         validation_without_refiner: without,
         scene_check: check,
-        scene_check_s: t.elapsed().as_secs_f64(),
+        scene_check_s,
         render_s,
         train_s,
         skipped_frames: skipped,
@@ -774,6 +783,32 @@ mod tests {
             }
             Ok(ClassMaps { width: w, height: h, classes: 2, data, scale: 8.0, unconditioned_background: None })
         }
+    }
+
+    #[test]
+    fn the_scene_check_warns_of_misses_and_of_objects_it_could_not_check() {
+        let score = |object: &str, frames, missed, off_object| ObjectSegScore {
+            object: object.into(),
+            frames,
+            missed,
+            mean_iou: 0.0,
+            mean_boundary_px: f64::NAN,
+            median_boundary_px: f64::NAN,
+            off_object,
+            pixels_as_background: 0.0,
+            pixels_as_other_object: 0.0,
+        };
+        let check = [
+            CameraSegScores { camera: 1, scores: vec![score("box", 10, 0, 0), score("cup", 10, 2, 1)] },
+            CameraSegScores { camera: 2, scores: vec![score("box", 0, 0, 0), score("cup", 10, 0, 0)] },
+        ];
+        let warnings = scene_warnings(&check);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(
+            warnings[0]
+                .starts_with("cup in camera 1: 3 of 10 frames without a mask on it (2 missed, 1 on something else)")
+        );
+        assert!(warnings[1].starts_with("box in camera 2: not checked"), "{}", warnings[1]);
     }
 
     #[test]

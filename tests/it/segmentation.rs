@@ -178,6 +178,16 @@ fn the_scene_check_shows_each_object_alone_as_a_trial_does_and_flags_what_a_mode
     }
     assert_eq!(generator.scene_frames(&mut sim, spoon, 0).unwrap(), frames, "the same placement again");
     assert_ne!(generator.scene_frames(&mut sim, spoon, 1).unwrap(), frames, "another placement");
+    // The check's frames, per camera, are placement by placement and object by object.
+    let (per_camera, skipped) = generator.scene_check_frames(2, None);
+    assert!(skipped.is_empty(), "{skipped:?}");
+    assert_eq!(per_camera.iter().map(Vec::len).collect::<Vec<_>>(), [10, 10]);
+    for k in [1, 7] {
+        let expected = generator.scene_frames(&mut sim, k % 5, (k / 5) as u64).unwrap();
+        for (c, frame) in expected.iter().enumerate() {
+            assert!(per_camera[c][k] == *frame, "camera {}, frame {k}", c + 1);
+        }
+    }
 
     // The shipped model finds the objects the trials find; an untrained network finds none,
     // and each object and camera is named.
@@ -187,6 +197,8 @@ fn the_scene_check_shows_each_object_alone_as_a_trial_does_and_flags_what_a_mode
     assert_eq!(check.iter().map(|c| c.camera).collect::<Vec<_>>(), [1, 2]);
     for cam in &check {
         assert_eq!(cam.scores.len(), 5);
+        // Not the spoon: camera 1 misses its shadowed lower edge (IoU about 0.84, README), and
+        // one placement of a thin object can be lost.
         for s in cam.scores.iter().filter(|s| s.object != "spoon") {
             assert!(s.frames == 1 && s.mean_iou > 0.9, "camera {}: {s:?}", cam.camera);
         }

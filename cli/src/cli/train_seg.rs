@@ -91,10 +91,11 @@ pub struct TrainSegArgs {
     #[arg(long, default_value_t = TrainSegOptions::default().free_fraction, value_parser = super::number_in(0.0, 1.0))]
     pub free_fraction: f64,
     /// Placements per object of the scene check after training: each object alone at rest in
-    /// the scenario's own look, as its trials show it, scored per camera, with a warning for
-    /// each object a camera misses; 0 checks nothing.
-    #[arg(long, default_value_t = TrainSegOptions::default().scene_frames, value_parser = super::count_in(0, 1000))]
-    pub scene_frames: usize,
+    /// the scenario's own look, as its trials show it, scored in each camera they use, with a
+    /// warning for each object a camera misses; 0 checks nothing. The frames are held in
+    /// memory, about 3 MB per placement and camera.
+    #[arg(long, default_value_t = TrainSegOptions::default().scene_placements, value_parser = super::count_in(0, 100))]
+    pub scene_placements: usize,
 }
 
 struct Bars {
@@ -156,7 +157,7 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
         refiner_side: args.refiner_side,
         refiner_crops: args.refiner_crops,
         free_fraction: args.free_fraction,
-        scene_frames: args.scene_frames,
+        scene_placements: args.scene_placements,
     };
     let style = |t: &str| ProgressStyle::with_template(t).expect("a valid template");
     let bars = Bars {
@@ -218,7 +219,7 @@ pub fn run(args: TrainSegArgs, models: &Path) -> anyhow::Result<ExitCode> {
     if !summary.scene_check.is_empty() {
         println!(
             "scene check ({} placements per object, alone at rest in the scenario's own look; {:.0} s):",
-            args.scene_frames, summary.scene_check_s
+            args.scene_placements, summary.scene_check_s
         );
         for cam in &summary.scene_check {
             for s in &cam.scores {
