@@ -321,6 +321,12 @@ crate::names::named_enum!(RestPrior, "rest prior", {
 });
 
 impl Perception {
+    /// How many of a scene's `available` cameras a trial estimates from: the first
+    /// [`Perception::cameras`] of them.
+    pub fn cameras_used(&self, available: usize) -> usize {
+        self.cameras.min(available)
+    }
+
     /// Whether the estimator settles its pose on the table. `auto`: the renderer's exact masks
     /// in exact cameras fix a pose better than a rest does (a scanned face's hull is only
     /// nearly flat, and the engine's soft contacts tilt a body on it by tenths of a degree),

@@ -193,8 +193,7 @@ impl<'a> FrameGenerator<'a> {
         sim.forward();
         sim.settle(self.scenario.placement.settle_s, 2e-3)?;
         let class = (object + 1).min(255) as u8;
-        let cameras = self.scenario.perception.cameras.min(self.scene.cameras().len());
-        Ok((0..cameras)
+        Ok((0..self.cameras_used())
             .map(|c| {
                 let frame = self.renderer.render_with(sim, &sim.camera(c), Outputs { rgb: true });
                 let labels =
@@ -227,8 +226,7 @@ impl<'a> FrameGenerator<'a> {
                 error: e.to_string(),
             })
         });
-        let cameras = self.scenario.perception.cameras.min(self.scene.cameras().len());
-        let mut per_camera = vec![Vec::new(); cameras];
+        let mut per_camera = vec![Vec::new(); self.cameras_used()];
         let mut skipped = Vec::new();
         for r in results {
             match r {
@@ -237,6 +235,11 @@ impl<'a> FrameGenerator<'a> {
             }
         }
         (per_camera, skipped)
+    }
+
+    /// The cameras a trial of the scenario estimates from.
+    fn cameras_used(&self) -> usize {
+        self.scenario.perception.cameras_used(self.scene.cameras().len())
     }
 
     /// `make` of each of `indices` in parallel, in index order, each given a simulation that

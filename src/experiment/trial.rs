@@ -401,7 +401,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
         }
         PerceptionMode::Estimated => {
             let t = Instant::now();
-            let n = scenario.perception.cameras.min(world.spec().cameras.len());
+            let n = scenario.perception.cameras_used(world.spec().cameras.len());
             let mut cams = Vec::new();
             let mut masks = Vec::new();
             let mut failure = None;
