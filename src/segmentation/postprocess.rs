@@ -102,11 +102,13 @@ impl Default for RefineParams {
         // A window of four cells either side: a coarse edge is often a cell or two off the
         // image's edge, and inside a window that sees only the spill, where the probability
         // is flat, the filter cannot move it (one cell either side gave box IoU 0.68 in
-        // trials, four 0.98; README). ε = 1e-3 keeps contrasts of about 3 % of full scale (He
-        // et al. use 1e-2 to 1e-6). After a refiner, twelve of its cells (a quarter of its
-        // crop) either side: chosen on the validation frames from 2, 4, 8, 12 and 16 (README),
-        // where small windows kept the refiner's own ragged edge.
-        RefineParams { radius_per_cell: 4.0, epsilon: 1e-3, radius_per_refined_cell: 12.0 }
+        // trials, four 0.98; README). ε = 1e-4 keeps contrasts of about 1 % of full scale,
+        // such as a thin shadowed side against the table (He et al. use 1e-2 to 1e-6; 1e-3,
+        // 3e-4, 1e-4 and 1e-5 were compared on the validation frames, README). After a
+        // refiner, twelve of its cells (a quarter of its crop) either side: chosen on the
+        // validation frames from 2, 4, 8, 12 and 16 (README), where small windows kept the
+        // refiner's own ragged edge.
+        RefineParams { radius_per_cell: 4.0, epsilon: 1e-4, radius_per_refined_cell: 12.0 }
     }
 }
 
@@ -308,6 +310,30 @@ pub fn refiner_input(
 /// The least objectness at which [`coarse_component`] takes a class's faint cells.
 pub const FAINT_OBJECTNESS: f32 = 0.2;
 
+/// Which rule of [`coarse_component`] found a class's cells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CoarseRule {
+    /// The class wins them.
+    Wins,
+    /// The network saw an object there (objectness over ½) and took it for another class; of
+    /// the classes the frame holds, this one is the likeliest.
+    Unnamed,
+    /// The network saw an object there only faintly (objectness at least
+    /// [`FAINT_OBJECTNESS`]); of the classes the frame holds, this one is the likeliest.
+    Faint,
+}
+
+/// A class's cells on the coarse grid, as [`coarse_component`] finds them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CoarseComponent {
+    /// The cells, grown by one.
+    pub cells: Mask,
+    /// The class's mean probability over the cells before growing.
+    pub score: f64,
+    /// The rule that found them.
+    pub rule: CoarseRule,
+}
+
 /// The largest coarse component where class `class` wins, grown by a cell (cells next to it may
 /// hold its soft edge; farther cells belong to others), and the class's mean probability over
 /// the component. Where it wins no cell, the cells where the network saw some object
@@ -316,17 +342,18 @@ pub const FAINT_OBJECTNESS: f32 = 0.2;
 /// Where there are none either, the cells it is the likeliest candidate in whose objectness is
 /// at least half the best of them, when that best reaches [`FAINT_OBJECTNESS`]: an object the
 /// network saw only faintly.
-pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
+pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<CoarseComponent> {
     let winners = maps.argmax();
     let coarse = Mask::from_fn(maps.width, maps.height, |x, y| winners[y * maps.width + x] == class);
     let likeliest = |x: usize, y: usize| {
         let p = maps.at(class, x, y);
         p > 0.0 && (1..maps.classes).all(|c| maps.at(c, x, y) <= p)
     };
-    let component = largest_component(&coarse)
+    let (component, rule) = largest_component(&coarse)
+        .map(|c| (c, CoarseRule::Wins))
         .or_else(|| {
             let unnamed = Mask::from_fn(maps.width, maps.height, |x, y| maps.objectness(x, y) > 0.5 && likeliest(x, y));
-            largest_component(&unnamed)
+            largest_component(&unnamed).map(|c| (c, CoarseRule::Unnamed))
         })
         .or_else(|| {
             let best = (0..maps.height)
@@ -339,7 +366,7 @@ pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
             }
             let faint =
                 Mask::from_fn(maps.width, maps.height, |x, y| likeliest(x, y) && maps.objectness(x, y) >= 0.5 * best);
-            largest_component(&faint)
+            largest_component(&faint).map(|c| (c, CoarseRule::Faint))
         })?;
     let (n, sum) = component
         .data
@@ -347,7 +374,27 @@ pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<(Mask, f64)> {
         .enumerate()
         .filter(|(_, on)| **on)
         .fold((0usize, 0f64), |(n, s), (i, _)| (n + 1, s + maps.at(class, i % maps.width, i / maps.width) as f64));
-    Some((component.dilate(1), sum / n.max(1) as f64))
+    Some(CoarseComponent { cells: component.dilate(1), score: sum / n.max(1) as f64, rule })
+}
+
+/// `maps` with class `class`'s probability in the cells of `gate` raised to its share of the
+/// object there: [`ClassMaps::objectness`] times its part of the object classes' mass,
+/// p(class | object, class ∈ scene) · p(object). For cells [`CoarseRule::Unnamed`] took, where
+/// conditioning left the class next to nothing: the refiner and the filter read a low
+/// probability as "not here", and would drop the object the rule found.
+pub fn named_in(maps: &ClassMaps, class: usize, gate: &Mask) -> ClassMaps {
+    let n = maps.width * maps.height;
+    let mut named = maps.clone();
+    for y in 0..maps.height {
+        for x in 0..maps.width {
+            let objects: f32 = (1..maps.classes).map(|c| maps.at(c, x, y)).sum();
+            if gate.get(x, y) && objects > 0.0 {
+                let share = maps.objectness(x, y) * maps.at(class, x, y) / objects;
+                named.data[class * n + y * maps.width + x] = share.max(maps.at(class, x, y));
+            }
+        }
+    }
+    named
 }
 
 /// Class `class`'s probability at frame position (fx, fy), bilinear between the cell centres
@@ -371,7 +418,15 @@ pub fn class_mask(
     params: &RefineParams,
     refiner: Option<&dyn CropRefiner>,
 ) -> Result<Option<ClassMask>, String> {
-    let Some((gate, score)) = coarse_component(maps, class) else { return Ok(None) };
+    let Some(CoarseComponent { cells: gate, score, rule }) = coarse_component(maps, class) else { return Ok(None) };
+    let named;
+    let maps = match rule {
+        CoarseRule::Unnamed => {
+            named = named_in(maps, class, &gate);
+            &named
+        }
+        CoarseRule::Wins | CoarseRule::Faint => maps,
+    };
     let s = maps.scale;
     let (x0, y0, x1, y1, radius, p) = match refiner {
         None => {
@@ -734,10 +789,11 @@ mod tests {
         let maps = ClassMaps { width: 4, height: 1, classes: 4, data, scale: 8.0, unconditioned_background: None };
         let given = maps.given_present(&[1, 2]);
         assert_eq!(given.argmax(), vec![0, 0, 0, 0], "no object class wins a cell");
-        let (one, score) = coarse_component(&given, 1).expect("seen, not named");
+        let CoarseComponent { cells: one, score, rule } = coarse_component(&given, 1).expect("seen, not named");
+        assert_eq!(rule, CoarseRule::Unnamed);
         assert!(one.get(0, 0) && !one.get(2, 0) && !one.get(3, 0), "its cell, grown by one");
         assert!((score - 0.375).abs() < 1e-6, "its conditioned probability there: {score}");
-        let (two, _) = coarse_component(&given, 2).expect("class 2 is the likelier one in the third cell");
+        let two = coarse_component(&given, 2).expect("class 2 is the likelier one in the third cell").cells;
         assert!(two.get(2, 0) && !two.get(0, 0));
         // Where the network sees no object, nothing is taken.
         let empty = ClassMaps {
@@ -745,6 +801,52 @@ mod tests {
             ..maps
         };
         assert!(coarse_component(&empty.given_present(&[1, 2]), 1).is_none());
+    }
+
+    /// A refiner that answers its class hint, on its half-side grid.
+    struct HintRefiner(usize);
+
+    impl CropRefiner for HintRefiner {
+        fn input_side(&self) -> usize {
+            self.0
+        }
+
+        fn refine(&self, _rgb: &[u8], hints: &[u8]) -> Result<Vec<f32>, String> {
+            let cells = self.0 / 2;
+            Ok((0..cells * cells).map(|i| hints[2 * (i / cells) * self.0 + 2 * (i % cells)] as f32 / 255.0).collect())
+        }
+    }
+
+    #[test]
+    fn an_object_seen_but_not_named_is_refined_as_the_class_the_frame_holds() {
+        // The frame holds class 1, a disc; the network sees an object there (objectness 0.9)
+        // but takes it for class 2, which the frame does not hold. Conditioned on class 1,
+        // its probability is 0.03: read as it is, "not here".
+        let (rgb, truth) = disc(160, 120, (70.0, 60.0), 30.0, [200, 60, 40], [90, 95, 100]);
+        let shares = coarse(&[(1, &truth)], 2, 8);
+        let n = shares.width * shares.height;
+        let f = |i: usize| shares.data[n + i];
+        let data: Vec<f32> = (0..n)
+            .map(|i| 1.0 - 0.9 * f(i))
+            .chain((0..n).map(|i| 0.003 * f(i)))
+            .chain((0..n).map(|i| 0.897 * f(i)))
+            .collect();
+        let maps = ClassMaps { classes: 3, data, ..shares }.given_present(&[1]);
+        let coarse = coarse_component(&maps, 1).expect("seen, not named");
+        assert_eq!(coarse.rule, CoarseRule::Unnamed);
+        assert!(coarse.score < 0.05, "the confidence stays the network's own: {}", coarse.score);
+        let named = named_in(&maps, 1, &coarse.cells);
+        let centre = (70 / 8, 60 / 8);
+        let inside = named.at(1, centre.0, centre.1);
+        assert!((inside - 0.9).abs() < 1e-4, "its share of the object, all of objectness 0.9: {inside}");
+        assert_eq!(named.at(1, 0, 0), maps.at(1, 0, 0), "cells outside the component keep their probability");
+        let params = RefineParams::default();
+        for (what, refiner) in [("plain", None), ("refined", Some(&HintRefiner(64) as &dyn CropRefiner))] {
+            let found = class_mask(&maps, 1, &rgb, 160, 120, &params, refiner).unwrap().expect("the disc is found");
+            let iou = found.mask.iou(&truth).unwrap();
+            assert!(iou > 0.95, "{what}: IoU {iou}");
+            assert_eq!(found.score, coarse.score, "{what}: the confidence is the coarse component's");
+        }
     }
 
     #[test]
@@ -761,7 +863,8 @@ mod tests {
         };
         let given = faint.given_present(&[1]);
         assert_eq!(given.argmax(), vec![0, 0, 0, 0]);
-        let (mask, _) = coarse_component(&given, 1).expect("its faint cells");
+        let CoarseComponent { cells: mask, rule, .. } = coarse_component(&given, 1).expect("its faint cells");
+        assert_eq!(rule, CoarseRule::Faint);
         // Cells 0 and 1 (objectness ≥ ½ of the best 0.35), grown by one; not the far cell.
         assert!(mask.get(0, 0) && mask.get(1, 0) && mask.get(2, 0) && !mask.get(3, 0));
         // Fainter than FAINT_OBJECTNESS everywhere: nothing.

@@ -554,9 +554,8 @@ fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
     assert_eq!(model.card.classes, ["box", "spoon", "bottle", "cup", "plate"], "the paper's five objects");
     assert!(model.refiner().is_some(), "the shipped model has its crop refiner");
     // The mean over both cameras of the mask's IoU against the renderer's, in the trial's own
-    // RGB frames: above 0.9 for the objects it segments well in trials (README, "From RGB to
-    // pose"), and above 0.5 for the spoon, which the frame network alone misses (0.05–0.08)
-    // and the crop refiner finds (0.87 over 50 trials).
+    // RGB frames: above 0.9 for every object (0.976–1.000 over 50 trials each; README, "From
+    // RGB to pose"), the spoon included, which the frame network alone misses (0.05–0.08).
     let sets = ["perception.segmenter=learned", "perception.segmenter_model=../models/segmentation/paper"];
     let overrides: Vec<Override> = sets.iter().map(|s| Override::parse(s).unwrap()).collect();
     let scenario = Scenario::load_with(&common::repo().join("scenarios/paper.toml"), &overrides).unwrap();
@@ -573,7 +572,6 @@ fn the_shipped_weights_segment_the_paper_scene_from_rgb() {
         assert!(r.segmentation.iter().all(|c| c.segmenter == "learned"));
         let ious: Vec<f64> = r.segmentation.iter().map(|c| c.iou.unwrap_or(0.0)).collect();
         let mean = ious.iter().sum::<f64>() / 2.0;
-        let least = if r.object == "spoon" { 0.5 } else { 0.9 };
-        assert!(mean > least, "{}: IoU {ious:.3?}", r.object);
+        assert!(mean > 0.9, "{}: IoU {ious:.3?}", r.object);
     }
 }

@@ -107,7 +107,7 @@ pub fn refiner_samples(
         }
         for _ in 0..per_object {
             let maps = corrupted_coarse(&truth, &any_object, cell, rng);
-            let Some((gate, _)) = coarse_component(&maps, 1) else { continue };
+            let Some(gate) = coarse_component(&maps, 1).map(|c| c.cells) else { continue };
             let Some(window) = CropWindow::around_cells(&gate, maps.scale) else { continue };
             // A later pass's window is around what the last one found: here the object's own box.
             let window = match (rng.random_bool(0.3), truth.bbox()) {
