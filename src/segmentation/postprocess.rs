@@ -106,8 +106,8 @@ impl Default for RefineParams {
         // such as a thin shadowed side against the table (He et al. use 1e-2 to 1e-6; 1e-3,
         // 3e-4, 1e-4 and 1e-5 were compared on the validation frames, README). After a
         // refiner, twelve of its cells (a quarter of its crop) either side: chosen on the
-        // validation frames from 2, 4, 8, 12 and 16 (README), where small windows kept the
-        // refiner's own ragged edge.
+        // validation frames from 2, 4, 8, 12 and 16 at ε = 1e-3 (README), where small windows
+        // kept the refiner's own ragged edge; at 1e-4, 8 and 12 were a frame or two apart.
         RefineParams { radius_per_cell: 4.0, epsilon: 1e-4, radius_per_refined_cell: 12.0 }
     }
 }
@@ -341,7 +341,7 @@ pub struct CoarseComponent {
 /// candidate: a class known to be in the frame that the network saw but could not name.
 /// Where there are none either, the cells it is the likeliest candidate in whose objectness is
 /// at least half the best of them, when that best reaches [`FAINT_OBJECTNESS`]: an object the
-/// network saw only faintly.
+/// network saw only faintly. The result says which rule found the cells ([`CoarseRule`]).
 pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<CoarseComponent> {
     let winners = maps.argmax();
     let coarse = Mask::from_fn(maps.width, maps.height, |x, y| winners[y * maps.width + x] == class);
@@ -379,9 +379,11 @@ pub fn coarse_component(maps: &ClassMaps, class: usize) -> Option<CoarseComponen
 
 /// `maps` with class `class`'s probability in the cells of `gate` raised to its share of the
 /// object there: [`ClassMaps::objectness`] times its part of the object classes' mass,
-/// p(class | object, class ∈ scene) · p(object). For cells [`CoarseRule::Unnamed`] took, where
-/// conditioning left the class next to nothing: the refiner and the filter read a low
-/// probability as "not here", and would drop the object the rule found.
+/// p(class | object, class ∈ scene) · p(object), which is never below its conditioned
+/// probability. For cells [`CoarseRule::Unnamed`] took, where conditioning left the class next
+/// to nothing: the refiner and the filter read a low probability as "not here", and would drop
+/// the object the rule found. `maps` must be conditioned ([`ClassMaps::given_present`]), so
+/// that only the scene's classes hold object mass.
 pub fn named_in(maps: &ClassMaps, class: usize, gate: &Mask) -> ClassMaps {
     let n = maps.width * maps.height;
     let mut named = maps.clone();
@@ -389,8 +391,7 @@ pub fn named_in(maps: &ClassMaps, class: usize, gate: &Mask) -> ClassMaps {
         for x in 0..maps.width {
             let objects: f32 = (1..maps.classes).map(|c| maps.at(c, x, y)).sum();
             if gate.get(x, y) && objects > 0.0 {
-                let share = maps.objectness(x, y) * maps.at(class, x, y) / objects;
-                named.data[class * n + y * maps.width + x] = share.max(maps.at(class, x, y));
+                named.data[class * n + y * maps.width + x] = maps.objectness(x, y) * maps.at(class, x, y) / objects;
             }
         }
     }
@@ -405,10 +406,11 @@ fn gated_probability(maps: &ClassMaps, class: usize, gate: &Mask, fx: f64, fy: f
     bilinear(fx / s - 0.5, fy / s - 0.5, maps.width, maps.height, &gated)[0]
 }
 
-/// The mask of class `class` in a `width`×`height` frame with RGB8 `rgb`: the largest coarse
-/// component where the class wins, refined at full resolution (by `refiner` in a crop around
-/// it where there is one, then by the colour guided filter), holes filled. `Ok(None)` when the
-/// class wins nowhere or the refinement keeps nothing; `Err` when the refiner fails.
+/// The mask of class `class` in a `width`×`height` frame with RGB8 `rgb`: the coarse component
+/// [`coarse_component`] finds (its probability raised by [`named_in`] where
+/// [`CoarseRule::Unnamed`] found it), refined at full resolution (by `refiner` in a crop around
+/// it where there is one, then by the colour guided filter), holes filled. `Ok(None)` when no
+/// rule finds cells or the refinement keeps nothing; `Err` when the refiner fails.
 pub fn class_mask(
     maps: &ClassMaps,
     class: usize,
@@ -425,6 +427,9 @@ pub fn class_mask(
             named = named_in(maps, class, &gate);
             &named
         }
+        // Faint cells keep their low probability: where the network saw no object, the
+        // likeliest faint cells can be another thing (the robot's fingers, README), and a
+        // refiner that reads "hardly this class" keeps nothing there.
         CoarseRule::Wins | CoarseRule::Faint => maps,
     };
     let s = maps.scale;
@@ -803,7 +808,7 @@ mod tests {
         assert!(coarse_component(&empty.given_present(&[1, 2]), 1).is_none());
     }
 
-    /// A refiner that answers its class hint, on its half-side grid.
+    /// A refiner that answers its class hint, averaged over each cell of its half-side grid.
     struct HintRefiner(usize);
 
     impl CropRefiner for HintRefiner {
@@ -811,10 +816,32 @@ mod tests {
             self.0
         }
 
-        fn refine(&self, _rgb: &[u8], hints: &[u8]) -> Result<Vec<f32>, String> {
-            let cells = self.0 / 2;
-            Ok((0..cells * cells).map(|i| hints[2 * (i / cells) * self.0 + 2 * (i % cells)] as f32 / 255.0).collect())
+        fn refine(&self, rgb: &[u8], hints: &[u8]) -> Result<Vec<f32>, String> {
+            assert_eq!((rgb.len(), hints.len()), (3 * self.0 * self.0, REFINER_HINTS * self.0 * self.0));
+            Ok(half_grid(self.0, |u, v| hints[v * self.0 + u] as f32 / 255.0))
         }
+    }
+
+    #[test]
+    fn a_class_is_named_by_its_share_of_the_object_in_its_cells_only() {
+        // Classes background, 1, 2 and 3; the frame holds 1 and 2. Both cells hold an object
+        // (objectness 0.9 and 0.8) the network took mostly for class 3.
+        let maps = ClassMaps {
+            width: 2,
+            height: 1,
+            classes: 4,
+            data: vec![0.1, 0.2, 0.02, 0.05, 0.08, 0.05, 0.8, 0.7],
+            scale: 8.0,
+            unconditioned_background: None,
+        }
+        .given_present(&[1, 2]);
+        let gate = Mask::from_fn(2, 1, |x, _| x == 0);
+        let named = named_in(&maps, 1, &gate);
+        // Objectness 0.9 times class 1's part of the present classes' mass, 0.02 / 0.10.
+        assert!((named.at(1, 0, 0) - 0.18).abs() < 1e-6, "{}", named.at(1, 0, 0));
+        assert!(named.at(1, 0, 0) > maps.at(1, 0, 0), "raised from its conditioned 0.1");
+        assert_eq!(named.at(1, 1, 0), maps.at(1, 1, 0), "a cell outside the gate keeps its probability");
+        assert_eq!((named.at(0, 0, 0), named.at(2, 0, 0)), (maps.at(0, 0, 0), maps.at(2, 0, 0)), "other classes");
     }
 
     #[test]
@@ -832,20 +859,17 @@ mod tests {
             .chain((0..n).map(|i| 0.897 * f(i)))
             .collect();
         let maps = ClassMaps { classes: 3, data, ..shares }.given_present(&[1]);
-        let coarse = coarse_component(&maps, 1).expect("seen, not named");
-        assert_eq!(coarse.rule, CoarseRule::Unnamed);
-        assert!(coarse.score < 0.05, "the confidence stays the network's own: {}", coarse.score);
-        let named = named_in(&maps, 1, &coarse.cells);
-        let centre = (70 / 8, 60 / 8);
-        let inside = named.at(1, centre.0, centre.1);
+        let component = coarse_component(&maps, 1).expect("seen, not named");
+        assert_eq!(component.rule, CoarseRule::Unnamed);
+        assert!(component.score < 0.05, "the confidence stays the network's own: {}", component.score);
+        let inside = named_in(&maps, 1, &component.cells).at(1, 70 / 8, 60 / 8);
         assert!((inside - 0.9).abs() < 1e-4, "its share of the object, all of objectness 0.9: {inside}");
-        assert_eq!(named.at(1, 0, 0), maps.at(1, 0, 0), "cells outside the component keep their probability");
         let params = RefineParams::default();
         for (what, refiner) in [("plain", None), ("refined", Some(&HintRefiner(64) as &dyn CropRefiner))] {
             let found = class_mask(&maps, 1, &rgb, 160, 120, &params, refiner).unwrap().expect("the disc is found");
             let iou = found.mask.iou(&truth).unwrap();
             assert!(iou > 0.95, "{what}: IoU {iou}");
-            assert_eq!(found.score, coarse.score, "{what}: the confidence is the coarse component's");
+            assert_eq!(found.score, component.score, "{what}: the confidence is the coarse component's");
         }
     }
 
@@ -883,15 +907,20 @@ mod tests {
 
         fn refine(&self, rgb: &[u8], hints: &[u8]) -> Result<Vec<f32>, String> {
             assert_eq!((rgb.len(), hints.len()), (3 * self.0 * self.0, REFINER_HINTS * self.0 * self.0));
-            let red = |u: usize, v: usize| (rgb[3 * (v * self.0 + u)] > 150) as u8 as f32;
-            let cells = self.0 / 2;
-            Ok((0..cells * cells)
-                .map(|i| {
-                    let (u, v) = (2 * (i % cells), 2 * (i / cells));
-                    (red(u, v) + red(u + 1, v) + red(u, v + 1) + red(u + 1, v + 1)) / 4.0
-                })
-                .collect())
+            Ok(half_grid(self.0, |u, v| (rgb[3 * (v * self.0 + u)] > 150) as u8 as f32))
         }
+    }
+
+    /// The means of `at` over the 2 × 2 blocks of a `side`-pixel crop: a refiner's answer on
+    /// its half-side grid, row-major.
+    fn half_grid(side: usize, at: impl Fn(usize, usize) -> f32) -> Vec<f32> {
+        let cells = side / 2;
+        (0..cells * cells)
+            .map(|i| {
+                let (u, v) = (2 * (i % cells), 2 * (i / cells));
+                (at(u, v) + at(u + 1, v) + at(u, v + 1) + at(u + 1, v + 1)) / 4.0
+            })
+            .collect()
     }
 
     #[test]

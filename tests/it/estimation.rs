@@ -465,9 +465,9 @@ fn upright_prior_settles_the_plates_upside_down_twin() {
     }
 }
 
-/// The spoon at rest on the table, camera 1's mask missing its lower boundary row (where a
-/// learned segmenter loses the shadowed side): the free fit pays for the bias in height and
-/// roll, and settling on the table's plane takes both back.
+/// The spoon at rest on the table, camera 1's mask missing its lower boundary row (where the
+/// learned segmenter lost the shadowed side before the guided filter's ε was 1e-4): the free
+/// fit pays for the bias in height and roll, and settling on the table's plane takes both back.
 #[test]
 fn a_rest_on_the_table_mends_the_height_and_roll_a_biased_mask_costs() {
     use grasp_testbed::estimator::SupportPlane;

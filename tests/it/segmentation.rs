@@ -197,8 +197,8 @@ fn the_scene_check_shows_each_object_alone_as_a_trial_does_and_flags_what_a_mode
     assert_eq!(check.iter().map(|c| c.camera).collect::<Vec<_>>(), [1, 2]);
     for cam in &check {
         assert_eq!(cam.scores.len(), 5);
-        // Not the spoon: camera 1 misses its shadowed lower edge (IoU about 0.84, README), and
-        // one placement of a thin object can be lost.
+        // Not the spoon: one placement of a thin object can be lost (its camera-1 mean is 0.969
+        // over ten, README).
         for s in cam.scores.iter().filter(|s| s.object != "spoon") {
             assert!(s.frames == 1 && s.mean_iou > 0.9, "camera {}: {s:?}", cam.camera);
         }

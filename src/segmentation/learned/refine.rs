@@ -85,7 +85,12 @@ const MIN_OBJECT_PX: usize = 40;
 /// label in `objects` visible in the frame, `per_object` crops with a simulated coarse
 /// probability on cells of `cell` pixels ([`corrupted_coarse`]), each through the same window
 /// and hint as inference ([`refiner_input`]), the window's size and place jittered. The target
-/// is the object's share of each output cell.
+/// is the object's share of each output cell. One difference: where only the
+/// [`CoarseRule::Unnamed`](crate::segmentation::postprocess::CoarseRule::Unnamed) rule finds
+/// the object, inference raises its class hint
+/// ([`named_in`](crate::segmentation::postprocess::named_in)) and these crops keep the
+/// simulated one. The shipped refiner was trained so; raising it here too would change what
+/// the defaults train.
 #[allow(clippy::too_many_arguments)]
 pub fn refiner_samples(
     rgb: &[u8],
