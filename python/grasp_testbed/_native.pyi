@@ -295,6 +295,9 @@ class Estimate:
     def settled(self) -> bool:
         """Whether the pose was settled on the `support` plane."""
     @property
+    def cameras(self) -> List[int]:
+        """The views it was estimated from, 0-based (a camera whose mask showed too little is left out)."""
+    @property
     def low_confidence(self) -> List[str]:
         """Reasons to trust the result less."""
     @property

@@ -285,6 +285,13 @@ impl PyEstimate {
         self.inner.settled
     }
 
+    /// The views it was estimated from, 0-based (camera 1 is 0): all of them, unless one's
+    /// mask showed too little of the object and was left out.
+    #[getter]
+    fn cameras(&self) -> Vec<usize> {
+        self.inner.cameras.clone()
+    }
+
     /// Reasons to trust the result less (empty when none).
     #[getter]
     fn low_confidence(&self) -> Vec<String> {

@@ -27,6 +27,11 @@ def test_render_to_estimate_round_trip(small_scenario, obj, seed):
     # The README's tolerance: ADD-S below 10 % of the diameter (it is ~1 % in practice).
     assert gt.adds(model, est.pose, truth) < 0.10 * model.diameter
     assert gt.mssd(model, est.pose, truth) < 0.10 * model.diameter
+    assert est.cameras == [0, 1]
+    # A camera whose mask is empty is left out, and the other estimates.
+    blind = gt.estimate([np.zeros_like(masks[0]), masks[1]], sim.cameras, model, method="refined")
+    assert blind.cameras == [1]
+    assert any("camera 1: empty mask" in f for f in blind.low_confidence)
     # One camera, and masks of another dtype, work too.
     one = gt.estimate(masks[0].astype(np.uint8), sim.camera(0), model)
     assert gt.adds(model, one.pose, truth) < 0.10 * model.diameter

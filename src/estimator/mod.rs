@@ -253,6 +253,9 @@ pub struct Estimate {
     pub low_confidence: Vec<String>,
     /// Whether the pose was settled on [`EstimatorConfig::support`].
     pub settled: bool,
+    /// The views it was estimated from (indices into those given; camera 1 is 0): all of
+    /// them, unless one showed too little of the object ([`Estimator::estimate`]).
+    pub cameras: Vec<usize>,
     /// Wall times.
     pub timings: Timings,
 }
@@ -351,15 +354,60 @@ impl Estimator {
 
     /// Estimates the pose from one view (camera 1) or two (camera 1, camera 2).
     ///
+    /// A camera whose mask shows too little to describe a shape (empty, or smaller than
+    /// [`observe::MIN_AREA_PX`]) is left out while another camera's mask does: the pose is
+    /// estimated from the others, flagged in [`Estimate::low_confidence`], and
+    /// [`Estimate::cameras`] names the cameras it came from. Occlusion, or a segmenter that
+    /// misses a small object in one view, costs that view's constraint, not the estimate.
+    /// `camera_from_model` stays in camera 1's frame.
+    ///
     /// Camera 1 may have other intrinsics than the templates (a recalibrated or miscalibrated
     /// K, another image size): its mask is resampled into the templates' pixel grid first.
     /// Pinhole intrinsics change only which pixel a ray lands on, so that is exact up to the
     /// resampling; focal lengths more than [`MAX_FOCAL_CHANGE`] apart are refused.
     pub fn estimate(&self, views: &[CameraView]) -> Result<Estimate, EstimateError> {
         let first = views.first().ok_or(EstimateError::NoViews)?;
+        let mut left_out = Vec::new();
+        for (i, v) in views.iter().enumerate() {
+            match observe::check(v.mask, v.camera, i) {
+                Ok(()) => {}
+                Err(e @ (EstimateError::EmptyMask { .. } | EstimateError::SegmentTooSmall { .. })) => {
+                    left_out.push((i, e))
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        if left_out.is_empty() {
+            return self.estimate_all(views, &(0..views.len()).collect::<Vec<_>>());
+        }
+        let kept: Vec<usize> = (0..views.len()).filter(|i| left_out.iter().all(|(j, _)| j != i)).collect();
+        let Some(&lead) = kept.first() else { return Err(left_out.swap_remove(0).1) };
+        let subset: Vec<CameraView> = kept.iter().map(|&i| views[i]).collect();
+        let mut estimate = match self.estimate_all(&subset, &kept) {
+            Ok(e) => e,
+            // Another camera's K beyond the templates' reach: the reason is still the one lost.
+            Err(EstimateError::InconsistentCamera { .. }) if lead != 0 => return Err(left_out.swap_remove(0).1),
+            Err(e) => return Err(e),
+        };
+        estimate.camera_from_model = first.camera.camera_from_world * estimate.world_from_model;
+        estimate.cameras = kept.clone();
+        let from = match kept.as_slice() {
+            [one] => format!("camera {} alone", one + 1),
+            more => format!("cameras {}", more.iter().map(|i| (i + 1).to_string()).collect::<Vec<_>>().join(", ")),
+        };
+        for (_, e) in &left_out {
+            estimate.low_confidence.push(format!("{e}; estimated from {from}"));
+        }
+        Ok(estimate)
+    }
+
+    /// [`Estimator::estimate`] from every view given; `numbers[i]` is view i's camera index,
+    /// for errors and flags.
+    fn estimate_all(&self, views: &[CameraView], numbers: &[usize]) -> Result<Estimate, EstimateError> {
+        let first = views.first().ok_or(EstimateError::NoViews)?;
         let cam1 = first.camera;
         if cam1.k == self.templates.k && cam1.width == self.templates.width && cam1.height == self.templates.height {
-            return self.estimate_matched(views);
+            return self.estimate_matched(views, numbers);
         }
         let differs = || {
             format!(
@@ -372,7 +420,7 @@ impl Estimator {
                 self.templates.height
             )
         };
-        cam1.validate().map_err(|e| EstimateError::BadCamera { camera: 0, reason: e.to_string() })?;
+        cam1.validate().map_err(|e| EstimateError::BadCamera { camera: numbers[0], reason: e.to_string() })?;
         let t = &self.templates.k;
         let change = (cam1.fx() / t[(0, 0)] - 1.0).abs().max((cam1.fy() / t[(1, 1)] - 1.0).abs());
         if change > MAX_FOCAL_CHANGE {
@@ -385,23 +433,23 @@ impl Estimator {
         let mask = resample_mask(first.mask, cam1, &camera);
         let mut resampled: Vec<CameraView> = views.to_vec();
         resampled[0] = CameraView { camera: &camera, mask: &mask };
-        let mut estimate = self.estimate_matched(&resampled)?;
+        let mut estimate = self.estimate_matched(&resampled, numbers)?;
         estimate.camera_from_model = cam1.camera_from_world * estimate.world_from_model;
         Ok(estimate)
     }
 
     /// [`Estimator::estimate`] for a camera 1 with the templates' intrinsics.
-    fn estimate_matched(&self, views: &[CameraView]) -> Result<Estimate, EstimateError> {
+    fn estimate_matched(&self, views: &[CameraView], numbers: &[usize]) -> Result<Estimate, EstimateError> {
         let start = Instant::now();
         let cam1 = views.first().ok_or(EstimateError::NoViews)?.camera;
         for (i, v) in views.iter().enumerate() {
-            v.camera.validate().map_err(|e| EstimateError::BadCamera { camera: i, reason: e.to_string() })?;
+            v.camera.validate().map_err(|e| EstimateError::BadCamera { camera: numbers[i], reason: e.to_string() })?;
         }
         let samples = self.templates.params.samples;
         let obs = views
             .iter()
             .enumerate()
-            .map(|(i, v)| observe::observe(v.mask, v.camera, samples, i))
+            .map(|(i, v)| observe::observe(v.mask, v.camera, samples, numbers[i]))
             .collect::<Result<Vec<_>, _>>()?;
         let cams: Vec<&Camera> = views.iter().map(|v| v.camera).collect();
         let t_obs = start.elapsed().as_secs_f64();
@@ -459,6 +507,7 @@ impl Estimator {
             view: (best.template, t.view.theta1, t.view.theta2, best.theta3),
             low_confidence,
             settled,
+            cameras: numbers.to_vec(),
             timings: Timings {
                 observe_s: t_obs,
                 match_s: t_match,

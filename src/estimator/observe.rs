@@ -269,14 +269,16 @@ impl BoundaryIndex {
     }
 }
 
-/// Checks a mask against its camera and describes its largest blob. Works on the mask's
-/// bounding box only, so its cost follows the object's size, not the image's.
-pub fn observe(
-    mask: &Mask,
-    camera: &Camera,
-    samples: usize,
-    camera_index: usize,
-) -> Result<Observation, EstimateError> {
+/// A mask's largest blob, checked against its camera: the mask cropped to its bounding box,
+/// the crop's components (largest first) and the crop's corner.
+struct Blobs {
+    crop: Mask,
+    comps: Vec<crate::segmentation::Component>,
+    corner: (usize, usize),
+}
+
+/// Checks `mask` against its camera (size, empty, too small or too large to be the object).
+fn blobs(mask: &Mask, camera: &Camera, camera_index: usize) -> Result<Blobs, EstimateError> {
     if mask.width != camera.width as usize
         || mask.height != camera.height as usize
         || mask.data.len() != mask.width * mask.height
@@ -294,16 +296,6 @@ pub fn observe(
     let crop = Mask::from_fn(bx1 - bx0 + 1, by1 - by0 + 1, |x, y| mask.data[(y + by0) * mask.width + x + bx0]);
     let comps = components(&crop);
     let largest = comps.first().ok_or(EstimateError::EmptyMask { camera: camera_index })?;
-    let mut flags = Vec::new();
-    let others: usize = comps[1..].iter().map(|c| c.area).sum();
-    if others > largest.area / 20 {
-        flags.push(format!(
-            "camera {}: {} blobs ({} px outside the largest); using the largest",
-            camera_index + 1,
-            comps.len(),
-            others
-        ));
-    }
     if largest.area < MIN_AREA_PX {
         return Err(EstimateError::SegmentTooSmall { camera: camera_index, area: largest.area, min: MIN_AREA_PX });
     }
@@ -313,6 +305,34 @@ pub fn observe(
             area: largest.area,
             max: (MAX_AREA_FRACTION * image as f64) as usize,
         });
+    }
+    Ok(Blobs { crop, comps, corner: (bx0, by0) })
+}
+
+/// Whether `mask` passes [`observe`]'s checks, without describing its shape.
+pub fn check(mask: &Mask, camera: &Camera, camera_index: usize) -> Result<(), EstimateError> {
+    blobs(mask, camera, camera_index).map(|_| ())
+}
+
+/// Checks a mask against its camera and describes its largest blob. Works on the mask's
+/// bounding box only, so its cost follows the object's size, not the image's.
+pub fn observe(
+    mask: &Mask,
+    camera: &Camera,
+    samples: usize,
+    camera_index: usize,
+) -> Result<Observation, EstimateError> {
+    let Blobs { crop, comps, corner: (bx0, by0) } = blobs(mask, camera, camera_index)?;
+    let largest = &comps[0];
+    let mut flags = Vec::new();
+    let others: usize = comps[1..].iter().map(|c| c.area).sum();
+    if others > largest.area / 20 {
+        flags.push(format!(
+            "camera {}: {} blobs ({} px outside the largest); using the largest",
+            camera_index + 1,
+            comps.len(),
+            others
+        ));
     }
     let single =
         if comps.len() == 1 { crop } else { crate::segmentation::largest_component(&crop).expect("non-empty") };

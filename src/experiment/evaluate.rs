@@ -140,6 +140,9 @@ pub struct SampleResult {
     pub estimate: Option<Pose>,
     /// Why the estimator refused, if it did.
     pub error: Option<String>,
+    /// The estimate left out a camera whose mask showed too little of the object, and came
+    /// from the others ([`crate::estimator::Estimator::estimate`]).
+    pub partial: bool,
 }
 
 /// An object as the evaluation knows it.
@@ -190,6 +193,8 @@ pub struct ObjectSummary {
     pub median_re_deg: Option<f64>,
     /// Images the estimator refused.
     pub refused: usize,
+    /// Images estimated with a camera left out ([`SampleResult::partial`]).
+    pub partial: usize,
 }
 
 /// The evaluation report.
@@ -228,16 +233,17 @@ pub fn evaluate(
             let t = std::time::Instant::now();
             let result = estimator.and_then(|e| e.estimate(&views).map_err(EvalError::from));
             let time_s = t.elapsed().as_secs_f64();
-            Some((0..n).map(|c| score_sample(s, c, obj, &result, time_s)).collect())
+            Some((0..n).map(|c| score_sample(s, c, n, obj, &result, time_s)).collect())
         })
         .collect();
     per_sample.into_iter().flatten().collect()
 }
 
-/// The result of `result` in camera `c`'s image of `s`.
+/// The result of `result`, estimated from `cameras_used` cameras, in camera `c`'s image of `s`.
 fn score_sample(
     s: &Sample,
     c: usize,
+    cameras_used: usize,
     obj: &EvalObject,
     result: &Result<Estimate, EvalError>,
     time_s: f64,
@@ -259,6 +265,7 @@ fn score_sample(
         time_s,
         estimate: None,
         error: None,
+        partial: false,
     };
     match result {
         Err(e) => SampleResult { error: Some(e.to_string()), ..base },
@@ -277,6 +284,7 @@ fn score_sample(
                 re_rad: Some(rotation_error(e, g)),
                 score: est.confidence,
                 estimate: Some(*e),
+                partial: est.cameras.len() < cameras_used,
                 ..base
             }
         }
@@ -375,6 +383,7 @@ pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) 
                 median_te_m: median(&te),
                 median_re_deg: median(&re),
                 refused: rs.iter().filter(|r| r.error.is_some()).count(),
+                partial: rs.iter().filter(|r| r.partial).count(),
             },
         );
     }
@@ -402,6 +411,7 @@ pub fn summarize(results: &[SampleResult], objects: &BTreeMap<u32, EvalObject>) 
         median_te_m: mean_some(|s| s.median_te_m),
         median_re_deg: mean_some(|s| s.median_re_deg),
         refused: per.values().map(|s| s.refused).sum(),
+        partial: per.values().map(|s| s.partial).sum(),
     };
     let time = results.iter().map(|r| r.time_s).sum::<f64>() / results.len().max(1) as f64;
     // BOP's dataset score pools every target (objects weigh by their target count).

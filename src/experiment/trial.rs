@@ -21,7 +21,7 @@ use crate::grasp::strategy::GraspPlanner;
 use crate::grasp::trial::{ChosenGrasp, GraspExecutor, GraspOutcome, PadReading, TraceStep};
 use crate::metrics::pose_error::{NearestNeighbours, adds};
 use crate::render::{Frame, Outputs};
-use crate::segmentation::{FrameInput, Mask, Segmenter};
+use crate::segmentation::{FrameInput, Mask, SegmentationError, Segmenter};
 use crate::sim::{Physics, Scene, SceneRenderer, Sim};
 
 /// Where the grasp's belief about the object pose comes from.
@@ -164,6 +164,10 @@ pub struct CameraSegmentation {
     pub iou: Option<f64>,
     /// Its confidence, 0–1 (`None`: no mask).
     pub score: Option<f64>,
+    /// The estimate was made without this camera, whose mask showed too little of the object
+    /// ([`crate::estimator::Estimator::estimate`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub left_out: bool,
 }
 
 crate::names::named_enum!(PerceptionMode, "perception", {
@@ -405,6 +409,7 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
             let mut cams = Vec::new();
             let mut masks = Vec::new();
             let mut failure = None;
+            let mut unseen = Vec::new();
             let outputs = Outputs { rgb: observer.wants_rgb() || segmenter.needs_rgb() };
             for c in 0..n {
                 let cam = world.camera(c);
@@ -418,11 +423,17 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                     segmenter: segmenter.name().to_string(),
                     iou: found.as_ref().ok().zip(truth.ok()).and_then(|(d, t)| d.mask.iou(&t).ok()),
                     score: found.as_ref().ok().map(|d| d.score),
+                    left_out: false,
                 });
                 let mask = found.map(|d| d.mask);
                 observer.camera(world, c, &cam, &frame, mask.as_ref().ok());
                 match mask {
                     Ok(m) => masks.push(m),
+                    // The estimator leaves out a camera that does not see the object.
+                    Err(e @ (SegmentationError::NotFound { .. } | SegmentationError::NotVisible { .. })) => {
+                        unseen.push(format!("camera {}: {e}", c + 1));
+                        masks.push(Mask::empty(frame.width, frame.height));
+                    }
                     Err(e) => failure = Some(format!("camera {}: {e}", c + 1)),
                 }
                 let calibration = &scenario.perception.calibration;
@@ -433,6 +444,9 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                 });
             }
             timings.render = t.elapsed().as_secs_f64();
+            if unseen.len() == n {
+                failure = failure.or(Some(unseen.join("; ")));
+            }
             let t = Instant::now();
             let result = match (failure, estimator) {
                 (Some(f), _) => Err(f),
@@ -449,6 +463,9 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
             match result {
                 Ok(e) => {
                     record.confidence = Some(e.confidence);
+                    for (c, seg) in record.segmentation.iter_mut().enumerate() {
+                        seg.left_out = !e.cameras.contains(&c);
+                    }
                     Some(e.world_from_model)
                 }
                 Err(e) => {

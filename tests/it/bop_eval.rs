@@ -168,6 +168,7 @@ fn average_recall_of_known_errors_is_the_hand_computed_one() {
         score: 1.0,
         time_s: 0.0,
         error: mssd.is_none().then(|| "refused".into()),
+        partial: false,
     };
     let stepped: Vec<f64> = (0..10).map(|t| if t < 5 { 0.12 } else { 0.6 }).collect();
     let results = [

@@ -277,6 +277,51 @@ fn ycb_mug_scan_estimated_from_two_views() {
     let _ = Point3::<f64>::origin();
 }
 
+#[test]
+fn a_camera_that_sees_too_little_is_left_out_and_the_others_estimate() {
+    let m = model(PaperObject::Bottle);
+    let rig = paper_rig();
+    let (c1, c2) = (rig[0].camera(), rig[1].camera());
+    let est = Estimator::new(m.clone(), &c1, EstimatorConfig::default(), None).unwrap();
+    let world =
+        Pose::from_parts(Translation3::new(0.03, 0.02, 0.15), UnitQuaternion::from_euler_angles(0.3, -1.1, 0.8));
+    let m1 = render_mask(&c1, &m, &(c1.camera_from_world * world));
+    let m2 = render_mask(&c2, &m, &(c2.camera_from_world * world));
+    let empty = Mask::empty(c1.width as usize, c1.height as usize);
+    let speck = Mask::from_fn(c2.width as usize, c2.height as usize, |x, y| x / 4 == 100 && y / 4 == 80);
+    let nn = grasp_testbed::metrics::pose_error::NearestNeighbours::new(&m.points);
+    let adds = |e: &grasp_testbed::estimator::Estimate| {
+        grasp_testbed::metrics::pose_error::adds(&nn, &m.points, &e.world_from_model, &world)
+    };
+
+    // Camera 1 sees nothing: camera 2 alone, and the pose still in camera 1's frame.
+    let e = est.estimate(&[CameraView { camera: &c1, mask: &empty }, CameraView { camera: &c2, mask: &m2 }]).unwrap();
+    assert_eq!(e.cameras, vec![1]);
+    assert!(adds(&e) < 0.1 * m.diameter, "from camera 2 alone: ADD-S {} m", adds(&e));
+    let in_cam1 = c1.camera_from_world * e.world_from_model;
+    assert!((in_cam1.to_homogeneous() - e.camera_from_model.to_homogeneous()).norm() < 1e-9);
+    assert!(
+        e.low_confidence.iter().any(|f| f.contains("camera 1: empty mask") && f.contains("from camera 2 alone")),
+        "{:?}",
+        e.low_confidence
+    );
+
+    // Camera 2's mask is a 16-pixel speck: camera 1 alone, as if camera 2 were not given.
+    let e = est.estimate(&[CameraView { camera: &c1, mask: &m1 }, CameraView { camera: &c2, mask: &speck }]).unwrap();
+    let alone = est.estimate(&[CameraView { camera: &c1, mask: &m1 }]).unwrap();
+    assert_eq!(e.cameras, vec![0]);
+    assert_eq!(e.world_from_model, alone.world_from_model);
+    assert!(e.low_confidence.iter().any(|f| f.contains("camera 2: segment of 16 px")), "{:?}", e.low_confidence);
+
+    // Both: nothing to estimate from, and the error names camera 1.
+    let none = est.estimate(&[CameraView { camera: &c1, mask: &empty }, CameraView { camera: &c2, mask: &speck }]);
+    assert!(matches!(none, Err(EstimateError::EmptyMask { camera: 0 })), "{none:?}");
+    // Both cameras seen: both used.
+    let both = est.estimate(&[CameraView { camera: &c1, mask: &m1 }, CameraView { camera: &c2, mask: &m2 }]).unwrap();
+    assert_eq!(both.cameras, vec![0, 1]);
+    assert!(adds(&both) < 0.1 * m.diameter);
+}
+
 /// IoU of two silhouettes in image coordinates.
 fn silhouette_iou(
     a: &grasp_testbed::render::silhouette::Silhouette,

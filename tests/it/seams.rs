@@ -19,7 +19,9 @@ use grasp_testbed::grasp::{
     TraceStep, TrialPhase,
 };
 use grasp_testbed::render::{Frame, Outputs};
-use grasp_testbed::segmentation::{BackgroundDifference, FrameInput, GroundTruthSegmenter, Mask, Segmenter};
+use grasp_testbed::segmentation::{
+    BackgroundDifference, FrameInput, GroundTruthSegmenter, InstanceResult, Mask, SegmentationError, Segmenter,
+};
 use grasp_testbed::sim::{Physics, Sim};
 
 use crate::common::*;
@@ -234,6 +236,82 @@ fn a_background_difference_segmenter_plugs_into_a_trial() {
     assert_eq!(learned.true_pose, truth.true_pose, "same trial, same placement");
     assert!(learned.success, "{:?}", learned.detail);
     assert!(learned.adds_over_diameter.unwrap() < 0.05, "{:?}", learned.adds_over_diameter);
+}
+
+/// The renderer's masks, except in the cameras `blind`, where nothing is found.
+struct BlindIn {
+    blind: &'static [usize],
+}
+
+impl Segmenter for BlindIn {
+    fn name(&self) -> &str {
+        "blind_in"
+    }
+
+    fn needs_rgb(&self) -> bool {
+        false
+    }
+
+    fn segment(
+        &self,
+        frame: &FrameInput<'_>,
+        instances: usize,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Result<Vec<InstanceResult>, SegmentationError> {
+        if self.blind.contains(&frame.camera) {
+            return Ok((0..instances).map(|_| Err(SegmentationError::NotFound { class: "box".into() })).collect());
+        }
+        GroundTruthSegmenter::default().segment(frame, instances, rng)
+    }
+}
+
+#[test]
+fn a_camera_that_finds_nothing_is_left_out_and_the_trial_goes_on() {
+    // The rest prior on, as a learned segmenter has it: the table fixes what one silhouette
+    // leaves open.
+    let mut scenario = one_object("box");
+    scenario.perception.rest_prior = grasp_testbed::experiment::scenario::RestPrior::On;
+    let scene = paper_scene("box");
+    let mut worker = TrialWorker::mujoco(&scene);
+    let cache = repo().join(".cache").join("templates");
+    let estimator = grasp_testbed::experiment::setup::build_estimator(&scenario, &scene, Some(&cache)).unwrap();
+    for blind in [0, 1] {
+        let r = trial_with(
+            &scenario,
+            &mut worker,
+            &BlindIn { blind: &[0, 1][blind..=blind] },
+            Some(&estimator),
+            PerceptionMode::Estimated,
+            &mut NoObserver,
+            0,
+        );
+        assert_ne!(r.reason.as_deref(), Some("perception_failed"), "camera {}: {:?}", blind + 1, r.detail);
+        let left_out: Vec<bool> = r.segmentation.iter().map(|c| c.left_out).collect();
+        assert_eq!(left_out, (0..2).map(|c| c == blind).collect::<Vec<_>>(), "camera {}", blind + 1);
+        // Camera 1's oblique view alone places the box; camera 2 looks straight down, and
+        // its rectangle alone matches another face deeper down as well (README, "A camera
+        // that sees too little").
+        if blind == 1 {
+            assert!(r.adds_over_diameter.unwrap() < 0.1, "camera 1 alone: {:?}", r.adds_over_diameter);
+            assert!(r.success, "camera 1 alone: {:?} {:?}", r.reason, r.detail);
+        }
+    }
+    // Blind in both: nothing to estimate from, and the segmenter's reason is kept.
+    let r = trial_with(
+        &scenario,
+        &mut worker,
+        &BlindIn { blind: &[0, 1] },
+        Some(&estimator),
+        PerceptionMode::Estimated,
+        &mut NoObserver,
+        0,
+    );
+    assert_eq!(r.reason.as_deref(), Some("perception_failed"));
+    let detail = r.detail.unwrap_or_default();
+    assert!(
+        detail.contains("camera 1: the segmenter finds no pixel of 'box'") && detail.contains("camera 2"),
+        "{detail}"
+    );
 }
 
 /// A planner of our own: the principal-axes grasps, noting the believed positions it was

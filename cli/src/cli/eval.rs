@@ -175,7 +175,7 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
             let d = objects.get(&r.obj_id).map(|o| o.model.diameter).unwrap_or(1.0);
             match (r.adds_m, r.mssd_m, r.te_m, r.re_rad) {
                 (Some(a), Some(m), Some(t), Some(re)) => eprintln!(
-                    "{:06} {:06} {:<8} ADD-S {:6.2}%D MSSD {:6.2}%D te {:6.1} mm re {:6.1}° conf {:.3}",
+                    "{:06} {:06} {:<8} ADD-S {:6.2}%D MSSD {:6.2}%D te {:6.1} mm re {:6.1}° conf {:.3}{}",
                     r.scene_id,
                     r.im_id,
                     name,
@@ -183,7 +183,8 @@ pub fn run(mut args: EvalArgs, models: &Path) -> anyhow::Result<ExitCode> {
                     100.0 * m / d,
                     t * 1e3,
                     re.to_degrees(),
-                    r.score
+                    r.score,
+                    if r.partial { " partial (a camera left out)" } else { "" }
                 ),
                 _ => eprintln!(
                     "{:06} {:06} {:<8} refused: {}",
@@ -236,7 +237,7 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
     println!("method {:?}, {} camera(s), noise {}, {} views", args.method, cameras, args.noise, args.views);
     let width = super::name_width(r.objects.keys(), 10);
     println!(
-        "{:<width$} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>7} {:>8} {:>8} {:>7} {:>8} {:>8} {:>7}",
+        "{:<width$} {:>5} {:>18} {:>7} {:>7} {:>7} {:>9} {:>7} {:>8} {:>8} {:>7} {:>8} {:>8} {:>7} {:>7}",
         "object",
         "n",
         "ADD-S mm",
@@ -250,7 +251,8 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
         "AR",
         "te mm",
         "re °",
-        "refused"
+        "refused",
+        "partial"
     );
     let or_dash = |v: Option<f64>, scale: f64, prec: usize| v.map_or("-".into(), |v| format!("{:.*}", prec, v * scale));
     let percent = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v));
@@ -261,7 +263,7 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
             _ => format!("{:>18}", "all refused"),
         };
         println!(
-            "{:<width$} {:>5} {adds} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>7} {:>7.1}% {:>7.1}% {:>7} {:>8} {:>8} {:>7}",
+            "{:<width$} {:>5} {adds} {:>6.1}% {:>6.1}% {:>6.1}% {:>8.1}% {:>7} {:>7.1}% {:>7.1}% {:>7} {:>8} {:>8} {:>7} {:>7}",
             name,
             s.n,
             100.0 * s.success_10,
@@ -274,7 +276,8 @@ fn print_table(r: &Report, args: &EvalArgs, cameras: usize) {
             percent(s.recall.ar),
             or_dash(s.median_te_m, 1e3, 1),
             or_dash(s.median_re_deg, 1.0, 2),
-            s.refused
+            s.refused,
+            s.partial
         )
     };
     for (name, s) in &r.objects {
