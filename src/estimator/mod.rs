@@ -91,6 +91,18 @@ pub struct SupportPlane {
 /// fit is wrong and a rest would not mend it).
 pub const MAX_SETTLE_TILT_RAD: f64 = 0.35;
 
+/// A pose on the support plane, and the plane's unit normal.
+type OnPlane = (Candidate, nalgebra::Unit<nalgebra::Vector3<f64>>);
+
+/// Stable rests [`Estimator`] tries on the support plane for a single camera.
+pub const PLANE_RESTS: usize = 8;
+
+/// Turns about the plane's normal tried per rest (15° apart).
+pub const PLANE_TURNS: usize = 24;
+
+/// Of those, the poses refined on the plane.
+pub const PLANE_STARTS: usize = 3;
+
 /// Silhouette agreement (IoU) within which refined hypotheses count as equally good for the
 /// upright prior.
 pub const UPRIGHT_TIE_IOU: f64 = 0.01;
@@ -300,6 +312,12 @@ impl Estimator {
             .max_by(|a, b| uprightness(a).total_cmp(&uprightness(b)).then_with(|| by_cost(b, a)))
     }
 
+    /// [`EstimatorConfig::support`] and its unit normal, if there is one.
+    fn support(&self) -> Option<(SupportPlane, nalgebra::Unit<nalgebra::Vector3<f64>>)> {
+        let plane = self.config.support?;
+        Some((plane, nalgebra::Unit::try_new(plane.up, 1e-12)?))
+    }
+
     /// `free` turned onto the nearest stable rest on [`EstimatorConfig::support`], lowered onto
     /// the plane and refined on it, when that is within [`MAX_SETTLE_TILT_RAD`] and its
     /// silhouettes agree within `settle_tie_iou` of `free`'s (both of `detail`); with the
@@ -310,10 +328,9 @@ impl Estimator {
         cams: &[&Camera],
         obs: &[observe::Observation],
         free: &Candidate,
-    ) -> Option<(Candidate, nalgebra::Unit<nalgebra::Vector3<f64>>)> {
-        use nalgebra::{Unit, UnitQuaternion};
-        let plane = self.config.support?;
-        let up = Unit::try_new(plane.up, 1e-12)?;
+    ) -> Option<OnPlane> {
+        use nalgebra::UnitQuaternion;
+        let (plane, up) = self.support()?;
         let rotation = free.world_from_model.rotation;
         let (rest, tilt) = self
             .model
@@ -335,6 +352,68 @@ impl Estimator {
             Candidate { world_from_model: Pose::from_parts(t.into(), settled), cost: f64::INFINITY, ..free.clone() };
         let on_plane = refine::refine_on(self, detail, cams, obs, &start, Some(&up));
         (on_plane.cost <= free.cost + self.config.settle_tie_iou).then_some((on_plane, up))
+    }
+
+    /// One camera and [`EstimatorConfig::support`]: the model on the plane in each of its
+    /// stable rests (at most [`PLANE_RESTS`], widest margin first), turned about the plane's
+    /// normal in [`PLANE_TURNS`] steps, where the camera's ray through the mask's centroid
+    /// meets the height of the model's centre; the [`PLANE_STARTS`] best by silhouette are
+    /// refined on the plane, and the best of those is returned when its silhouette agrees
+    /// within `settle_tie_iou` of `free`'s.
+    fn rest_on_plane(&self, cams: &[&Camera], obs: &[observe::Observation], free: &Candidate) -> Option<OnPlane> {
+        use nalgebra::{Unit, UnitQuaternion};
+        let (plane, up) = self.support()?;
+        let (cam, o) = (cams.first()?, obs.first()?);
+        let (u, v) = o.shape.centroid;
+        let origin = cam.world_from_camera() * nalgebra::Point3::origin();
+        let ray = cam.world_from_camera().rotation * cam.ray(u, v);
+        let along = ray.dot(&up);
+        if along.abs() < 1e-9 {
+            return None;
+        }
+        let mut starts: Vec<Candidate> = Vec::new();
+        for rest in self.model.rests.iter().take(PLANE_RESTS) {
+            let down = rest.down.into_inner();
+            let onto = UnitQuaternion::rotation_between(&down, &-up.into_inner()).unwrap_or_else(|| {
+                // Opposite already: half a turn about any axis across it.
+                let across = down.cross(&nalgebra::Vector3::x()).try_normalize(1e-6);
+                let across = across.unwrap_or_else(|| down.cross(&nalgebra::Vector3::y()).normalize());
+                UnitQuaternion::from_axis_angle(&Unit::new_unchecked(across), std::f64::consts::PI)
+            });
+            for k in 0..PLANE_TURNS {
+                let turn = std::f64::consts::TAU * k as f64 / PLANE_TURNS as f64;
+                let rotation = UnitQuaternion::from_axis_angle(&up, turn) * onto;
+                let centre_height = plane.height + rest.support + (rotation * self.model.center.coords).dot(&up);
+                let distance = (centre_height - origin.coords.dot(&up)) / along;
+                if distance <= 0.0 {
+                    continue;
+                }
+                let hit = origin + ray * distance;
+                let t = hit.coords - rotation * self.model.center.coords;
+                let pose = Pose::from_parts(t.into(), rotation);
+                let cost = refine::silhouette_cost(self, Detail::Search, cams, obs, &pose);
+                starts.push(Candidate { world_from_model: pose, cost, ..free.clone() });
+            }
+        }
+        starts.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        let refined: Vec<Candidate> = starts
+            .iter()
+            .take(PLANE_STARTS)
+            .map(|s| {
+                let start = Candidate { cost: f64::INFINITY, ..s.clone() };
+                refine::refine_on(self, Detail::Search, cams, obs, &start, Some(&up))
+            })
+            .collect();
+        let lowest = refined.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
+        // As `choose` does: of the poses that agree as well, the most upright.
+        let uprightness = |c: &Candidate| {
+            self.config.up_prior.map_or(0.0, |u| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&u))
+        };
+        let best = refined
+            .into_iter()
+            .filter(|c| c.cost <= lowest + UPRIGHT_TIE_IOU)
+            .max_by(|a, b| uprightness(a).total_cmp(&uprightness(b)).then_with(|| b.cost.total_cmp(&a.cost)))?;
+        (best.cost <= free.cost + self.config.settle_tie_iou).then_some((best, up))
     }
 
     /// Builds the templates (or loads them from `cache_dir`) for `camera1`'s intrinsics.
@@ -471,7 +550,16 @@ impl Estimator {
                         .collect()
                 };
                 let chosen = self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?;
-                let (chosen, on_plane) = match self.settle(Detail::Search, &cams, &obs, &chosen) {
+                let mut settled_pose = self.settle(Detail::Search, &cams, &obs, &chosen);
+                // One silhouette leaves the depth to its area, and another face farther away
+                // can fit it as well (a box's rectangle seen from above): the plane decides.
+                if obs.len() == 1
+                    && let Some((rested, up)) = self.rest_on_plane(&cams, &obs, &chosen)
+                    && settled_pose.as_ref().is_none_or(|(s, _)| rested.cost < s.cost)
+                {
+                    settled_pose = Some((rested, up));
+                }
+                let (chosen, on_plane) = match settled_pose {
                     Some((settled, up)) => (settled, Some(up)),
                     None => (chosen, None),
                 };

@@ -288,13 +288,10 @@ fn a_camera_that_finds_nothing_is_left_out_and_the_trial_goes_on() {
         assert_ne!(r.reason.as_deref(), Some("perception_failed"), "camera {}: {:?}", blind + 1, r.detail);
         let left_out: Vec<bool> = r.segmentation.iter().map(|c| c.left_out).collect();
         assert_eq!(left_out, (0..2).map(|c| c == blind).collect::<Vec<_>>(), "camera {}", blind + 1);
-        // Camera 1's oblique view alone places the box; camera 2 looks straight down, and
-        // its rectangle alone matches another face deeper down as well (README, "A camera
-        // that sees too little").
-        if blind == 1 {
-            assert!(r.adds_over_diameter.unwrap() < 0.1, "camera 1 alone: {:?}", r.adds_over_diameter);
-            assert!(r.success, "camera 1 alone: {:?} {:?}", r.reason, r.detail);
-        }
+        // Camera 2 looks straight down, and its rectangle alone matches other faces deeper
+        // down as well: the table decides (`Estimator::rest_on_plane`).
+        assert!(r.adds_over_diameter.unwrap() < 0.1, "camera {} blind: {:?}", blind + 1, r.adds_over_diameter);
+        assert!(r.success, "camera {} blind: {:?} {:?}", blind + 1, r.reason, r.detail);
     }
     // Blind in both: nothing to estimate from, and the segmenter's reason is kept.
     let r = trial_with(

@@ -435,7 +435,7 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
         "bench estimate: 1024×736 masks, 200 templates, median over {POSES} free poses per object (template build: median of 3, no cache)"
     );
     println!(
-        "{:<20} {:>7} {:>12} {:>12} {:>14} {:>14} {:>16} {:>16} {:>16}",
+        "{:<20} {:>7} {:>12} {:>12} {:>14} {:>14} {:>16} {:>16} {:>16} {:>16} {:>10}",
         "object",
         "faces",
         "exact/search",
@@ -444,7 +444,9 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
         format!("paper 1 cam {cpus}c"),
         "refined 2 cam 1c",
         format!("refined 2 cam {cpus}c"),
-        "exact only 1c"
+        "exact only 1c",
+        "refined 1 cam 1c",
+        "+ table 1c"
     );
     // Median of each stage of the refined two-camera estimate on one core.
     let mut stages: Vec<(String, [f64; 4])> = Vec::new();
@@ -511,8 +513,16 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
         } else {
             format!("{:>16}", "-")
         };
+        // One camera, without and with the table's plane: its stable rests tried on it
+        // (`Estimator::rest_on_plane`); the poses are free, so this is its cost, not its use.
+        let one_camera = |support| {
+            let config = EstimatorConfig { support, ..Default::default() };
+            Estimator::new(model.clone(), cam1, config, None).map(|est| time(&est, 1, 1))
+        };
+        let table = grasp_testbed::estimator::SupportPlane { up: nalgebra::Vector3::z(), height: 0.0 };
+        let (alone, on_table) = (one_camera(None)?, one_camera(Some(table))?);
         println!(
-            "{:<20} {:>7} {:>12} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms {exact_only}",
+            "{:<20} {:>7} {:>12} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms {exact_only} {alone:>13.2} ms {on_table:>7.2} ms",
             obj.name,
             obj.mesh.triangles.len(),
             format!(
