@@ -76,7 +76,7 @@ class RenderError(GraspTestbedError):
     """A camera is unknown or unusable."""
 
 class EstimateError(GraspTestbedError):
-    """The estimator cannot estimate from its input (empty or mis-sized mask, bad camera, ...)."""
+    """The estimator cannot estimate from its input (no camera's mask usable, a mis-sized mask, a bad camera, ...)."""
 
 class BopError(GraspTestbedError):
     """A BOP file could not be read or written."""
@@ -281,7 +281,7 @@ class Estimate:
         """Pose in camera 1's frame, (4, 4)."""
     @property
     def score(self) -> float:
-        """Silhouette agreement (mean IoU over the cameras), in [0, 1]."""
+        """Silhouette agreement (mean IoU over the cameras it came from), in [0, 1]."""
     @property
     def confidence(self) -> float:
         """Same as `score`."""

@@ -403,8 +403,10 @@ fn run_estimate(est: &Estimator, masks: &[Mask], cameras: &[Camera]) -> PyResult
 /// normal and its offset along it, metres; the testbed's table: ((0, 0, 1), 0.0005), its top
 /// plus the objects' contact margin); with it, the refined method turns its pose onto the
 /// model's nearest stable rest on the plane and refines it there, which mends the height and
-/// the roll that a biased mask costs (`Estimate.settled` says whether it did). The GIL is
-/// released while estimating. Raises EstimateError on unusable input.
+/// the roll that a biased mask costs (`Estimate.settled` says whether it did); with one
+/// camera, it also tries the model's rests on the plane. A camera whose mask is empty or under
+/// 30 px is left out while another's is usable (`Estimate.cameras`). The GIL is released while
+/// estimating. Raises EstimateError on unusable input.
 #[pyfunction]
 #[pyo3(signature = (masks, cameras, model, method = "refined", views = None, cache = None, up = None, support = None))]
 #[allow(clippy::too_many_arguments)]

@@ -28,10 +28,13 @@ def test_render_to_estimate_round_trip(small_scenario, obj, seed):
     assert gt.adds(model, est.pose, truth) < 0.10 * model.diameter
     assert gt.mssd(model, est.pose, truth) < 0.10 * model.diameter
     assert est.cameras == [0, 1]
-    # A camera whose mask is empty is left out, and the other estimates.
-    blind = gt.estimate([np.zeros_like(masks[0]), masks[1]], sim.cameras, model, method="refined")
+    # A camera whose mask is empty is left out, and the other estimates. Camera 2 looks
+    # straight down, and its silhouette alone fits deeper poses too: the table decides.
+    table = ((0.0, 0.0, 1.0), 0.0005)
+    blind = gt.estimate([np.zeros_like(masks[0]), masks[1]], sim.cameras, model, method="refined", support=table)
     assert blind.cameras == [1]
     assert any("camera 1: empty mask" in f for f in blind.low_confidence)
+    assert gt.adds(model, blind.pose, truth) < 0.10 * model.diameter
     # One camera, and masks of another dtype, work too.
     one = gt.estimate(masks[0].astype(np.uint8), sim.camera(0), model)
     assert gt.adds(model, one.pose, truth) < 0.10 * model.diameter

@@ -94,6 +94,11 @@ pub const MAX_SETTLE_TILT_RAD: f64 = 0.35;
 /// A pose on the support plane, and the plane's unit normal.
 type OnPlane = (Candidate, nalgebra::Unit<nalgebra::Vector3<f64>>);
 
+/// How far from the support plane, as a fraction of the diameter, a free fit's lowest point
+/// may be and still stand on it: one leaning there is kept, and one farther off is taken for a
+/// depth the one silhouette could not fix.
+pub const ON_PLANE_GAP: f64 = 0.1;
+
 /// Stable rests [`Estimator`] tries on the support plane for a single camera.
 pub const PLANE_RESTS: usize = 8;
 
@@ -124,7 +129,8 @@ impl Default for EstimatorConfig {
     }
 }
 
-/// Camera 1's focal lengths may differ from the templates' by this fraction at most (beyond
+/// The lead camera's focal lengths (camera 1's, unless it was left out) may differ from the
+/// templates' by this fraction at most (beyond
 /// it, resampling the mask loses or invents too much of the outline: build templates for it).
 pub const MAX_FOCAL_CHANGE: f64 = 0.25;
 
@@ -253,13 +259,15 @@ pub struct Candidate {
 pub struct Estimate {
     /// Object pose in camera 1's frame (the paper's P).
     pub camera_from_model: Pose,
-    /// Object pose in the world (through camera 1's extrinsics).
+    /// Object pose in the world (through the extrinsics of the cameras it came from).
     pub world_from_model: Pose,
-    /// Confidence in [0, 1]: the silhouettes' mean IoU over the cameras.
+    /// Confidence in [0, 1]: the silhouettes' mean IoU over the cameras it came from.
     pub confidence: f64,
     /// The deciding cost of the chosen hypothesis.
     pub cost: f64,
-    /// Template view index and its angles (θ1, θ2) and θ3, radians.
+    /// Template view index and its angles (θ1, θ2) and θ3, radians: of the template hypothesis
+    /// the search started from, in the lead camera's frame (a pose found by
+    /// `Estimator::rest_on_plane` keeps the free fit's).
     pub view: (usize, f64, f64, f64),
     /// Why the result deserves less trust, if it does.
     pub low_confidence: Vec<String>,
@@ -354,6 +362,14 @@ impl Estimator {
         (on_plane.cost <= free.cost + self.config.settle_tie_iou).then_some((on_plane, up))
     }
 
+    /// Whether the model's lowest point at `pose` is within [`ON_PLANE_GAP`] of its diameter
+    /// from [`EstimatorConfig::support`].
+    fn stands_on_plane(&self, pose: &Pose) -> bool {
+        let Some((plane, up)) = self.support() else { return false };
+        let lowest = self.model.points.iter().map(|p| (pose * p).coords.dot(&up)).fold(f64::INFINITY, f64::min);
+        (lowest - plane.height).abs() <= ON_PLANE_GAP * self.model.diameter
+    }
+
     /// One camera and [`EstimatorConfig::support`]: the model on the plane in each of its
     /// stable rests (at most [`PLANE_RESTS`], widest margin first), turned about the plane's
     /// normal in [`PLANE_TURNS`] steps, where the camera's ray through the mask's centroid
@@ -434,47 +450,54 @@ impl Estimator {
     /// Estimates the pose from one view (camera 1) or two (camera 1, camera 2).
     ///
     /// A camera whose mask shows too little to describe a shape (empty, or smaller than
-    /// [`observe::MIN_AREA_PX`]) is left out while another camera's mask does: the pose is
-    /// estimated from the others, flagged in [`Estimate::low_confidence`], and
+    /// [`observe::MIN_AREA_PX`] after resampling) is left out while another camera remains:
+    /// the pose is estimated from the others, flagged in [`Estimate::low_confidence`], and
     /// [`Estimate::cameras`] names the cameras it came from. Occlusion, or a segmenter that
     /// misses a small object in one view, costs that view's constraint, not the estimate.
-    /// `camera_from_model` stays in camera 1's frame.
+    /// `camera_from_model` stays in camera 1's frame. When no camera remains, or the one that
+    /// would lead has a K beyond the templates' reach, the error is the first left out's.
     ///
-    /// Camera 1 may have other intrinsics than the templates (a recalibrated or miscalibrated
-    /// K, another image size): its mask is resampled into the templates' pixel grid first.
-    /// Pinhole intrinsics change only which pixel a ray lands on, so that is exact up to the
-    /// resampling; focal lengths more than [`MAX_FOCAL_CHANGE`] apart are refused.
+    /// The lead camera (camera 1, or the first one kept) may have other intrinsics than the
+    /// templates (a recalibrated or miscalibrated K, another image size, or camera 2): its
+    /// mask is resampled into the templates' pixel grid first. Pinhole intrinsics change only
+    /// which pixel a ray lands on, so that is exact up to the resampling; focal lengths more
+    /// than [`MAX_FOCAL_CHANGE`] apart are refused.
     pub fn estimate(&self, views: &[CameraView]) -> Result<Estimate, EstimateError> {
         let first = views.first().ok_or(EstimateError::NoViews)?;
-        let mut left_out = Vec::new();
-        for (i, v) in views.iter().enumerate() {
-            match observe::check(v.mask, v.camera, i) {
-                Ok(()) => {}
-                Err(e @ (EstimateError::EmptyMask { .. } | EstimateError::SegmentTooSmall { .. })) => {
-                    left_out.push((i, e))
+        let mut kept: Vec<usize> = (0..views.len()).collect();
+        let mut left_out: Vec<EstimateError> = Vec::new();
+        let mut estimate = loop {
+            let subset: Vec<CameraView> = kept.iter().map(|&i| views[i]).collect();
+            match self.estimate_all(&subset, &kept) {
+                Ok(e) => break e,
+                Err(e @ (EstimateError::EmptyMask { camera } | EstimateError::SegmentTooSmall { camera, .. }))
+                    if kept.len() > 1 =>
+                {
+                    kept.retain(|&c| c != camera);
+                    left_out.push(e);
                 }
-                Err(e) => return Err(e),
+                Err(e) => {
+                    // Nothing left to estimate from, or a kept camera whose K the templates
+                    // cannot reach: the first camera left out says why.
+                    let unseen = matches!(
+                        e,
+                        EstimateError::EmptyMask { .. }
+                            | EstimateError::SegmentTooSmall { .. }
+                            | EstimateError::InconsistentCamera { .. }
+                    );
+                    return Err(if unseen && !left_out.is_empty() { left_out.swap_remove(0) } else { e });
+                }
             }
-        }
-        if left_out.is_empty() {
-            return self.estimate_all(views, &(0..views.len()).collect::<Vec<_>>());
-        }
-        let kept: Vec<usize> = (0..views.len()).filter(|i| left_out.iter().all(|(j, _)| j != i)).collect();
-        let Some(&lead) = kept.first() else { return Err(left_out.swap_remove(0).1) };
-        let subset: Vec<CameraView> = kept.iter().map(|&i| views[i]).collect();
-        let mut estimate = match self.estimate_all(&subset, &kept) {
-            Ok(e) => e,
-            // Another camera's K beyond the templates' reach: the reason is still the one lost.
-            Err(EstimateError::InconsistentCamera { .. }) if lead != 0 => return Err(left_out.swap_remove(0).1),
-            Err(e) => return Err(e),
         };
+        if left_out.is_empty() {
+            return Ok(estimate);
+        }
         estimate.camera_from_model = first.camera.camera_from_world * estimate.world_from_model;
-        estimate.cameras = kept.clone();
         let from = match kept.as_slice() {
             [one] => format!("camera {} alone", one + 1),
             more => format!("cameras {}", more.iter().map(|i| (i + 1).to_string()).collect::<Vec<_>>().join(", ")),
         };
-        for (_, e) in &left_out {
+        for e in &left_out {
             estimate.low_confidence.push(format!("{e}; estimated from {from}"));
         }
         Ok(estimate)
@@ -552,8 +575,10 @@ impl Estimator {
                 let chosen = self.choose(&cams, &obs, refined).ok_or(EstimateError::NoTemplates)?;
                 let mut settled_pose = self.settle(Detail::Search, &cams, &obs, &chosen);
                 // One silhouette leaves the depth to its area, and another face farther away
-                // can fit it as well (a box's rectangle seen from above): the plane decides.
+                // can fit it as well (a box's rectangle seen from above): the plane decides,
+                // unless the free fit stands on it tilted from every rest (it leans).
                 if obs.len() == 1
+                    && (settled_pose.is_some() || !self.stands_on_plane(&chosen.world_from_model))
                     && let Some((rested, up)) = self.rest_on_plane(&cams, &obs, &chosen)
                     && settled_pose.as_ref().is_none_or(|(s, _)| rested.cost < s.cost)
                 {

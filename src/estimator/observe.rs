@@ -269,16 +269,14 @@ impl BoundaryIndex {
     }
 }
 
-/// A mask's largest blob, checked against its camera: the mask cropped to its bounding box,
-/// the crop's components (largest first) and the crop's corner.
-struct Blobs {
-    crop: Mask,
-    comps: Vec<crate::segmentation::Component>,
-    corner: (usize, usize),
-}
-
-/// Checks `mask` against its camera (size, empty, too small or too large to be the object).
-fn blobs(mask: &Mask, camera: &Camera, camera_index: usize) -> Result<Blobs, EstimateError> {
+/// Checks a mask against its camera and describes its largest blob. Works on the mask's
+/// bounding box only, so its cost follows the object's size, not the image's.
+pub fn observe(
+    mask: &Mask,
+    camera: &Camera,
+    samples: usize,
+    camera_index: usize,
+) -> Result<Observation, EstimateError> {
     if mask.width != camera.width as usize
         || mask.height != camera.height as usize
         || mask.data.len() != mask.width * mask.height
@@ -296,34 +294,6 @@ fn blobs(mask: &Mask, camera: &Camera, camera_index: usize) -> Result<Blobs, Est
     let crop = Mask::from_fn(bx1 - bx0 + 1, by1 - by0 + 1, |x, y| mask.data[(y + by0) * mask.width + x + bx0]);
     let comps = components(&crop);
     let largest = comps.first().ok_or(EstimateError::EmptyMask { camera: camera_index })?;
-    if largest.area < MIN_AREA_PX {
-        return Err(EstimateError::SegmentTooSmall { camera: camera_index, area: largest.area, min: MIN_AREA_PX });
-    }
-    if largest.area as f64 > MAX_AREA_FRACTION * image as f64 {
-        return Err(EstimateError::SegmentTooLarge {
-            camera: camera_index,
-            area: largest.area,
-            max: (MAX_AREA_FRACTION * image as f64) as usize,
-        });
-    }
-    Ok(Blobs { crop, comps, corner: (bx0, by0) })
-}
-
-/// Whether `mask` passes [`observe`]'s checks, without describing its shape.
-pub fn check(mask: &Mask, camera: &Camera, camera_index: usize) -> Result<(), EstimateError> {
-    blobs(mask, camera, camera_index).map(|_| ())
-}
-
-/// Checks a mask against its camera and describes its largest blob. Works on the mask's
-/// bounding box only, so its cost follows the object's size, not the image's.
-pub fn observe(
-    mask: &Mask,
-    camera: &Camera,
-    samples: usize,
-    camera_index: usize,
-) -> Result<Observation, EstimateError> {
-    let Blobs { crop, comps, corner: (bx0, by0) } = blobs(mask, camera, camera_index)?;
-    let largest = &comps[0];
     let mut flags = Vec::new();
     let others: usize = comps[1..].iter().map(|c| c.area).sum();
     if others > largest.area / 20 {
@@ -333,6 +303,16 @@ pub fn observe(
             comps.len(),
             others
         ));
+    }
+    if largest.area < MIN_AREA_PX {
+        return Err(EstimateError::SegmentTooSmall { camera: camera_index, area: largest.area, min: MIN_AREA_PX });
+    }
+    if largest.area as f64 > MAX_AREA_FRACTION * image as f64 {
+        return Err(EstimateError::SegmentTooLarge {
+            camera: camera_index,
+            area: largest.area,
+            max: (MAX_AREA_FRACTION * image as f64) as usize,
+        });
     }
     let single =
         if comps.len() == 1 { crop } else { crate::segmentation::largest_component(&crop).expect("non-empty") };

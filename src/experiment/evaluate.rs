@@ -239,11 +239,12 @@ pub fn evaluate(
     per_sample.into_iter().flatten().collect()
 }
 
-/// The result of `result`, estimated from `cameras_used` cameras, in camera `c`'s image of `s`.
+/// The result of `result`, estimated from the `views_given` first cameras' masks, in camera
+/// `c`'s image of `s`.
 fn score_sample(
     s: &Sample,
     c: usize,
-    cameras_used: usize,
+    views_given: usize,
     obj: &EvalObject,
     result: &Result<Estimate, EvalError>,
     time_s: f64,
@@ -284,7 +285,7 @@ fn score_sample(
                 re_rad: Some(rotation_error(e, g)),
                 score: est.confidence,
                 estimate: Some(*e),
-                partial: est.cameras.len() < cameras_used,
+                partial: est.cameras.len() < views_given,
                 ..base
             }
         }

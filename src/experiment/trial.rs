@@ -425,15 +425,18 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                     score: found.as_ref().ok().map(|d| d.score),
                     left_out: false,
                 });
-                let mask = found.map(|d| d.mask);
+                let mask = match found {
+                    Ok(d) => Ok(d.mask),
+                    // An empty mask, which the estimator leaves out while another camera sees it.
+                    Err(e @ (SegmentationError::NotFound { .. } | SegmentationError::NotVisible { .. })) => {
+                        unseen.push(format!("camera {}: {e}", c + 1));
+                        Ok(Mask::empty(frame.width, frame.height))
+                    }
+                    Err(e) => Err(e),
+                };
                 observer.camera(world, c, &cam, &frame, mask.as_ref().ok());
                 match mask {
                     Ok(m) => masks.push(m),
-                    // The estimator leaves out a camera that does not see the object.
-                    Err(e @ (SegmentationError::NotFound { .. } | SegmentationError::NotVisible { .. })) => {
-                        unseen.push(format!("camera {}: {e}", c + 1));
-                        masks.push(Mask::empty(frame.width, frame.height));
-                    }
                     Err(e) => failure = Some(format!("camera {}: {e}", c + 1)),
                 }
                 let calibration = &scenario.perception.calibration;
@@ -454,7 +457,10 @@ pub fn run_trial(ctx: TrialContext<'_>) -> TrialRecord {
                 (None, Some(est)) => {
                     let views: Vec<CameraView> =
                         cams.iter().zip(&masks).map(|(camera, mask)| CameraView { camera, mask }).collect();
-                    let e = est.estimate(&views).map_err(|e| e.to_string());
+                    let e = est.estimate(&views).map_err(|e| match unseen.is_empty() {
+                        true => e.to_string(),
+                        false => format!("{e} ({})", unseen.join("; ")),
+                    });
                     record.settled_on_table = est.config.support.and(e.as_ref().ok()).map(|e| e.settled);
                     e
                 }

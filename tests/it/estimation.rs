@@ -1,5 +1,6 @@
 //! Issue 4: the pose estimator, stage by stage and end to end.
 
+use std::f64::consts::FRAC_PI_2;
 use std::sync::Arc;
 
 use grasp_testbed::estimator::location::{depth_from_area, paper_pose, perspective_correction};
@@ -511,39 +512,59 @@ fn upright_prior_settles_the_plates_upside_down_twin() {
 }
 
 /// One camera straight above a box on the table: its rectangle alone also fits the box lying
-/// on another face deeper down, and the table's plane decides (`Estimator::rest_on_plane`).
+/// on another face deeper down, and the table's plane decides (`Estimator::rest_on_plane`),
+/// on a table at any height.
 #[test]
 fn one_camera_above_a_table_places_a_box_on_it() {
     use grasp_testbed::estimator::SupportPlane;
     let object = ObjectModel::build(&grasp_testbed::models::object::ObjectSpec::paper(PaperObject::Box)).unwrap();
     let m = EstimatorModel::from_object(&object);
     let overhead = paper_rig()[1].camera();
+    let nn = grasp_testbed::metrics::pose_error::NearestNeighbours::new(&m.points);
+    for height in [0.0, 0.1] {
+        let plane = SupportPlane { up: Vector3::z(), height };
+        let config = EstimatorConfig { support: Some(plane), up_prior: Some(Vector3::z()), ..Default::default() };
+        let est = Estimator::new(m.clone(), &overhead, config, None).unwrap();
+        for k in 0..6 {
+            // Standing as modelled, and lying on its side, turned and moved about the table.
+            let lying = k % 2 == 1;
+            let tilt = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), if lying { FRAC_PI_2 } else { 0.0 });
+            let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.9 * k as f64) * tilt;
+            let low = object.mesh.vertices.iter().map(|v| (rotation * v).z).fold(f64::INFINITY, f64::min);
+            let at = Translation3::new(-0.06 + 0.03 * k as f64, 0.08 - 0.03 * k as f64, height - low);
+            let truth = Pose::from_parts(at, rotation);
+            let mask = render_mask(&overhead, &m, &(overhead.camera_from_world * truth));
+            let e = est.estimate(&[CameraView { camera: &overhead, mask: &mask }]).unwrap();
+            let adds = grasp_testbed::metrics::pose_error::adds(&nn, &m.points, &e.world_from_model, &truth);
+            let case = format!("table at {height} m, pose {k} (lying {lying})");
+            assert!(adds < 0.1 * m.diameter, "{case}: ADD-S {:.1} % of the diameter", 100.0 * adds / m.diameter);
+            assert!(e.settled, "{case}: on the table");
+        }
+    }
+}
+
+/// A box leaning on something at 25° from its rest (beyond the 20° a settle turns), its lowest
+/// edge on the table, seen by one camera: the free fit stands on the table tilted from every
+/// rest, and is kept, not put on a rest.
+#[test]
+fn one_camera_keeps_a_leaning_box_leaning() {
+    use grasp_testbed::estimator::SupportPlane;
+    let object = ObjectModel::build(&grasp_testbed::models::object::ObjectSpec::paper(PaperObject::Box)).unwrap();
+    let m = EstimatorModel::from_object(&object);
+    let cam = cam1();
     let plane = SupportPlane { up: Vector3::z(), height: 0.0 };
     let config = EstimatorConfig { support: Some(plane), up_prior: Some(Vector3::z()), ..Default::default() };
-    let est = Estimator::new(m.clone(), &overhead, config, None).unwrap();
+    let est = Estimator::new(m.clone(), &cam, config, None).unwrap();
+    let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.6)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 25f64.to_radians());
+    let low = object.mesh.vertices.iter().map(|v| (rotation * v).z).fold(f64::INFINITY, f64::min);
+    let truth = Pose::from_parts(Translation3::new(0.02, -0.03, -low), rotation);
+    let mask = render_mask(&cam, &m, &(cam.camera_from_world * truth));
+    let e = est.estimate(&[CameraView { camera: &cam, mask: &mask }]).unwrap();
     let nn = grasp_testbed::metrics::pose_error::NearestNeighbours::new(&m.points);
-    for k in 0..6 {
-        // Standing as modelled, and lying on its side, turned and moved about the table.
-        let lying = k % 2 == 1;
-        let tilt = if lying {
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2)
-        } else {
-            UnitQuaternion::identity()
-        };
-        let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.9 * k as f64) * tilt;
-        let low = object.mesh.vertices.iter().map(|v| (rotation * v).z).fold(f64::INFINITY, f64::min);
-        let truth =
-            Pose::from_parts(Translation3::new(-0.06 + 0.03 * k as f64, 0.08 - 0.03 * k as f64, -low), rotation);
-        let mask = render_mask(&overhead, &m, &(overhead.camera_from_world * truth));
-        let e = est.estimate(&[CameraView { camera: &overhead, mask: &mask }]).unwrap();
-        let adds = grasp_testbed::metrics::pose_error::adds(&nn, &m.points, &e.world_from_model, &truth);
-        assert!(
-            adds < 0.1 * m.diameter,
-            "pose {k} (lying {lying}): ADD-S {:.1} % of the diameter",
-            100.0 * adds / m.diameter
-        );
-        assert!(e.settled, "pose {k}: on the table");
-    }
+    let adds = grasp_testbed::metrics::pose_error::adds(&nn, &m.points, &e.world_from_model, &truth);
+    assert!(!e.settled, "a leaning box is not put on a rest");
+    assert!(adds < 0.1 * m.diameter, "ADD-S {:.1} % of the diameter", 100.0 * adds / m.diameter);
 }
 
 /// The spoon at rest on the table, camera 1's mask missing its lower boundary row (where the

@@ -275,11 +275,11 @@ fn a_camera_that_finds_nothing_is_left_out_and_the_trial_goes_on() {
     let mut worker = TrialWorker::mujoco(&scene);
     let cache = repo().join(".cache").join("templates");
     let estimator = grasp_testbed::experiment::setup::build_estimator(&scenario, &scene, Some(&cache)).unwrap();
-    for blind in [0, 1] {
+    for (blind, cameras) in [(0, &[0][..]), (1, &[1][..])] {
         let r = trial_with(
             &scenario,
             &mut worker,
-            &BlindIn { blind: &[0, 1][blind..=blind] },
+            &BlindIn { blind: cameras },
             Some(&estimator),
             PerceptionMode::Estimated,
             &mut NoObserver,

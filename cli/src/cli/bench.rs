@@ -515,12 +515,11 @@ fn bench_estimate(scenario: &Scenario, models: &Path, scans: Option<&Path>) -> a
         };
         // One camera, without and with the table's plane: its stable rests tried on it
         // (`Estimator::rest_on_plane`); the poses are free, so this is its cost, not its use.
-        let one_camera = |support| {
-            let config = EstimatorConfig { support, ..Default::default() };
-            Estimator::new(model.clone(), cam1, config, None).map(|est| time(&est, 1, 1))
-        };
-        let table = grasp_testbed::estimator::SupportPlane { up: nalgebra::Vector3::z(), height: 0.0 };
-        let (alone, on_table) = (one_camera(None)?, one_camera(Some(table))?);
+        let mut one_camera = Estimator::new(model.clone(), cam1, EstimatorConfig::default(), None)?;
+        let alone = time(&one_camera, 1, 1);
+        one_camera.config.support =
+            Some(grasp_testbed::estimator::SupportPlane { up: nalgebra::Vector3::z(), height: 0.0 });
+        let on_table = time(&one_camera, 1, 1);
         println!(
             "{:<20} {:>7} {:>12} {:>9.1} ms {:>11.2} ms {:>11.2} ms {:>13.2} ms {:>13.2} ms {exact_only} {alone:>13.2} ms {on_table:>7.2} ms",
             obj.name,
