@@ -314,9 +314,25 @@ impl Estimator {
         }
         let iou = |c: &Candidate| 1.0 - refine::silhouette_cost(self, Detail::Search, cams, obs, &c.world_from_model);
         let best_iou = iou(&best);
-        refined
+        self.most_upright(refined, iou, best_iou)
+    }
+
+    /// Of `candidates` whose silhouette agreement (`agreement`, higher is better) is within
+    /// [`UPRIGHT_TIE_IOU`] of `reference`, the most upright under [`EstimatorConfig::up_prior`]
+    /// (all alike without one), then the lowest cost.
+    fn most_upright(
+        &self,
+        candidates: Vec<Candidate>,
+        agreement: impl Fn(&Candidate) -> f64,
+        reference: f64,
+    ) -> Option<Candidate> {
+        let up = self.config.up_prior.and_then(|u| nalgebra::Unit::try_new(u, 1e-12));
+        let uprightness =
+            |c: &Candidate| up.map_or(0.0, |up| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&up));
+        let by_cost = |a: &Candidate, b: &Candidate| a.cost.total_cmp(&b.cost).then(a.template.cmp(&b.template));
+        candidates
             .into_iter()
-            .filter(|c| iou(c) >= best_iou - UPRIGHT_TIE_IOU)
+            .filter(|c| agreement(c) >= reference - UPRIGHT_TIE_IOU)
             .max_by(|a, b| uprightness(a).total_cmp(&uprightness(b)).then_with(|| by_cost(b, a)))
     }
 
@@ -420,15 +436,10 @@ impl Estimator {
                 refine::refine_on(self, Detail::Search, cams, obs, &start, Some(&up))
             })
             .collect();
+        // As `choose` does: of the poses that agree as well, the most upright (a cost is one
+        // less the silhouettes' mean IoU, so its negative is their agreement).
         let lowest = refined.iter().map(|c| c.cost).fold(f64::INFINITY, f64::min);
-        // As `choose` does: of the poses that agree as well, the most upright.
-        let uprightness = |c: &Candidate| {
-            self.config.up_prior.map_or(0.0, |u| (c.world_from_model.rotation * nalgebra::Vector3::z()).dot(&u))
-        };
-        let best = refined
-            .into_iter()
-            .filter(|c| c.cost <= lowest + UPRIGHT_TIE_IOU)
-            .max_by(|a, b| uprightness(a).total_cmp(&uprightness(b)).then_with(|| b.cost.total_cmp(&a.cost)))?;
+        let best = self.most_upright(refined, |c| -c.cost, -lowest)?;
         (best.cost <= free.cost + self.config.settle_tie_iou).then_some((best, up))
     }
 
